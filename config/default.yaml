@@ -1,0 +1,119 @@
+# kinect-nav configuration: every key, with its meaning, unit and default.
+# Values here are the built-in defaults (the paper's where it gives one).
+# Regenerate with:  kinect-nav config template > config/default.yaml
+# Validate a file with:  kinect-nav config check FILE
+# Override one key on any command with:  --set section.key=value
+
+# where RGB-D frames come from
+capture:
+  # where frames come from: files (a recording), freenect (Kinect v1 via libfreenect), openni2 [one of files, freenect, openni2]
+  backend: files
+  # files backend: the recording directory (TUM or fakenect layout)
+  path: ''
+  # files backend: pace frames by the recording's timestamps (false: as fast as possible)
+  realtime: true
+  # files backend: start again at the end of the recording
+  loop: false
+  # freenect: device index (empty = 0); openni2: device URI (empty = first device)
+  device: ''
+  # longest wait for one frame before the camera counts as failing [s; range 0.01..60.0]
+  timeout_s: 1.0
+  # first wait before reopening a lost camera [s; range 0.01..60.0]
+  reopen_initial_s: 0.5
+  # longest wait between reopen attempts (doubling back-off) [s; range 0.01..600.0]
+  reopen_max_s: 5.0
+  # calibration.yaml for a live sensor (intrinsics, depth_to_color, mount); empty = the default Kinect v1 calibration and sensor.mount
+  calibration: ''
+
+# the Kinect and its mount
+sensor:
+
+  # how the Kinect is mounted (calibration.yaml's mount wins on replay)
+  mount:
+    # optical centre above the floor [m; range 0.05..3.0]
+    height_m: 0.5
+    # rotation about the sensor's left axis; positive = looking down [deg; range -45.0..89.0]
+    tilt_down_deg: 0.0
+    # rotation about the optical axis; positive = left side raised [deg; range -45.0..45.0]
+    roll_deg: 0.0
+
+# the motor-controller link (shared/specs/motor-link.md)
+serial:
+  # motor controller: a device path (/dev/motor-controller), a pty path, or a pyserial URL such as loop://
+  port: 'loop://'
+  # serial speed [baud; range 300..12000000]
+  baudrate: 115200
+  # data bits [one of 5, 6, 7, 8]
+  bytesize: 8
+  # parity: N, E, O, M or S [one of N, E, O, M, S]
+  parity: N
+  # stop bits [one of 1, 1.5, 2]
+  stopbits: 1
+  # hardware flow control
+  rtscts: false
+  # open the port exclusively (refuse a second user)
+  exclusive: true
+  # a packet without an ACK within this counts as missed [ms; range 1.0..5000.0]
+  ack_timeout_ms: 50.0
+  # consecutive missed ACKs that mean the link is lost [range 1..1000]
+  missed_acks_lost: 5
+  # send PING when nothing was sent for this long [ms; range 10.0..250.0]
+  ping_interval_ms: 100.0
+  # first wait before reopening a lost port [s; range 0.01..60.0]
+  reconnect_initial_s: 0.5
+  # longest wait between reopen attempts (doubling back-off) [s; range 0.01..600.0]
+  reconnect_max_s: 5.0
+
+# corridor edge detection (Qiu & Meng 2015)
+detect:
+  # nearest depth used for 3D points (paper: 1.2 m) [m; range 0.3..10.0]
+  depth_min_m: 1.2
+  # farthest depth used for 3D points (paper: 3.8 m) [m; range 0.5..12.0]
+  depth_max_m: 3.8
+  # corridor candidates lie within this of the floor height (paper: 0.1 m) [m; range 0.005..1.0]
+  floor_tolerance_m: 0.1
+  # octree colour quantisation palette size (paper: 8) [range 2..64]
+  palette_colors: 8
+  # median filter aperture before Canny (odd) [px; range 1..15]
+  median_ksize: 5
+  # Canny hysteresis low threshold [range 0.0..1000.0]
+  canny_low: 40.0
+  # Canny hysteresis high threshold [range 0.0..2000.0]
+  canny_high: 110.0
+  # corresponding-edge search half-width around a root-edge pixel (paper's x) [px; range 0..50]
+  column_tolerance: 3
+
+# heading/offset estimate, confidence, temporal filter
+steering:
+  # narrowest plausible corridor [m; range 0.05..10.0]
+  corridor_width_min_m: 0.4
+  # widest plausible corridor [m; range 0.1..20.0]
+  corridor_width_max_m: 1.6
+  # an edge shorter than this on the floor lowers confidence [m; range 0.0..20.0]
+  min_edge_length_m: 0.5
+  # temporal filtering across the frames of a sequence
+  filter: true
+  # frames a filtered estimate is held over a dropout [range 0..300]
+  hold_frames: 5
+  # a jump larger than this in heading is an outlier [deg; range 0.1..180.0]
+  gate_heading_deg: 15.0
+  # a jump larger than this in offset is an outlier [m; range 0.001..10.0]
+  gate_offset_m: 0.25
+
+# the navigation loop's safety policy
+daemon:
+  # below this the robot is sent STOP(low confidence) [range 0.0..1.0]
+  min_confidence: 0.4
+  # frames without a detection before STOP(corridor lost) [range 1..10000]
+  lost_after_frames: 15
+  # forward speed limit at full confidence [mm/s; range 0..65535]
+  speed_max_mm_s: 400
+  # forward speed limit at min_confidence [mm/s; range 0..65535]
+  speed_min_mm_s: 100
+  # period of the status line on stderr [s; range 0.1..3600.0]
+  status_interval_s: 5.0
+
+# logging
+logging:
+  # log level of the daemon [one of DEBUG, INFO, WARNING, ERROR]
+  level: INFO

@@ -1,0 +1,3 @@
+from kinect_nav.cli import run
+
+run()

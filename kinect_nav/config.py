@@ -1,0 +1,386 @@
+"""Typed, frozen configuration, validated once.
+
+The schema is the dataclasses below: each field carries its type, default,
+unit, help text and range in its metadata (:func:`opt`).  :func:`load_config`
+reads a YAML file, applies ``--set key.path=value`` overrides and returns a
+:class:`Config`; anything wrong raises :class:`~kinect_nav.errors.ConfigError`
+naming the file, the key path and the problem.  The rest of the code reads
+only these objects, never raw dicts.
+
+``config/default.yaml`` documents every key; a test checks that it matches the
+defaults here exactly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Optional
+
+import yaml
+
+from kinect_nav.errors import ConfigError
+
+_NO_DEFAULT = object()
+
+
+def opt(default: Any, help: str, *, unit: str = "", min: float | None = None,
+        max: float | None = None, min_exclusive: bool = False) -> Any:
+    """A configuration field with its documentation and range."""
+    meta = {"help": help, "unit": unit, "min": min, "max": max, "min_exclusive": min_exclusive}
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda d=default: type(d)(d), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def section(cls: type, help: str) -> Any:
+    return field(default_factory=cls, metadata={"help": help, "section": True})
+
+
+# --------------------------------------------------------------------------- schema
+
+@dataclass(frozen=True)
+class CaptureConfig:
+    backend: Literal["files", "freenect", "openni2"] = opt(
+        "files", "where frames come from: files (a recording), freenect (Kinect v1 via libfreenect), openni2")
+    path: str = opt("", "files backend: the recording directory (TUM or fakenect layout)")
+    realtime: bool = opt(True, "files backend: pace frames by the recording's timestamps (false: as fast as possible)")
+    loop: bool = opt(False, "files backend: start again at the end of the recording")
+    device: str = opt("", "freenect: device index (empty = 0); openni2: device URI (empty = first device)")
+    timeout_s: float = opt(1.0, "longest wait for one frame before the camera counts as failing",
+                           unit="s", min=0.01, max=60.0)
+    reopen_initial_s: float = opt(0.5, "first wait before reopening a lost camera", unit="s", min=0.01, max=60.0)
+    reopen_max_s: float = opt(5.0, "longest wait between reopen attempts (doubling back-off)",
+                              unit="s", min=0.01, max=600.0)
+    calibration: str = opt("", "calibration.yaml for a live sensor (intrinsics, depth_to_color, mount); "
+                               "empty = the default Kinect v1 calibration and sensor.mount")
+
+
+@dataclass(frozen=True)
+class MountConfig:
+    height_m: float = opt(0.50, "optical centre above the floor", unit="m", min=0.05, max=3.0)
+    tilt_down_deg: float = opt(0.0, "rotation about the sensor's left axis; positive = looking down",
+                               unit="deg", min=-45.0, max=89.0)
+    roll_deg: float = opt(0.0, "rotation about the optical axis; positive = left side raised",
+                          unit="deg", min=-45.0, max=45.0)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    mount: MountConfig = section(MountConfig, "how the Kinect is mounted (calibration.yaml's mount wins on replay)")
+
+
+@dataclass(frozen=True)
+class SerialConfig:
+    port: str = opt("loop://", "motor controller: a device path (/dev/motor-controller), a pty path, "
+                               "or a pyserial URL such as loop://")
+    baudrate: int = opt(115200, "serial speed", unit="baud", min=300, max=12_000_000)
+    bytesize: Literal[5, 6, 7, 8] = opt(8, "data bits")
+    parity: Literal["N", "E", "O", "M", "S"] = opt("N", "parity: N, E, O, M or S")
+    stopbits: Literal[1, 1.5, 2] = opt(1, "stop bits")
+    rtscts: bool = opt(False, "hardware flow control")
+    exclusive: bool = opt(True, "open the port exclusively (refuse a second user)")
+    ack_timeout_ms: float = opt(50.0, "a packet without an ACK within this counts as missed", unit="ms",
+                                min=1.0, max=5000.0)
+    missed_acks_lost: int = opt(5, "consecutive missed ACKs that mean the link is lost", min=1, max=1000)
+    ping_interval_ms: float = opt(100.0, "send PING when nothing was sent for this long", unit="ms",
+                                  min=10.0, max=250.0)
+    reconnect_initial_s: float = opt(0.5, "first wait before reopening a lost port", unit="s",
+                                     min=0.01, max=60.0)
+    reconnect_max_s: float = opt(5.0, "longest wait between reopen attempts (doubling back-off)", unit="s",
+                                 min=0.01, max=600.0)
+
+
+@dataclass(frozen=True)
+class DetectConfig:
+    depth_min_m: float = opt(1.2, "nearest depth used for 3D points (paper: 1.2 m)", unit="m", min=0.3, max=10.0)
+    depth_max_m: float = opt(3.8, "farthest depth used for 3D points (paper: 3.8 m)", unit="m", min=0.5, max=12.0)
+    floor_tolerance_m: float = opt(0.1, "corridor candidates lie within this of the floor height (paper: 0.1 m)",
+                                   unit="m", min=0.005, max=1.0)
+    palette_colors: int = opt(8, "octree colour quantisation palette size (paper: 8)", min=2, max=64)
+    median_ksize: int = opt(5, "median filter aperture before Canny (odd)", unit="px", min=1, max=15)
+    canny_low: float = opt(40.0, "Canny hysteresis low threshold", min=0.0, max=1000.0)
+    canny_high: float = opt(110.0, "Canny hysteresis high threshold", min=0.0, max=2000.0)
+    column_tolerance: int = opt(3, "corresponding-edge search half-width around a root-edge pixel (paper's x)",
+                                unit="px", min=0, max=50)
+
+
+@dataclass(frozen=True)
+class SteeringConfig:
+    corridor_width_min_m: float = opt(0.4, "narrowest plausible corridor", unit="m", min=0.05, max=10.0)
+    corridor_width_max_m: float = opt(1.6, "widest plausible corridor", unit="m", min=0.1, max=20.0)
+    min_edge_length_m: float = opt(0.5, "an edge shorter than this on the floor lowers confidence", unit="m",
+                                   min=0.0, max=20.0)
+    filter: bool = opt(True, "temporal filtering across the frames of a sequence")
+    hold_frames: int = opt(5, "frames a filtered estimate is held over a dropout", min=0, max=300)
+    gate_heading_deg: float = opt(15.0, "a jump larger than this in heading is an outlier", unit="deg",
+                                  min=0.1, max=180.0)
+    gate_offset_m: float = opt(0.25, "a jump larger than this in offset is an outlier", unit="m",
+                               min=0.001, max=10.0)
+
+
+@dataclass(frozen=True)
+class DaemonConfig:
+    min_confidence: float = opt(0.4, "below this the robot is sent STOP(low confidence)", min=0.0, max=1.0)
+    lost_after_frames: int = opt(15, "frames without a detection before STOP(corridor lost)", min=1, max=10000)
+    speed_max_mm_s: int = opt(400, "forward speed limit at full confidence", unit="mm/s", min=0, max=65535)
+    speed_min_mm_s: int = opt(100, "forward speed limit at min_confidence", unit="mm/s", min=0, max=65535)
+    status_interval_s: float = opt(5.0, "period of the status line on stderr", unit="s", min=0.1, max=3600.0)
+
+
+@dataclass(frozen=True)
+class LoggingConfig:
+    level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = opt("INFO", "log level of the daemon")
+
+
+@dataclass(frozen=True)
+class Config:
+    capture: CaptureConfig = section(CaptureConfig, "where RGB-D frames come from")
+    sensor: SensorConfig = section(SensorConfig, "the Kinect and its mount")
+    serial: SerialConfig = section(SerialConfig, "the motor-controller link (shared/specs/motor-link.md)")
+    detect: DetectConfig = section(DetectConfig, "corridor edge detection (Qiu & Meng 2015)")
+    steering: SteeringConfig = section(SteeringConfig, "heading/offset estimate, confidence, temporal filter")
+    daemon: DaemonConfig = section(DaemonConfig, "the navigation loop's safety policy")
+    logging: LoggingConfig = section(LoggingConfig, "logging")
+
+    def replace(self, **changes: Any) -> "Config":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _cross_checks(cfg: Config, source: str) -> None:
+    d = cfg.detect
+    if d.depth_min_m >= d.depth_max_m:
+        raise ConfigError(source, "detect.depth_min_m", f"must be below detect.depth_max_m ({d.depth_max_m})")
+    if d.median_ksize % 2 == 0:
+        raise ConfigError(source, "detect.median_ksize", f"must be odd, got {d.median_ksize}")
+    if d.canny_low > d.canny_high:
+        raise ConfigError(source, "detect.canny_low", f"must not exceed detect.canny_high ({d.canny_high})")
+    s = cfg.steering
+    if s.corridor_width_min_m >= s.corridor_width_max_m:
+        raise ConfigError(source, "steering.corridor_width_min_m",
+                          f"must be below steering.corridor_width_max_m ({s.corridor_width_max_m})")
+    if cfg.daemon.speed_min_mm_s > cfg.daemon.speed_max_mm_s:
+        raise ConfigError(source, "daemon.speed_min_mm_s",
+                          f"must not exceed daemon.speed_max_mm_s ({cfg.daemon.speed_max_mm_s})")
+    if cfg.capture.reopen_initial_s > cfg.capture.reopen_max_s:
+        raise ConfigError(source, "capture.reopen_initial_s", "must not exceed capture.reopen_max_s")
+    if cfg.serial.reconnect_initial_s > cfg.serial.reconnect_max_s:
+        raise ConfigError(source, "serial.reconnect_initial_s", "must not exceed serial.reconnect_max_s")
+
+
+# --------------------------------------------------------------------------- validation
+
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
+    if origin is typing.Union:
+        return " or ".join(_type_name(a) for a in typing.get_args(tp) if a is not type(None))
+    return {bool: "a boolean (true/false)", int: "an integer", float: "a number", str: "a string"}.get(
+        tp, getattr(tp, "__name__", str(tp)))
+
+
+def _coerce(value: Any, tp: Any, source: str, key: str, meta: dict) -> Any:
+    origin = typing.get_origin(tp)
+    if origin is typing.Union:
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _coerce(value, args[0], source, key, meta)
+    if origin is Literal:
+        choices = typing.get_args(tp)
+        for c in choices:
+            if value == c and type(value) in (type(c), int, float) and not isinstance(value, bool):
+                return c
+            if value == c and isinstance(c, str):
+                return c
+        hint = ""
+        if isinstance(value, str):
+            close = difflib.get_close_matches(value, [str(c) for c in choices], n=1)
+            if close:
+                hint = f" (did you mean {close[0]!r}?)"
+        raise ConfigError(source, key, f"must be {_type_name(tp)}, got {value!r}{hint}")
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(source, key, f"must be a boolean (true/false), got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+            else:
+                raise ConfigError(source, key, f"must be an integer, got {value!r}")
+    elif tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(source, key, f"must be a number, got {value!r}")
+        value = float(value)
+        if value != value or value in (float("inf"), float("-inf")):
+            raise ConfigError(source, key, f"must be a finite number, got {value!r}")
+    elif tp is str:
+        if value is None:
+            value = ""
+        if not isinstance(value, (str, int, float)) or isinstance(value, bool):
+            raise ConfigError(source, key, f"must be a string, got {value!r}")
+        value = str(value)
+    lo, hi = meta.get("min"), meta.get("max")
+    unit = f" {meta['unit']}" if meta.get("unit") else ""
+    if lo is not None and (value < lo or (meta.get("min_exclusive") and value == lo)):
+        raise ConfigError(source, key, f"{value}{unit} is out of range [{lo}, {hi}]{unit}")
+    if hi is not None and value > hi:
+        raise ConfigError(source, key, f"{value}{unit} is out of range [{lo}, {hi}]{unit}")
+    return value
+
+
+def _build(cls: type, data: Any, source: str, prefix: str) -> Any:
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(source, prefix or "(top level)", f"must be a mapping of keys, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in data:
+        if key not in fields:
+            path = f"{prefix}.{key}" if prefix else str(key)
+            close = difflib.get_close_matches(str(key), list(fields), n=1)
+            hint = f" (did you mean {(prefix + '.' if prefix else '') + close[0]!r}?)" if close else ""
+            raise ConfigError(source, path, f"unknown key{hint}")
+    kwargs = {}
+    for name, f in fields.items():
+        path = f"{prefix}.{name}" if prefix else name
+        tp = hints[name]
+        if f.metadata.get("section"):
+            kwargs[name] = _build(tp, data.get(name), source, path)
+        elif name in data:
+            kwargs[name] = _coerce(data[name], tp, source, path, dict(f.metadata))
+    return cls(**kwargs)
+
+
+def _parse_override(text: str) -> tuple[str, Any]:
+    if "=" not in text:
+        raise ConfigError("--set", text, "expected KEY.PATH=VALUE")
+    key, _, raw = text.partition("=")
+    key = key.strip()
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    return key, value
+
+
+def _apply_override(data: dict, key: str, value: Any) -> None:
+    parts = key.split(".")
+    node = data
+    for p in parts[:-1]:
+        child = node.get(p)
+        if child is None:
+            child = node[p] = {}
+        if not isinstance(child, dict):
+            raise ConfigError("--set", key, f"{p!r} is not a section")
+        node = child
+    node[parts[-1]] = value
+
+
+def read_yaml(path: str | Path) -> Any:
+    """Read a YAML file, translating every failure into a one-line ConfigError."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError as exc:
+        raise ConfigError(str(p), "", "no such file") from exc
+    except IsADirectoryError as exc:
+        raise ConfigError(str(p), "", "is a directory, not a YAML file") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(str(p), "", f"cannot be read ({exc})") from exc
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "(unknown place)"
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(str(p), where, f"malformed YAML: {problem}") from exc
+
+
+def config_from_dict(data: Any, source: str = "<dict>") -> Config:
+    cfg = _build(Config, data, source, "")
+    _cross_checks(cfg, source)
+    return cfg
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
+    """Load, override and validate a configuration.  ``path=None``: the defaults."""
+    source = str(path) if path else "<defaults>"
+    data: Any = read_yaml(path) if path else {}
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(source, "(top level)", f"must be a mapping of sections, got {type(data).__name__}")
+    data = _deep_copy(data)
+    for text in overrides:
+        key, value = _parse_override(text)
+        _apply_override(data, key, value)
+    if overrides:
+        source = f"{source} (with --set)"
+    return config_from_dict(data, source)
+
+
+def _deep_copy(data: Any) -> Any:
+    if isinstance(data, dict):
+        return {k: _deep_copy(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [_deep_copy(v) for v in data]
+    return data
+
+
+def describe(cls: type = Config, prefix: str = "") -> list[tuple[str, Any, dict]]:
+    """(key path, default, metadata) for every leaf key, in schema order."""
+    out = []
+    for f in dataclasses.fields(cls):
+        path = f"{prefix}.{f.name}" if prefix else f.name
+        if f.metadata.get("section"):
+            out.extend(describe(typing.get_type_hints(cls)[f.name], path))
+        else:
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            out.append((path, default, dict(f.metadata)))
+    return out
+
+
+def dump_yaml(cfg: Config) -> str:
+    return yaml.safe_dump(cfg.to_dict(), sort_keys=False, default_flow_style=False)
+
+
+def template() -> str:
+    """The commented default configuration (what config/default.yaml holds)."""
+    lines = ["# kinect-nav configuration: every key, with its meaning, unit and default.",
+             "# Values here are the built-in defaults (the paper's where it gives one).",
+             "# Regenerate with:  kinect-nav config template > config/default.yaml",
+             "# Validate a file with:  kinect-nav config check FILE",
+             "# Override one key on any command with:  --set section.key=value"]
+
+    def emit(cls: type, indent: int) -> None:
+        hints = typing.get_type_hints(cls)
+        pad = "  " * indent
+        for f in dataclasses.fields(cls):
+            if f.metadata.get("section"):
+                lines.extend(["", f"{pad}# {f.metadata['help']}", f"{pad}{f.name}:"])
+                emit(hints[f.name], indent + 1)
+                continue
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            m = f.metadata
+            extra = [m["unit"]] if m.get("unit") else []
+            if m.get("min") is not None or m.get("max") is not None:
+                extra.append(f"range {m.get('min')}..{m.get('max')}")
+            if typing.get_origin(hints[f.name]) is Literal:
+                extra.append("one of " + ", ".join(str(a) for a in typing.get_args(hints[f.name])))
+            tail = f" [{'; '.join(extra)}]" if extra else ""
+            lines.append(f"{pad}# {m['help']}{tail}")
+            value = yaml.safe_dump({f.name: default}, default_flow_style=True, width=10_000).strip()[1:-1]
+            lines.append(f"{pad}{value}")
+
+    emit(Config, 0)
+    return "\n".join(lines) + "\n"

@@ -12,8 +12,13 @@ class FirmwareIOError(Exception):
 class DecodeError(FirmwareIOError):
     """A packet could not be decoded (COBS, CRC, version, type or size)."""
 
-    def __init__(self, reason: str, message: str):
-        self.reason = reason  # short counter name: "cobs", "crc", "version", "type", "size", "oversize"
+    def __init__(self, reason: str, message: str, *, seq: int | None = None, type: int | None = None):
+        # short counter name: "cobs", "oversize", "short", "crc", "version", "type", "size"
+        self.reason = reason
+        # set when the packet's CRC and version were valid (reason "type"): lets a
+        # controller ACK an unknown type with result 2
+        self.seq = seq
+        self.type = type
         super().__init__(message)
 
 

@@ -136,6 +136,14 @@ def percentile(sorted_values: list[float], p: float) -> Optional[float]:
     return sorted_values[min(k, len(sorted_values)) - 1]
 
 
+def _os_reason(exc: BaseException) -> str:
+    """The most specific text of an open failure (pyserial wraps the OSError)."""
+    inner = exc.__context__ if isinstance(exc.__context__, OSError) else exc
+    if isinstance(inner, OSError) and inner.strerror:
+        return inner.strerror
+    return str(exc)
+
+
 @dataclass
 class _Pending:
     seq: int
@@ -356,7 +364,7 @@ class MotorLink:
                 port = serial.serial_for_url(self.port, do_not_open=True, **kwargs)
             port.open()
         except (serial.SerialException, OSError, ValueError) as exc:
-            raise PortUnavailable(f"cannot open serial port {self.port}: {exc}") from exc
+            raise PortUnavailable(f"cannot open serial port {self.port}: {_os_reason(exc)}") from exc
         try:
             port.reset_input_buffer()
         except (serial.SerialException, OSError):  # pragma: no cover - tolerated

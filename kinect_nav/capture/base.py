@@ -1,0 +1,204 @@
+"""The capture interface every backend implements.
+
+A :class:`CaptureSource` is a context manager.  ``read(timeout_s)`` returns the
+NEWEST frame available: a frame that arrived while the consumer was busy and
+was overtaken by a newer one is dropped and counted in ``stats().dropped``, as
+a live camera does.  Frames are :class:`kinect_nav.recordings.Frame` with
+``arrival = time.monotonic()`` taken when the frame reached the process.
+
+Errors (all :class:`kinect_nav.errors.CaptureError`):
+
+* :class:`~kinect_nav.errors.CaptureTimeout`: nothing arrived within ``timeout_s``;
+* :class:`~kinect_nav.errors.DeviceLost`: the device went away; ``close()`` and
+  ``open()`` again (the daemon's back-off loop) to reopen it;
+* :class:`~kinect_nav.errors.EndOfStream`: a finite recording ended (not looping);
+* :class:`~kinect_nav.errors.BackendUnavailable`: the library or device is missing
+  (raised by ``open()``), with the Debian package to install.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import threading
+import time
+from dataclasses import dataclass
+from typing import Optional
+
+from kinect_nav.errors import CaptureError, CaptureTimeout, EndOfStream
+from kinect_nav.recordings.calibration import Calibration
+from kinect_nav.recordings.frame import Frame
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class CaptureStats:
+    """A snapshot of a source's counters (cumulative over reopens)."""
+
+    delivered: int = 0   # frames returned by read() (bad ones included)
+    dropped: int = 0     # frames overtaken by a newer one before the consumer read them
+    bad: int = 0         # delivered frames with .ok False
+    reopens: int = 0     # successful open() calls after the first
+    loops: int = 0       # files backend: completed passes over the recording
+    depthless: int = 0   # delivered colour frames with no depth partner
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+class _Counters:
+    """Mutable counters behind a lock; ``snapshot()`` gives a :class:`CaptureStats`."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.delivered = self.dropped = self.bad = self.reopens = self.loops = self.depthless = 0
+
+    def snapshot(self) -> CaptureStats:
+        with self.lock:
+            return CaptureStats(self.delivered, self.dropped, self.bad, self.reopens, self.loops, self.depthless)
+
+    def count_delivered(self, frame: Frame) -> None:
+        with self.lock:
+            self.delivered += 1
+            if not frame.ok:
+                self.bad += 1
+            elif frame.depth is None:
+                self.depthless += 1
+
+
+class CaptureSource:
+    """Base class: a source of RGB-D frames (see the module docstring)."""
+
+    backend = ""
+
+    def __init__(self) -> None:
+        self._counters = _Counters()
+        self._opened_once = False
+        self._is_open = False
+
+    # ----------------------------------------------------------------- interface
+    @property
+    def calibration(self) -> Calibration:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def open(self) -> None:
+        if self._is_open:
+            return
+        self._open()
+        self._is_open = True
+        if self._opened_once:
+            with self._counters.lock:
+                self._counters.reopens += 1
+        self._opened_once = True
+
+    def read(self, timeout_s: float) -> Frame:
+        if not self._is_open:
+            raise CaptureError(f"{self.backend} capture: read() before open()")
+        frame = self._read(max(0.0, float(timeout_s)))
+        self._counters.count_delivered(frame)
+        return frame
+
+    def close(self) -> None:
+        if not self._is_open:
+            return
+        self._is_open = False
+        self._close()
+
+    def stats(self) -> CaptureStats:
+        return self._counters.snapshot()
+
+    @property
+    def is_open(self) -> bool:
+        return self._is_open
+
+    def __enter__(self) -> "CaptureSource":
+        self.open()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __iter__(self):
+        """Frames until the end of the stream (a convenience for tools, not the daemon)."""
+        while True:
+            try:
+                yield self.read(timeout_s=5.0)
+            except EndOfStream:
+                return
+
+    # ----------------------------------------------------------------- for subclasses
+    def _open(self) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _read(self, timeout_s: float) -> Frame:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _close(self) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _count_dropped(self, n: int = 1) -> None:
+        with self._counters.lock:
+            self._counters.dropped += n
+
+
+class LatestSlot:
+    """A one-frame mailbox between a producer thread and the consumer.
+
+    ``put`` replaces an undelivered frame (counted as dropped); with ``keep_all``
+    it queues instead (up to ``max_queue``, beyond which the oldest is dropped),
+    for consumers that must see every frame (``kinect-nav record``).
+    ``finish(exc)`` marks the end: ``get`` raises ``exc`` once the slot is empty.
+    """
+
+    def __init__(self, on_drop, keep_all: bool = False, max_queue: int = 256):
+        self._cond = threading.Condition()
+        self._items: list = []
+        self._end: Optional[BaseException] = None
+        self._on_drop = on_drop
+        self.keep_all = keep_all
+        self.max_queue = max_queue
+
+    def put(self, item) -> None:
+        with self._cond:
+            limit = self.max_queue if self.keep_all else 1
+            while len(self._items) >= limit:
+                self._items.pop(0)
+                self._on_drop(1)
+            self._items.append(item)
+            self._cond.notify_all()
+
+    def finish(self, exc: BaseException) -> None:
+        with self._cond:
+            if self._end is None:
+                self._end = exc
+            self._cond.notify_all()
+
+    def reset(self) -> None:
+        with self._cond:
+            self._items.clear()
+            self._end = None
+
+    def pending(self) -> int:
+        with self._cond:
+            return len(self._items)
+
+    def get(self, timeout_s: float, what: str = "frame"):
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while not self._items:
+                if self._end is not None:
+                    raise self._end
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise CaptureTimeout(f"no {what} within {timeout_s:.3f} s")
+                self._cond.wait(left)
+            item = self._items.pop(0)
+            self._cond.notify_all()
+            return item
+
+    def wait_for_space(self, stop: threading.Event, poll_s: float = 0.05) -> None:
+        """Block while the queue is full (keep_all producers that may pause, e.g. files)."""
+        with self._cond:
+            while self.keep_all and len(self._items) >= self.max_queue and not stop.is_set():
+                self._cond.wait(poll_s)

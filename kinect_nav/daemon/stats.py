@@ -1,0 +1,132 @@
+"""Counters and the status line of the navigation loop.
+
+:class:`LoopStats` keeps cumulative counters and a window (since the last
+status line) of per-frame latencies; :meth:`LoopStats.status_line` renders one
+``key=value`` line, no ANSI, which journald shows as it is::
+
+    status fps=29.9 frames=150 detected=97.3% drive=146 stop_low=4 stop_lost=0 stop_fault=0
+    latency_p50_ms=18.2 latency_p99_ms=31.0 rtt_p50_ms=0.41 rtt_p99_ms=1.20 link=up
+    reconnects=0 drops=12 bad=0 camera=ok rss_mb=91.4   (all on one line)
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Optional
+
+import numpy as np
+
+_PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
+
+
+def rss_bytes(pid: Optional[int] = None) -> Optional[int]:
+    """Resident set size of ``pid`` (default: this process) from /proc, or None."""
+    try:
+        with open(f"/proc/{pid or 'self'}/statm", "rb") as fh:
+            return int(fh.read().split()[1]) * _PAGE
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _fmt(value: Optional[float], digits: int = 1) -> str:
+    return "na" if value is None else f"{value:.{digits}f}"
+
+
+class LoopStats:
+    """What the loop counts; the window resets at every status line."""
+
+    def __init__(self) -> None:
+        self.started = time.monotonic()
+        self.frames = 0            # processed frames (bad ones included)
+        self.bad_frames = 0
+        self.detected = 0
+        self.drives = 0
+        self.stops: dict[str, int] = {}
+        self.camera_failures = 0
+        self.camera_reopens = 0
+        self.pipeline_errors = 0
+        self.link_errors = 0
+        self.reloads = 0
+        self._w_start = self.started
+        self._w_frames = 0
+        self._w_detected = 0
+        self._w_latency: list[float] = []
+        self.last_window: dict = {}
+
+    def count_frame(self, detected: bool, bad: bool) -> None:
+        self.frames += 1
+        self._w_frames += 1
+        if bad:
+            self.bad_frames += 1
+        if detected:
+            self.detected += 1
+            self._w_detected += 1
+
+    def count_command(self, kind: str, latency_s: Optional[float]) -> None:
+        if kind == "drive":
+            self.drives += 1
+        else:
+            self.stops[kind] = self.stops.get(kind, 0) + 1
+        if latency_s is not None and len(self._w_latency) < 1_000_000:
+            self._w_latency.append(latency_s)
+
+    def window(self, now: Optional[float] = None) -> dict:
+        """Figures of the current window (fps, detection %, latency percentiles in ms)."""
+        now = time.monotonic() if now is None else now
+        span = max(1e-9, now - self._w_start)
+        lat = np.asarray(self._w_latency, dtype=np.float64) * 1000.0
+        p50, p99 = (np.percentile(lat, [50, 99]).tolist() if lat.size else (None, None))
+        return {
+            "fps": self._w_frames / span,
+            "detected_pct": (100.0 * self._w_detected / self._w_frames) if self._w_frames else None,
+            "latency_p50_ms": p50,
+            "latency_p99_ms": p99,
+            "frames": self._w_frames,
+        }
+
+    def reset_window(self, now: Optional[float] = None) -> None:
+        self._w_start = time.monotonic() if now is None else now
+        self._w_frames = 0
+        self._w_detected = 0
+        self._w_latency = []
+
+    def status_line(self, link_stats=None, link_up: Optional[bool] = None, capture_stats=None,
+                    camera: str = "ok", now: Optional[float] = None, reset: bool = True) -> str:
+        w = self.window(now)
+        self.last_window = w
+        parts = [
+            "status",
+            f"fps={w['fps']:.1f}",
+            f"frames={self.frames}",
+            f"detected={_fmt(w['detected_pct'])}%" if w["detected_pct"] is not None else "detected=na",
+            f"drive={self.drives}",
+            f"stop_low={self.stops.get('low_confidence', 0)}",
+            f"stop_lost={self.stops.get('corridor_lost', 0)}",
+            f"stop_fault={self.stops.get('sensor_fault', 0)}",
+            f"latency_p50_ms={_fmt(w['latency_p50_ms'])}",
+            f"latency_p99_ms={_fmt(w['latency_p99_ms'])}",
+        ]
+        if link_stats is not None:
+            parts += [f"rtt_p50_ms={_fmt(getattr(link_stats, 'rtt_p50_ms', None), 2)}",
+                      f"rtt_p99_ms={_fmt(getattr(link_stats, 'rtt_p99_ms', None), 2)}"]
+        else:
+            parts += ["rtt_p50_ms=na", "rtt_p99_ms=na"]
+        parts.append(f"link={'up' if link_up else 'down'}")
+        parts.append(f"reconnects={getattr(link_stats, 'reconnects', 0) if link_stats is not None else 0}")
+        parts.append(f"drops={getattr(capture_stats, 'dropped', 0) if capture_stats is not None else 0}")
+        parts.append(f"bad={self.bad_frames}")
+        parts.append(f"camera={camera}")
+        rss = rss_bytes()
+        parts.append(f"rss_mb={_fmt(None if rss is None else rss / 1e6)}")
+        if reset:
+            self.reset_window(now)
+        return " ".join(parts)
+
+    def short_status(self, link_up: bool, camera: str) -> str:
+        """The text for systemd's STATUS= (what `systemctl status` shows)."""
+        w = self.last_window or self.window()
+        det = "na" if w.get("detected_pct") is None else f"{w['detected_pct']:.0f}%"
+        p99 = w.get("latency_p99_ms")
+        return (f"{w.get('fps', 0.0):.1f} fps, detected {det}, latency p99 {_fmt(p99)} ms, "
+                f"camera {camera}, link {'up' if link_up else 'DOWN (robot stopped)'}")

@@ -1,0 +1,153 @@
+"""The safety policy and the loop's failure handling, with small fakes (the real pieces: test_daemon_e2e)."""
+
+from __future__ import annotations
+
+import threading
+from types import SimpleNamespace
+
+import pytest
+
+from kinect_nav.config import load_config
+from kinect_nav.daemon.loop import Daemon
+from kinect_nav.daemon.policy import (
+    STOP_CORRIDOR_LOST,
+    STOP_LOW_CONFIDENCE,
+    DriveCommand,
+    SafetyPolicy,
+    StopCommand,
+    speed_limit,
+)
+from kinect_nav.errors import CaptureTimeout, DeviceLost, EndOfStream
+from kinect_nav.recordings.frame import Frame
+
+
+def _res(detected=True, heading=0.1, offset=-0.05, confidence=0.9):
+    return SimpleNamespace(detected=detected, heading_rad=heading if detected else None,
+                           offset_m=offset if detected else None, confidence=confidence,
+                           left_seen=detected, right_seen=detected)
+
+
+def test_daemon_speed_limit_falls_with_confidence():
+    assert speed_limit(0.4, 0.4, 100, 400) == 100
+    assert speed_limit(1.0, 0.4, 100, 400) == 400
+    assert speed_limit(0.7, 0.4, 100, 400) == pytest.approx(250)
+    assert speed_limit(2.0, 0.4, 100, 400) == 400
+    assert speed_limit(0.9, 1.0, 100, 400) == 400
+
+
+def test_daemon_policy_drive_low_confidence_and_lost():
+    cfg = load_config(None, ["daemon.lost_after_frames=3", "daemon.min_confidence=0.5"]).daemon
+    p = SafetyPolicy(cfg)
+    cmd = p.decide(_res(confidence=1.0))
+    assert isinstance(cmd, DriveCommand) and cmd.heading_rad == 0.1 and cmd.offset_m == -0.05
+    assert cmd.speed_limit_mm_s == cfg.speed_max_mm_s
+    assert p.decide(_res(confidence=0.49)) == StopCommand(STOP_LOW_CONFIDENCE)
+    # dropouts: low confidence, then corridor lost at the 3rd frame in a row
+    assert p.decide(_res(detected=False)) == StopCommand(STOP_LOW_CONFIDENCE)
+    assert p.decide(None) == StopCommand(STOP_LOW_CONFIDENCE)  # a bad frame counts as a dropout
+    assert p.decide(_res(detected=False)) == StopCommand(STOP_CORRIDOR_LOST)
+    assert p.decide(_res(detected=False)) == StopCommand(STOP_CORRIDOR_LOST)
+    assert isinstance(p.decide(_res()), DriveCommand)  # a detection resets the count
+    assert p.decide(_res(detected=False)) == StopCommand(STOP_LOW_CONFIDENCE)
+    assert p.decide(_res(heading=float("nan"))) == StopCommand(STOP_LOW_CONFIDENCE)
+
+
+class FakeLink:
+    def __init__(self):
+        self.sent = []
+        self.connected = True
+        self.closed = False
+
+    def start(self, require_port=True):
+        return self
+
+    def drive(self, h, o, s, c, left, right):
+        self.sent.append(("DRIVE", round(h, 3), round(o, 3)))
+
+    def stop(self, reason):
+        self.sent.append(("STOP", reason))
+
+    def stats(self):
+        return SimpleNamespace(sent=len(self.sent), connected=True, rtt_p50_ms=1.0, rtt_p99_ms=2.0, reconnects=0)
+
+    def close(self, send_stop=True):
+        self.closed = True
+        self.sent.append(("STOP", 3))
+
+
+class FakeCapture:
+    """Plays a script: Frame, or an exception instance to raise from read()."""
+
+    def __init__(self, script, fail_opens=0):
+        self.script = list(script)
+        self.fail_opens = fail_opens
+        self.opens = 0
+        self.calibration = object()
+
+    def open(self):
+        self.opens += 1
+        if self.fail_opens:
+            self.fail_opens -= 1
+            raise DeviceLost("no device")
+
+    def read(self, timeout_s):
+        item = self.script.pop(0) if self.script else EndOfStream("end")
+        if isinstance(item, BaseException):
+            raise item
+        return item
+
+    def close(self):
+        pass
+
+    def stats(self):
+        return SimpleNamespace(dropped=0)
+
+
+class FakePipeline:
+    def __init__(self, config, calibration):
+        self.resets = 0
+
+    def process(self, frame):
+        if frame.index == 99:
+            raise ValueError("boom")
+        return _res(heading=frame.index / 1000.0)
+
+    def reset(self):
+        self.resets += 1
+
+
+def _frame(i, bad=False):
+    return Frame.bad(i, float(i), "corrupt") if bad else Frame(index=i, timestamp=float(i))
+
+
+def _run(script, fail_opens=0, overrides=()):
+    cfg = load_config(None, ["capture.reopen_initial_s=0.01", "capture.reopen_max_s=0.02", *overrides])
+    link = FakeLink()
+    cap = FakeCapture(script, fail_opens)
+    d = Daemon(cfg, capture_factory=lambda c: cap, pipeline_factory=FakePipeline, link_factory=lambda s: link)
+    t = threading.Thread(target=d.run)
+    t.start()
+    t.join(20)
+    assert not t.is_alive()
+    return d, link, cap
+
+
+def test_daemon_loop_bad_frames_and_camera_faults_never_end_it():
+    script = [_frame(1), _frame(2, bad=True), _frame(99), CaptureTimeout("slow"), DeviceLost("unplugged"),
+              _frame(3)]
+    d, link, cap = _run(script, fail_opens=0)
+    assert link.sent[0] == ("DRIVE", 0.001, -0.05)
+    assert link.sent[1] == ("STOP", STOP_LOW_CONFIDENCE)   # bad frame
+    assert link.sent[2] == ("STOP", STOP_LOW_CONFIDENCE)   # detector exception
+    assert ("STOP", 2) in link.sent[3:6]                   # sensor fault while reopening
+    assert ("DRIVE", 0.003, -0.05) in link.sent
+    assert link.sent[-1] == ("STOP", 3) and link.closed     # end of stream: shutdown
+    assert cap.opens >= 3 and d.stats.camera_failures == 2
+    assert d.stats.bad_frames == 2 and d.stats.pipeline_errors == 1
+
+
+def test_daemon_loop_retries_a_camera_that_is_absent_at_start():
+    d, link, cap = _run([_frame(5)], fail_opens=3)
+    assert cap.opens == 4
+    assert link.sent.count(("STOP", 2)) >= 3 and link.sent[0] == ("STOP", 2)
+    assert ("DRIVE", 0.005, -0.05) in link.sent

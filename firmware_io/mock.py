@@ -178,7 +178,7 @@ class MockController:
         self.keep_records = keep_records
         self._rng = random.Random(seed)
         self._tx_rng = random.Random(None if seed is None else seed + 1)
-        self._corrupted_tx = 0
+        self._corrupted_tx: dict[str, int] = {}
 
         self._lock = threading.RLock()
         self._cond = threading.Condition(self._lock)
@@ -312,7 +312,8 @@ class MockController:
     def snapshot(self) -> dict:
         with self._lock:
             d = dict(self.counters)
-            d["corrupted_tx"] = self._corrupted_tx
+            d["corrupted_tx"] = sum(self._corrupted_tx.values())
+            d["corrupted_tx_by_type"] = dict(self._corrupted_tx)
             d["bad_by_reason"] = {k: v for k, v in self._decoder.drops.items() if k != "type"}
             d["state"] = self._state
             return d
@@ -359,7 +360,7 @@ class MockController:
             raw = P.raw_packet(message, seq)
             if self.corrupt_tx and self._tx_rng.random() < self.corrupt_tx:
                 raw = _flip_bit(raw, self._tx_rng)
-                self._corrupted_tx += 1
+                self._corrupted_tx[message.NAME] = self._corrupted_tx.get(message.NAME, 0) + 1
             try:
                 self._transport.write(P.frame(raw))
             except OSError as exc:

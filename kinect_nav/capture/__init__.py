@@ -13,6 +13,7 @@ See docs/capture.md.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from kinect_nav.capture.base import CaptureSource, CaptureStats
@@ -63,7 +64,13 @@ def open_capture(config: Config, keep_all: bool = False) -> CaptureSource:
     if c.backend == "freenect":
         from kinect_nav.capture.freenect import FreenectSource
 
-        return FreenectSource(live_calibration(config), device=c.device, keep_all=keep_all)
+        calib = live_calibration(config)
+        played = os.environ.get("FAKENECT_PATH")
+        if not c.calibration and played and (Path(played) / "calibration.yaml").is_file():
+            # fakenect playback: the played recording's own calibration, as the files backend reads it
+            calib = load_calibration(Path(played) / "calibration.yaml",
+                                     default_calibration("fakenect", config_mount(config)))
+        return FreenectSource(calib, device=c.device, keep_all=keep_all)
     if c.backend == "openni2":
         from kinect_nav.capture.openni2 import OpenNI2Source
 

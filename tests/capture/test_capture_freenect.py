@@ -1,0 +1,215 @@
+"""The freenect backend: through Debian's fakenect library (a subprocess, as
+LD_LIBRARY_PATH is read at process start) it yields exactly the frames the files
+backend reads from the same fakenect-layout recording; plus the pairing rule."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kinect_nav.capture.freenect import Pairer, _Colour, fakenect_env, fakenect_library_dir
+from kinect_nav.capture.files import FilesSource
+from kinect_nav.geometry import Extrinsics, Intrinsics, Mount, metres_to_raw
+from kinect_nav.recordings import Calibration, FakenectWriter
+
+FAKENECT = fakenect_library_dir()
+needs_fakenect = pytest.mark.skipif(FAKENECT is None, reason="Debian's fakenect library (libfreenect-bin) "
+                                                             "is not installed")
+
+# reads every frame through open_capture(backend=freenect, keep_all) and saves them
+DUMP = r"""
+import sys, numpy as np
+from kinect_nav.capture import open_capture
+from kinect_nav.config import load_config
+from kinect_nav.errors import EndOfStream
+cam = open_capture(load_config(None, ["capture.backend=freenect"]), keep_all=True)
+frames = []
+with cam:
+    while True:
+        try:
+            frames.append(cam.read(10.0))
+        except EndOfStream:
+            break
+st = cam.stats()
+np.savez(sys.argv[1],
+         index=np.array([f.index for f in frames]),
+         color=np.stack([f.color for f in frames]),
+         has_depth=np.array([f.depth is not None for f in frames]),
+         depth=np.stack([f.depth if f.depth is not None else np.zeros((480, 640), np.float32) for f in frames]),
+         accel=np.array([f.accel if f.accel is not None else (np.nan,) * 3 for f in frames]),
+         dropped=st.dropped, delivered=st.delivered,
+         fx=cam.calibration.color.fx)
+"""
+
+
+def floor_raw(i: int, rng: np.random.Generator) -> np.ndarray:
+    """Raw disparity of a floor 0.8 m below, seen 15 deg down, with a box; IR camera grid."""
+    v, u = np.mgrid[0:480, 0:640].astype(np.float64)
+    ray_y = (v - 242.7) / 591.0
+    t, h = np.radians(15.0), 0.8
+    with np.errstate(divide="ignore"):
+        z = h / (ray_y * np.cos(t) + np.sin(t))  # floor: y_world = h
+    z[(z <= 0) | (z > 8)] = 0
+    z[200:300, 250 + 5 * i:350 + 5 * i] = 1.4 + 0.01 * i  # a box moving right
+    z[rng.random(z.shape) < 0.02] = 0                     # speckle of missing readings
+    return metres_to_raw(z)
+
+
+def write_fakenect(path: Path, times, depth_offsets=None, calib: Calibration | None = None,
+                   no_depth=()) -> None:
+    rng = np.random.default_rng(3)
+    with FakenectWriter(path, calib) as w:
+        for i, t in enumerate(times):
+            color = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)
+            raw = None if i in no_depth else floor_raw(i, rng)
+            dt = None if depth_offsets is None else t + depth_offsets[i]
+            w.write(color, raw, t, sensor_stamp=1000 * i, accel=(0.2, -9.6 + 0.01 * i, 1.1),
+                    depth_timestamp=dt)
+    if depth_offsets is not None:
+        # FakenectWriter writes d- before r-; a recorder writes in time order
+        idx = path / "INDEX.txt"
+        names = [s for s in idx.read_text().split("\n") if s]
+        names.sort(key=lambda s: (float(s.split("-")[1]), s[0] != "a"))
+        idx.write_text("\n".join(names) + "\n")
+
+
+def play(path: Path, tmp: Path) -> dict:
+    out = tmp / "dump.npz"
+    r = subprocess.run([sys.executable, "-c", DUMP, str(out)], env=fakenect_env(str(path)),
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return dict(np.load(out))
+
+
+def files_frames(path: Path) -> list:
+    with FilesSource(path, realtime=False) as cam:
+        return list(cam)
+
+
+def assert_same(got: dict, expected: list) -> None:
+    assert int(got["dropped"]) == 0
+    assert list(got["index"]) == [f.index for f in expected]
+    for k, f in enumerate(expected):
+        assert np.array_equal(got["color"][k], f.color), f"colour of frame {f.index} differs"
+        assert bool(got["has_depth"][k]) == (f.depth is not None), f"depth pairing of frame {f.index} differs"
+        if f.depth is not None:
+            assert np.array_equal(got["depth"][k], f.depth), f"registered depth of frame {f.index} differs"
+        assert np.allclose(got["accel"][k], f.accel)
+
+
+@needs_fakenect
+def test_fakenect_playback_equals_files_backend(tmp_path):
+    rec = tmp_path / "rec"
+    write_fakenect(rec, [5000.0 + i / 30 for i in range(12)], no_depth={4})
+    got = play(rec, tmp_path)
+    expected = files_frames(rec)
+    assert len(expected) == 12 and expected[4].depth is None and expected[3].depth is not None
+    assert_same(got, expected)
+
+
+@needs_fakenect
+def test_fakenect_playback_uses_the_recordings_calibration(tmp_path):
+    calib = Calibration(Intrinsics(640, 480, 518.9, 519.5, 325.6, 253.7), Mount(0.9, 12.0, 1.0),
+                        Intrinsics(640, 480, 582.6, 582.7, 313.0, 238.4),
+                        Extrinsics.from_arrays(np.eye(3), [-0.025, -0.0007, 0.0003]))
+    rec = tmp_path / "rec"
+    write_fakenect(rec, [100.0 + i / 30 for i in range(5)], calib=calib)
+    got = play(rec, tmp_path)
+    assert float(got["fx"]) == pytest.approx(518.9)
+    assert_same(got, files_frames(rec))
+
+
+@needs_fakenect
+def test_fakenect_pairs_the_nearest_depth_like_the_reader(tmp_path):
+    # unsynchronised streams: depth 25 ms before or 8 ms after colour, recorded in time order
+    n = 8
+    offsets = [-0.025 if i % 2 else 0.008 for i in range(n)]
+    rec = tmp_path / "rec"
+    write_fakenect(rec, [300.0 + i * 0.066 for i in range(n)], depth_offsets=offsets)
+    expected = files_frames(rec)
+    # the reader pairs colour i with its own depth when 8 ms after, none when 25 ms before
+    assert [f.depth is not None for f in expected] == [i % 2 == 0 for i in range(n)]
+    assert_same(play(rec, tmp_path), expected)
+
+
+def test_fakenect_without_fakenect_path_is_a_clear_error(tmp_path):
+    if FAKENECT is None:
+        pytest.skip("Debian's fakenect library (libfreenect-bin) is not installed")
+    env = fakenect_env(str(tmp_path))
+    del env["FAKENECT_PATH"]
+    code = ("from kinect_nav.cli import main; import sys; "
+            "sys.exit(main(['record', sys.argv[1], '--backend', 'freenect', '--frames', '1']))")
+    r = subprocess.run([sys.executable, "-c", code, str(tmp_path / "out")], env=env, capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 1, r.stderr
+    assert "FAKENECT_PATH is not set" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_real_libfreenect_without_a_kinect_is_backend_unavailable():
+    code = r"""
+import sys
+from kinect_nav.capture.freenect import FreenectSource
+from kinect_nav.recordings import default_calibration
+from kinect_nav.errors import BackendUnavailable
+try:
+    FreenectSource(default_calibration("fakenect")).open()
+except BackendUnavailable as e:
+    print("UNAVAILABLE", e); sys.exit(0)
+print("OPENED"); sys.exit(3)
+"""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k not in ("LD_LIBRARY_PATH", "FAKENECT_PATH")}
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+    if r.returncode == 3:
+        pytest.skip("a real Kinect is attached")
+    assert r.returncode == 0, r.stderr
+    msg = r.stdout
+    assert "UNAVAILABLE" in msg
+    assert ("apt-get install libfreenect0.5" in msg) or ("60-kinect-nav.rules" in msg)
+
+
+# --------------------------------------------------------------------------- pairing rule, no library
+
+
+def _c(t: float, i: int) -> _Colour:
+    return _Colour(t, 1000 + t, i, 0, np.zeros((1, 1, 3), np.uint8), None, None)
+
+
+def _d(name: str):
+    return np.full((1, 1), ord(name[0]), np.uint16)
+
+
+def test_pairer_depth_just_before_colour_is_released_at_once():
+    out = []
+    p = Pairer(out.append)
+    p.depth(10.000, 0, _d("a"))
+    p.colour(_c(10.0005, 0))
+    assert out == []
+    assert p.deadline() == pytest.approx(10.001)  # no nearer depth can come after 0.5 ms
+    p.flush_due(10.0011)
+    assert len(out) == 1 and out[0].depth[2][0, 0] == ord("a")
+
+
+def test_pairer_prefers_a_nearer_later_depth_and_drops_far_ones():
+    out = []
+    p = Pairer(out.append)
+    p.depth(1.000, 0, _d("a"))
+    p.colour(_c(1.015, 0))           # 'a' is 15 ms before
+    p.depth(1.023, 0, _d("b"))       # 8 ms after: nearer
+    assert out[0].depth[2][0, 0] == ord("b")
+    p.colour(_c(1.060, 1))           # 'b' is 37 ms before: too far, maybe a later one
+    p.depth(1.085, 0, _d("c"))       # 25 ms after: too far as well
+    assert out[1].depth is None
+    p.colour(_c(1.095, 2))           # 'c' 10 ms before
+    p.depth(1.106, 0, _d("d"))       # 11 ms after: not nearer (ties and worse keep the earlier)
+    assert out[2].depth[2][0, 0] == ord("c")
+    p.colour(_c(1.200, 3))
+    p.flush_due(1.2199)              # 'd' is 94 ms before: nothing to wait for but the 20 ms window
+    assert len(out) == 3
+    p.flush_due(1.2201)
+    assert out[3].depth is None and [c.index for c in out] == [0, 1, 2, 3]

@@ -82,6 +82,38 @@ detect:
   canny_high: 110.0
   # corresponding-edge search half-width around a root-edge pixel (paper's x) [px; range 0..50]
   column_tolerance: 3
+  # full: the paper plus gap bridging and lighting robustness; paper: as published; depth_only / color_only: the baselines [one of full, paper, depth_only, color_only]
+  mode: full
+  # colour space of the octree quantisation: chroma (normalised rg + weak brightness, robust to shadows and exposure) or rgb (the paper's) [one of chroma, rgb]
+  color_space: chroma
+  # chroma space: weight of the brightness channel [range 0.0..1.0]
+  brightness_weight: 0.25
+  # octree levels (bits per channel) of the colour codes [range 2..7]
+  octree_depth: 5
+  # a colour absent from the candidates maps to the nearest palette colour within this distance (quantisation units), else to none [range 0.0..500.0]
+  unseen_color_max_dist: 40.0
+  # which dominant-colour region to keep: the one overlapping the candidate region most, or the largest (paper) [one of overlap, largest]
+  dominant_region: overlap
+  # full mode: morphological closing of the dominant-colour region (reduced image) [px; range 0..10]
+  region_close_px: 1
+  # root edges: boundaries of the two regions this close in a row are common [px; range 0..10]
+  root_slack_px: 1
+  # full mode: growth stays within this of the dominant region's side boundary (reduced image; 0 = off) [px; range 0..50]
+  guard_px: 4
+  # full mode: bridge breaks in the Canny edge along the fitted edge line
+  bridge_gaps: true
+  # edge line fit: inlier distance and re-seeding band [px; range 0.5..20.0]
+  bridge_tolerance_px: 2.5
+  # stages 1-6 run on the image reduced by this factor [one of 1, 2]
+  work_scale: 2
+  # fewer corridor candidates (reduced image) than this: no corridor [range 1..1000000]
+  min_candidates: 300
+  # an edge needs at least this many root-edge pixels (reduced image) [range 1..100000]
+  min_root_pixels: 4
+  # an edge needs at least this many final pixels [range 2..100000]
+  min_edge_pixels: 30
+  # an edge's line fit needs this fraction of its pixels as inliers [range 0.0..1.0]
+  min_inlier_ratio: 0.3
 
 # heading/offset estimate, confidence, temporal filter
 steering:
@@ -99,6 +131,16 @@ steering:
   gate_heading_deg: 15.0
   # a jump larger than this in offset is an outlier [m; range 0.001..10.0]
   gate_offset_m: 0.25
+  # left and right edges differing more than this in direction are not a corridor [deg; range 0.5..90.0]
+  max_direction_diff_deg: 12.0
+  # an estimate below this confidence is reported as not detected [range 0.0..1.0]
+  min_confidence: 0.15
+  # alpha-beta filter: position gain (1 = no smoothing) [range 0.01..1.0]
+  filter_alpha: 0.7
+  # alpha-beta filter: rate gain [range 0.0..1.0]
+  filter_beta: 0.1
+  # consecutive gated outliers after which the filter restarts [range 1..1000]
+  outlier_reset_frames: 3
 
 # the navigation loop's safety policy
 daemon:

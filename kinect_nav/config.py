@@ -106,6 +106,37 @@ class DetectConfig:
     canny_high: float = opt(110.0, "Canny hysteresis high threshold", min=0.0, max=2000.0)
     column_tolerance: int = opt(3, "corresponding-edge search half-width around a root-edge pixel (paper's x)",
                                 unit="px", min=0, max=50)
+    mode: Literal["full", "paper", "depth_only", "color_only"] = opt(
+        "full", "full: the paper plus gap bridging and lighting robustness; paper: as published; "
+                "depth_only / color_only: the baselines")
+    color_space: Literal["chroma", "rgb"] = opt(
+        "chroma", "colour space of the octree quantisation: chroma (normalised rg + weak brightness, robust "
+                  "to shadows and exposure) or rgb (the paper's)")
+    brightness_weight: float = opt(0.25, "chroma space: weight of the brightness channel", min=0.0, max=1.0)
+    octree_depth: int = opt(5, "octree levels (bits per channel) of the colour codes", min=2, max=7)
+    unseen_color_max_dist: float = opt(
+        40.0, "a colour absent from the candidates maps to the nearest palette colour within this distance "
+              "(quantisation units), else to none", min=0.0, max=500.0)
+    dominant_region: Literal["overlap", "largest"] = opt(
+        "overlap", "which dominant-colour region to keep: the one overlapping the candidate region most, "
+                   "or the largest (paper)")
+    region_close_px: int = opt(1, "full mode: morphological closing of the dominant-colour region (reduced image)",
+                               unit="px", min=0, max=10)
+    root_slack_px: int = opt(1, "root edges: boundaries of the two regions this close in a row are common",
+                             unit="px", min=0, max=10)
+    guard_px: int = opt(4, "full mode: growth stays within this of the dominant region's side boundary "
+                           "(reduced image; 0 = off)", unit="px", min=0, max=50)
+    bridge_gaps: bool = opt(True, "full mode: bridge breaks in the Canny edge along the fitted edge line")
+    bridge_tolerance_px: float = opt(2.5, "edge line fit: inlier distance and re-seeding band", unit="px",
+                                     min=0.5, max=20.0)
+    work_scale: Literal[1, 2] = opt(2, "stages 1-6 run on the image reduced by this factor")
+    min_candidates: int = opt(300, "fewer corridor candidates (reduced image) than this: no corridor",
+                              min=1, max=1_000_000)
+    min_root_pixels: int = opt(4, "an edge needs at least this many root-edge pixels (reduced image)",
+                               min=1, max=100_000)
+    min_edge_pixels: int = opt(30, "an edge needs at least this many final pixels", min=2, max=100_000)
+    min_inlier_ratio: float = opt(0.3, "an edge's line fit needs this fraction of its pixels as inliers",
+                                  min=0.0, max=1.0)
 
 
 @dataclass(frozen=True)
@@ -120,6 +151,14 @@ class SteeringConfig:
                                   min=0.1, max=180.0)
     gate_offset_m: float = opt(0.25, "a jump larger than this in offset is an outlier", unit="m",
                                min=0.001, max=10.0)
+    max_direction_diff_deg: float = opt(12.0, "left and right edges differing more than this in direction "
+                                              "are not a corridor", unit="deg", min=0.5, max=90.0)
+    min_confidence: float = opt(0.15, "an estimate below this confidence is reported as not detected",
+                                min=0.0, max=1.0)
+    filter_alpha: float = opt(0.7, "alpha-beta filter: position gain (1 = no smoothing)", min=0.01, max=1.0)
+    filter_beta: float = opt(0.1, "alpha-beta filter: rate gain", min=0.0, max=1.0)
+    outlier_reset_frames: int = opt(3, "consecutive gated outliers after which the filter restarts",
+                                    min=1, max=1000)
 
 
 @dataclass(frozen=True)

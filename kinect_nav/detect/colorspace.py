@@ -1,0 +1,48 @@
+"""The colour space the octree quantises (beyond the paper: lighting robustness).
+
+``rgb`` is the paper's choice: the raw 8-bit RGB values.  Under a hard shadow or
+an exposure change the floor's RGB values scale by a factor of 2-4, so the floor
+splits into several palette colours and the dominant-colour map loses its
+shadowed half.
+
+``chroma`` (the default) quantises the normalised chromaticity
+r = R / (R + G + B), g = G / (R + G + B), which is invariant to a scaling of
+the illumination (exposure, shadow depth), stretched around the grey point
+1/3 so that the octree's levels are spent on the colours that occur.  A third
+channel carries the brightness at a quarter of the weight (values 0-63, so the
+octree's first two levels ignore it and only fine levels split on it): grey
+concrete and white pipe rails still differ a little, sun and shadow do not
+dominate.  A small offset in the sums keeps very dark pixels (noise) near grey.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: chromaticity stretch around 1/3: r in [1/3 - 0.5/STRETCH, 1/3 + 0.5/STRETCH] maps onto 0..255
+CHROMA_STRETCH = 2.0
+#: added to every channel before normalising, in 8-bit units
+DARK_OFFSET = 12.0
+
+
+def quant_channels(rgb: np.ndarray, space: str = "chroma", brightness_weight: float = 0.25) -> np.ndarray:
+    """(H, W, 3) uint8 channels to quantise: the colour in the chosen space."""
+    rgb = np.asarray(rgb)
+    if space == "rgb":
+        return np.ascontiguousarray(rgb, dtype=np.uint8)
+    if space != "chroma":
+        raise ValueError(f"unknown colour space {space!r} (rgb or chroma)")
+    f = rgb.astype(np.float32)
+    s = f.sum(axis=2)
+    s += np.float32(3 * DARK_OFFSET)
+    inv = np.float32(255.0 * CHROMA_STRETCH) / s
+    out = np.empty(rgb.shape, np.float32)
+    base = np.float32(128.0 - 255.0 * CHROMA_STRETCH / 3.0)
+    for c in (0, 1):
+        ch = f[..., c] + np.float32(DARK_OFFSET)
+        ch *= inv
+        ch += base
+        out[..., c] = ch
+    out[..., 2] = (s - np.float32(3 * DARK_OFFSET)) * np.float32(brightness_weight / 3.0)
+    np.clip(out, 0, 255, out=out)
+    return out.astype(np.uint8)

@@ -525,7 +525,7 @@ class MotorLink:
         return None
 
     def _writer_main(self) -> None:
-        delay = self.reconnect_initial_s
+        delay = self.reconnect_initial_s  # the wait before the next open attempt
         try:
             while True:
                 with self._cond:
@@ -533,13 +533,14 @@ class MotorLink:
                         return
                     have_port = self._serial is not None
                 if not have_port:
+                    log.info("reopening %s in %g s", self.port, delay)
+                    if self._wait_closing(delay):
+                        return
+                    delay = min(delay * 2, self.reconnect_max_s)
                     try:
                         self._connect()
                     except PortUnavailable as exc:
-                        log.info("%s; next attempt in %.1f s", exc, delay)
-                        if self._wait_closing(delay):
-                            return
-                        delay = min(delay * 2, self.reconnect_max_s)
+                        log.info("%s", exc)
                         continue
                 reason = self._serve()
                 if reason is None:  # closing
@@ -547,13 +548,8 @@ class MotorLink:
                 with self._lock:
                     healthy = self._acked_since_open
                 self._disconnect(reason)
-                if healthy:
+                if healthy:  # a link that worked starts the back-off afresh
                     delay = self.reconnect_initial_s
-                log.info("reopening %s in %.1f s", self.port, delay)
-                if self._wait_closing(delay):
-                    return
-                if not healthy:
-                    delay = min(delay * 2, self.reconnect_max_s)
         finally:
             self._disconnect(None)
 

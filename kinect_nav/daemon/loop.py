@@ -185,17 +185,21 @@ class Daemon:
         arrival = getattr(frame, "arrival", 0.0) or t_read
         result = None
         bad = not getattr(frame, "ok", True)
-        if bad:
-            self._log_bad(f"bad frame {getattr(frame, 'index', '?')}: {getattr(frame, 'error', '')}")
-        else:
-            try:
-                result = self.pipeline.process(frame)
-            except Exception as exc:  # the detector must never end the loop
-                self.stats.pipeline_errors += 1
-                bad = True
-                result = None
-                self._log_bad(f"detector failed on frame {getattr(frame, 'index', '?')}: "
-                              f"{type(exc).__name__}: {exc}")
+        try:
+            # bad frames go through the detector too (it reports them as not detected and
+            # bridges them in its temporal filter), exactly as `kinect-nav replay` does
+            result = self.pipeline.process(frame)
+        except Exception as exc:  # the detector must never end the loop
+            self.stats.pipeline_errors += 1
+            bad = True
+            result = None
+            self._log_bad(f"detector failed on frame {getattr(frame, 'index', '?')}: "
+                          f"{type(exc).__name__}: {exc}")
+        if result is not None and getattr(result, "error", None):
+            bad = True
+        if bad and result is not None:
+            self._log_bad(f"bad frame {getattr(frame, 'index', '?')}: "
+                          f"{getattr(frame, 'error', None) or getattr(result, 'error', '')}")
         detected = bool(result is not None and getattr(result, "detected", False))
         self.stats.count_frame(detected=detected, bad=bad)
         command = self.policy.decide(result)

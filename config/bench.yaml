@@ -1,0 +1,20 @@
+# kinect-nav on the bench: a recording replayed in real time against the mock
+# controller on a pseudo-terminal (what `make run` does).  Only the keys that
+# differ from config/default.yaml are here.
+#
+#   kinect-nav mock-controller --pty                  # prints "PTY /dev/pts/N"
+#   kinect-nav run --config config/bench.yaml \
+#       --set capture.path=demo/drive --set serial.port=/dev/pts/N
+
+capture:
+  backend: files          # frames from a recording directory (TUM or fakenect layout)
+  path: demo/drive        # the demo's synthetic drive; override with --set capture.path=...
+  realtime: true          # paced by the recording's timestamps, newest frame wins (drops counted)
+  loop: true              # start again at the end: the bench drive never ends by itself
+
+serial:
+  port: ""                # the mock controller's pty: --set serial.port=/dev/pts/N
+  exclusive: false        # a pty refuses TIOCEXCL on some kernels; nobody else opens it on the bench
+
+daemon:
+  status_interval_s: 2.0  # a status line every 2 s (the robot: every 5 s)

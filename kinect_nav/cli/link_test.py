@@ -108,7 +108,7 @@ def _run(args: argparse.Namespace) -> int:
         t0 = time.monotonic()
         period = 1.0 / args.rate_hz
         next_t = t0
-        next_line = t0
+        next_line = t0 + (0.1 if tty else 1.0)
         while not interrupted.is_set():
             now = time.monotonic()
             if now - t0 >= args.seconds:
@@ -127,12 +127,15 @@ def _run(args: argparse.Namespace) -> int:
                 print(_status_line(link, now - t0), file=sys.stderr, flush=True)
                 next_line += 1.0
             interrupted.wait(max(0.0, min(next_t, t0 + args.seconds) - time.monotonic()))
+        final = _status_line(link, time.monotonic() - t0)
+        if tty:
+            sys.stderr.write("\r" + final + "\x1b[K\n")
+        else:
+            print(final, file=sys.stderr, flush=True)
     finally:
         link.close()  # STOP(shutdown), waits for its ACK briefly
         for s, h in old.items():
             signal.signal(s, h)
-    if tty:
-        sys.stderr.write("\n")
     st = link.stats()
     if args.json:
         d = st.to_dict()

@@ -37,8 +37,8 @@ class ImageLine:
         return self.a * np.asarray(row, np.float64) + self.b
 
 
-def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterations: int = 64,
-             seed: int = 0, max_points: int = 2000) -> ImageLine | None:
+def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterations: int = 48,
+             seed: int = 0, max_points: int = 400) -> ImageLine | None:
     """Robust (RANSAC + least squares) fit of col = a*row + b; None with fewer than 8 pixels."""
     r = np.asarray(rows, np.float64)
     c = np.asarray(cols, np.float64)
@@ -64,19 +64,47 @@ def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterati
     res = np.abs(cs[None, :] - (a[:, None] * rs[None, :] + b[:, None]))
     score = (res <= threshold).sum(axis=1)
     k = int(np.argmax(score))
-    inl = np.abs(c - (a[k] * r + b[k])) <= threshold
+    ak, bk = float(a[k]), float(b[k])
     for _ in range(2):  # least-squares refinement on the inliers
-        if inl.sum() < 4 or np.ptp(r[inl]) < 2:
-            break
-        A = np.stack([r[inl], np.ones(int(inl.sum()))], axis=1)
-        sol, *_ = np.linalg.lstsq(A, c[inl], rcond=None)
-        ak, bk = float(sol[0]), float(sol[1])
         inl = np.abs(c - (ak * r + bk)) <= threshold
-        a[k], b[k] = ak, bk
-    res_in = c[inl] - (a[k] * r[inl] + b[k])
-    rms = float(np.sqrt(np.mean(res_in ** 2))) if res_in.size else float("inf")
-    return ImageLine(float(a[k]), float(b[k]), int(n), int(inl.sum()),
-                     int(r[inl].min()) if inl.any() else 0, int(r[inl].max()) if inl.any() else 0, rms)
+        sol = _lsq(r[inl], c[inl])
+        if sol is None:
+            break
+        ak, bk = sol
+    return _summarise(ak, bk, r, c, threshold)
+
+
+def _lsq(r: np.ndarray, c: np.ndarray):
+    """Least-squares (a, b) of c = a r + b in closed form, None if degenerate."""
+    n = r.size
+    if n < 4:
+        return None
+    rm, cm = r.mean(), c.mean()
+    dr = r - rm
+    var = float(dr @ dr)
+    if var < 1.0:
+        return None
+    a = float(dr @ (c - cm)) / var
+    return a, float(cm - a * rm)
+
+
+def _summarise(a: float, b: float, r: np.ndarray, c: np.ndarray, threshold: float) -> ImageLine:
+    res = c - (a * r + b)
+    inl = np.abs(res) <= threshold
+    n_in = int(inl.sum())
+    rms = float(np.sqrt(np.mean(res[inl] ** 2))) if n_in else float("inf")
+    return ImageLine(a, b, int(r.size), n_in, int(r[inl].min()) if n_in else 0,
+                     int(r[inl].max()) if n_in else 0, rms)
+
+
+def refine_line(line: ImageLine, rows: np.ndarray, cols: np.ndarray, threshold: float) -> ImageLine:
+    """One least-squares step of an existing fit on a (larger) pixel set."""
+    r = np.asarray(rows, np.float64)
+    c = np.asarray(cols, np.float64)
+    inl = np.abs(c - line.col(r)) <= threshold
+    sol = _lsq(r[inl], c[inl])
+    a, b = sol if sol is not None else (line.a, line.b)
+    return _summarise(a, b, r, c, threshold)
 
 
 def line_band_seeds(line: ImageLine, allowed: np.ndarray, tolerance: float, row_lo: int, row_hi: int
@@ -99,18 +127,25 @@ def line_band_seeds(line: ImageLine, allowed: np.ndarray, tolerance: float, row_
 
 
 def bridge_gaps(allowed: np.ndarray, rows: np.ndarray, cols: np.ndarray, side: str, row_lo: int, row_hi: int,
-                tolerance: float = 2.0) -> tuple[np.ndarray, np.ndarray, ImageLine | None]:
-    """Fit the grown edge, re-seed along the fitted line and grow again: the bridged edge."""
+                tolerance: float = 2.0, regrow: bool = False
+                ) -> tuple[np.ndarray, np.ndarray, ImageLine | None]:
+    """Fit the grown edge robustly, collect the allowed pixels along the fitted line: the bridged edge.
+
+    With ``regrow`` the collected pixels also seed a new directional growth
+    (kept only near the line); without it (default, cheaper) the band itself is
+    the continuation, which on a straight edge is the same set.
+    """
     line = fit_line(rows, cols, threshold=tolerance)
     if line is None or line.n_inliers < 8:
         return rows, cols, line
     sr, sc = line_band_seeds(line, allowed, tolerance, row_lo, row_hi)
     if sr.size == 0:
         return rows, cols, line
-    gr, gc = directional_growth(allowed, sr, sc, side)
-    # keep only what stays near the line: growth from a new seed may wander into foliage
-    near = np.abs(gc - line.col(gr)) <= 3 * tolerance
-    rows = np.concatenate([rows, gr[near]])
-    cols = np.concatenate([cols, gc[near]])
-    line2 = fit_line(rows, cols, threshold=tolerance)
-    return rows, cols, line2 or line
+    if regrow:
+        gr, gc = directional_growth(allowed, sr, sc, side)
+        near = np.abs(gc - line.col(gr)) <= 3 * tolerance
+        sr = np.concatenate([sr, gr[near]])
+        sc = np.concatenate([sc, gc[near]])
+    rows = np.concatenate([rows, sr])
+    cols = np.concatenate([cols, sc])
+    return rows, cols, refine_line(line, rows, cols, tolerance)

@@ -17,6 +17,7 @@ dominate.  A small offset in the sums keeps very dark pixels (noise) near grey.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 #: chromaticity stretch around 1/3: r in [1/3 - 0.5/STRETCH, 1/3 + 0.5/STRETCH] maps onto 0..255
@@ -32,17 +33,15 @@ def quant_channels(rgb: np.ndarray, space: str = "chroma", brightness_weight: fl
         return np.ascontiguousarray(rgb, dtype=np.uint8)
     if space != "chroma":
         raise ValueError(f"unknown colour space {space!r} (rgb or chroma)")
-    f = rgb.astype(np.float32)
-    s = f.sum(axis=2)
-    s += np.float32(3 * DARK_OFFSET)
-    inv = np.float32(255.0 * CHROMA_STRETCH) / s
-    out = np.empty(rgb.shape, np.float32)
-    base = np.float32(128.0 - 255.0 * CHROMA_STRETCH / 3.0)
-    for c in (0, 1):
-        ch = f[..., c] + np.float32(DARK_OFFSET)
-        ch *= inv
-        ch += base
-        out[..., c] = ch
-    out[..., 2] = (s - np.float32(3 * DARK_OFFSET)) * np.float32(brightness_weight / 3.0)
-    np.clip(out, 0, 255, out=out)
-    return out.astype(np.uint8)
+    e = DARK_OFFSET
+    k = 255.0 * CHROMA_STRETCH
+    f = np.ascontiguousarray(rgb).astype(np.float32)
+    # (cv2 on full 3-channel arrays: numpy broadcasting over the channel axis is ~10x slower)
+    s = cv2.transform(f, np.array([[1.0, 1.0, 1.0, 3 * e]], np.float32))
+    bw = brightness_weight / 3.0
+    num = cv2.transform(f, np.array([[k, 0, 0, k * e], [0, k, 0, k * e], [bw, bw, bw, 0.0]], np.float32))
+    den = cv2.merge([s, s, np.ones_like(s)])
+    g = cv2.divide(num, den)
+    g = cv2.add(g, (128.0 - k / 3.0, 128.0 - k / 3.0, 0.0, 0.0))
+    np.clip(g, 0, 255, out=g)
+    return g.astype(np.uint8)

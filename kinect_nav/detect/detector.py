@@ -27,6 +27,7 @@ Modes (``detect.mode``):
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -40,7 +41,7 @@ from kinect_nav.config import DetectConfig
 from kinect_nav.detect.bridge import ImageLine, bridge_gaps, fit_line
 from kinect_nav.detect.candidates import corridor_candidates
 from kinect_nav.detect.colorspace import quant_channels
-from kinect_nav.detect.edges import canny_edges, corresponding_edges, root_edges, side_boundaries
+from kinect_nav.detect.edges import canny_edges, corresponding_pixels, root_edges, side_boundaries
 from kinect_nav.detect.growth import directional_growth
 from kinect_nav.detect.octree import NO_COLOR, color_codes, octree_quantize
 from kinect_nav.detect.points import valid_points
@@ -91,6 +92,34 @@ def _empty_side() -> EdgeSide:
     return EdgeSide(_EMPTY, _EMPTY, None, 0)
 
 
+def _tune_malloc() -> None:
+    """Keep freed image buffers in the heap (glibc).
+
+    Every frame allocates the same few hundred-kilobyte temporaries; with
+    glibc's defaults they are mmap'd and returned to the kernel at each free,
+    and the page faults of touching them again cost ~10x the arithmetic (1.3 ms
+    instead of 0.15 ms for the colour conversion).  Raising the mmap and trim
+    thresholds keeps them in the heap: memory stays bounded by the peak.
+    """
+    global _MALLOC_TUNED
+    if _MALLOC_TUNED:
+        return
+    _MALLOC_TUNED = True
+    try:
+        import ctypes
+        import ctypes.util
+
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+        libc.mallopt(M_MMAP_THRESHOLD, 64 * 1024 * 1024)
+        libc.mallopt(M_TRIM_THRESHOLD, 256 * 1024 * 1024)
+    except (OSError, AttributeError, TypeError):  # not glibc: nothing to tune
+        pass
+
+
+_MALLOC_TUNED = False
+
+
 class Detector:
     """Corridor edges of one RGB-D frame (stateless across frames)."""
 
@@ -98,22 +127,27 @@ class Detector:
         self.cfg = cfg
         self.calibration = calibration
         self._geom_key = None
+        _tune_malloc()
 
     # ------------------------------------------------------------------ geometry cache
     def _geometry(self, h: int, w: int):
+        """(full intrinsics, reduced ROI intrinsics, mount, horizon row, ROI first row r0, hs, ws)."""
         intr = self.calibration.color
         if (intr.width, intr.height) != (w, h):
             intr = intr.scaled(w, h)
         key = (intr, self.calibration.mount, self.cfg.work_scale)
         if key != self._geom_key:
             s = self.cfg.work_scale
-            hs, ws = h // s, w // s
-            small = intr.scaled(ws, hs) if s > 1 else intr
             mount = self.calibration.mount
             hz = min(horizon_row(intr, mount, 0.0), horizon_row(intr, mount, float(w - 1)))
             if not math.isfinite(hz):
                 hz = -1.0 if hz < 0 else float(h)
-            r0 = int(np.clip(math.floor(hz) + 2, 0, h - 1))
+            # the region of interest: the rows below the horizon (the floor cannot be above it)
+            r0 = int(np.clip(math.floor(hz) + 2, 0, h - 4 * s))
+            r0 -= r0 % s
+            roi = Intrinsics(w, h - r0, intr.fx, intr.fy, intr.cx, intr.cy - r0)
+            hs, ws = (h - r0) // s, w // s
+            small = roi.scaled(ws, hs) if s > 1 else roi
             self._geom = (intr, small, mount, hz, r0, hs, ws)
             self._geom_key = key
         return self._geom
@@ -135,17 +169,18 @@ class Detector:
             t = now
 
         dbg: dict[str, np.ndarray] | None = {} if debug else None
+        color_roi = color[r0:]
         if s > 1:
-            color_s = cv2.resize(color, (ws, hs), interpolation=cv2.INTER_AREA)
-            depth_s = np.ascontiguousarray(depth[: hs * s: s, : ws * s: s])
+            color_s = cv2.resize(color_roi, (ws, hs), interpolation=cv2.INTER_AREA)
+            depth_s = np.ascontiguousarray(depth[r0: r0 + hs * s: s, : ws * s: s])
         else:
-            color_s, depth_s = color, depth
+            color_s, depth_s = color_roi, depth[r0:]
         lap("resize")
 
         # 1-2: valid points and the corridor candidate set
         if mode == "color_only":
             cand = np.zeros((hs, ws), bool)
-            cand[int(hs * 0.85):, int(ws * 0.4): int(ws * 0.6)] = True
+            cand[int(hs * 0.8):, int(ws * 0.4): int(ws * 0.6)] = True
             lap("points")
             lap("candidates")
         else:
@@ -155,6 +190,8 @@ class Detector:
             lap("candidates")
         n_cand = int(np.count_nonzero(cand))
         if dbg is not None:
+            dbg["roi_row"] = np.array([r0])
+            dbg["scale"] = np.array([s])
             dbg["candidates"] = cand
         edges = np.zeros((h, w), np.uint8)
         if n_cand < cfg.min_candidates:
@@ -163,8 +200,6 @@ class Detector:
         if mode == "depth_only":
             region_a = largest_component(cand)
             lap("candidate_map")
-            stage["quantise"] = 0.0
-            stage["dominant_map"] = 0.0
             rl, rr = side_boundaries(region_a)
             lap("root_edges")
             if dbg is not None:
@@ -174,16 +209,15 @@ class Detector:
             for m in (rl, rr):
                 ri, ci = np.nonzero(m)
                 fr, fc = self._upsample_pixels(ri, ci, s)
-                keep = fr >= r0
-                sides.append((fr[keep], fc[keep], ri.size))
+                sides.append((fr + r0, fc, ri.size, None))
             lap("growth")
-            return self._finish(edges, sides, None, hz, r0, n_cand, stage, dbg, lap)
+            return self._finish(edges, sides, hz, n_cand, stage, dbg, lap)
 
         # 3: dominant colour by octree quantisation of the candidates' colours
         space = "rgb" if mode == "paper" else cfg.color_space
         q = quant_channels(color_s, space, cfg.brightness_weight)
         codes = color_codes(q, cfg.octree_depth)
-        palette = octree_quantize(codes[cand], q[cand], cfg.octree_depth, cfg.palette_colors,
+        palette = octree_quantize(codes[cand], None, cfg.octree_depth, cfg.palette_colors,
                                   cfg.unseen_color_max_dist)
         dom = palette.dominant()
         pidx = palette.lut[codes]
@@ -194,7 +228,7 @@ class Detector:
         # 5: dominant-colour-binary map
         keep = "largest" if mode == "paper" else cfg.dominant_region
         region_b = dominant_binary_map(pidx, dom, region_a, keep)
-        if mode == "full" and cfg.region_close_px > 0:
+        if mode != "paper" and cfg.region_close_px > 0:
             k = 2 * cfg.region_close_px + 1
             region_b = cv2.morphologyEx(region_b.view(np.uint8), cv2.MORPH_CLOSE,
                                         np.ones((k, k), np.uint8)).view(bool)
@@ -202,8 +236,6 @@ class Detector:
         # 6: root edges
         if mode == "color_only":
             rl, rr = side_boundaries(region_b)
-            rl[: max(0, int(hz / s) + 1)] = False
-            rr[: max(0, int(hz / s) + 1)] = False
         else:
             rl, rr = root_edges(region_a, region_b, slack=cfg.root_slack_px)
         lap("root_edges")
@@ -215,75 +247,76 @@ class Detector:
             dbg["dominant_map"] = region_b
             dbg["root_edges"] = rl | rr
         # 7: Canny on the rows below the horizon, full resolution
-        canny = canny_edges(color[r0:], cfg.median_ksize, cfg.canny_low, cfg.canny_high)
+        canny = canny_edges(color_roi, cfg.median_ksize, cfg.canny_low, cfg.canny_high)
         lap("canny")
         if dbg is not None:
-            full = np.zeros((h, w), np.uint8)
-            full[r0:] = canny
-            dbg["canny"] = full
-        # 8: corresponding edges, then 9: directional growth, (10: bridging)
-        sides = []
-        guard_on = mode in ("full", "color_only") and cfg.guard_px > 0
-        corr_ms = grow_ms = bridge_ms = 0.0
-        for root, region_side in ((rl, 0), (rr, 1)):
-            tc = time.perf_counter()
+            dbg["canny"] = canny
+        # 8: corresponding edges
+        guard_on = mode != "paper" and cfg.guard_px > 0
+        roots = []
+        for root in (rl, rr):
             ri, ci = np.nonzero(root)
             fr, fc = self._upsample_pixels(ri, ci, s)
-            fr = fr - r0
-            ok = fr >= 0
-            fr, fc = fr[ok], fc[ok]
-            corr = corresponding_edges(fr, fc, canny, cfg.column_tolerance + (s - 1))
-            sr, sc = np.nonzero(corr)
-            if guard_on:
-                bl, br = side_boundaries(region_b)
-                g = bl if region_side == 0 else br
-                k = 2 * cfg.guard_px + 1
-                g = cv2.dilate(g.view(np.uint8), np.ones((k, k), np.uint8))
+            roots.append((corresponding_pixels(fr, fc, canny, cfg.column_tolerance + (s - 1)), int(ri.size)))
+        lap("corresponding")
+        allowed_maps = [canny, canny]
+        if guard_on:
+            bl, br = side_boundaries(region_b)
+            k = np.ones((2 * cfg.guard_px + 1, 2 * cfg.guard_px + 1), np.uint8)
+            hh, ww = canny.shape
+            allowed_maps = []
+            for g in (bl, br):
+                g = cv2.dilate(g.view(np.uint8), k)
                 g = cv2.resize(g, (ws * s, hs * s), interpolation=cv2.INTER_NEAREST)
-                if g.shape != (h, w):
-                    g = cv2.copyMakeBorder(g, 0, h - g.shape[0], 0, w - g.shape[1], cv2.BORDER_REPLICATE)
-                allowed = cv2.bitwise_and(canny, g[r0:] * 255)
-            else:
-                allowed = canny
-            tg = time.perf_counter()
-            corr_ms += (tg - tc) * 1e3
-            side_name = "left" if region_side == 0 else "right"
-            gr, gc = directional_growth(allowed, sr, sc, side_name)
-            tb = time.perf_counter()
-            grow_ms += (tb - tg) * 1e3
-            if mode in ("full", "color_only") and cfg.bridge_gaps and gr.size:
-                gr, gc, _ = bridge_gaps(allowed, gr, gc, side_name, 0, h - r0 - 1, cfg.bridge_tolerance_px)
-            bridge_ms += (time.perf_counter() - tb) * 1e3
-            sides.append((gr + r0, gc, int(ri.size)))
-        stage["corresponding"] = corr_ms
-        stage["growth"] = grow_ms
-        stage["bridge"] = bridge_ms
-        t = time.perf_counter()
-        return self._finish(edges, sides, canny, hz, r0, n_cand, stage, dbg, lap)
+                if g.shape != (hh, ww):
+                    g = cv2.copyMakeBorder(g, 0, hh - g.shape[0], 0, ww - g.shape[1], cv2.BORDER_REPLICATE)
+                allowed_maps.append(cv2.bitwise_and(canny, canny, mask=g))
+        lap("guard")
+        # 9: directional growth
+        grown = []
+        for (sr, sc), side_name, allowed in zip((r[0] for r in roots), ("left", "right"), allowed_maps):
+            grown.append(directional_growth(allowed, sr, sc, side_name))
+        lap("growth")
+        # 10: bridging breaks along the robust edge line (beyond the paper)
+        sides = []
+        for (gr, gc), side_name, allowed, (_, n_root) in zip(grown, ("left", "right"), allowed_maps, roots):
+            line = None
+            if mode != "paper" and cfg.bridge_gaps and gr.size:
+                gr, gc, line = bridge_gaps(allowed, gr, gc, side_name, 0, canny.shape[0] - 1,
+                                           cfg.bridge_tolerance_px)
+                if line is not None:
+                    line = dataclasses.replace(line, b=line.b - line.a * r0, row_min=line.row_min + r0,
+                                               row_max=line.row_max + r0)
+            sides.append((gr + r0, gc, n_root, line))
+        lap("bridge")
+        return self._finish(edges, sides, hz, n_cand, stage, dbg, lap)
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
     def _upsample_pixels(ri: np.ndarray, ci: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
-        """Reduced-image pixels to the full-resolution pixels they cover (rows), at their left column."""
+        """Reduced-image pixels to the full-resolution rows they cover, at the boundary column."""
         if s == 1:
             return ri.astype(np.intp), ci.astype(np.intp)
         rows = (ri[:, None] * s + np.arange(s)[None, :]).ravel()
         cols = np.repeat(ci * s + (s - 1) // 2, s)
         return rows.astype(np.intp), cols.astype(np.intp)
 
-    def _finish(self, edges, sides, canny, hz, r0, n_cand, stage, dbg, lap) -> Detection:
+    def _finish(self, edges, sides, hz, n_cand, stage, dbg, lap) -> Detection:
         cfg = self.cfg
         out = []
-        for label, (rows, cols, n_root) in zip((1, 2), sides):
+        w = edges.shape[1]
+        for label, (rows, cols, n_root, line) in zip((1, 2), sides):
             if rows.size:
                 # one entry per pixel; a pixel already labelled by the other side keeps its label
-                flat = np.unique(rows.astype(np.int64) * edges.shape[1] + cols)
-                rows, cols = (flat // edges.shape[1]).astype(np.intp), (flat % edges.shape[1]).astype(np.intp)
+                flat = np.unique(rows.astype(np.int64) * w + cols)
+                rows, cols = (flat // w).astype(np.intp), (flat % w).astype(np.intp)
                 free = edges[rows, cols] == 0
                 edges[rows[free], cols[free]] = label
-            line = None
-            if rows.size >= cfg.min_edge_pixels and n_root >= cfg.min_root_pixels:
-                line = fit_line(rows, cols, threshold=cfg.bridge_tolerance_px)
+            if rows.size < cfg.min_edge_pixels or n_root < cfg.min_root_pixels:
+                line = None
+            else:
+                if line is None:
+                    line = fit_line(rows, cols, threshold=cfg.bridge_tolerance_px)
                 if line is not None and (line.n_inliers < cfg.min_edge_pixels
                                          or line.n_inliers < cfg.min_inlier_ratio * line.n):
                     line = None

@@ -50,23 +50,34 @@ def canny_edges(rgb: np.ndarray, median_ksize: int, low: float, high: float) -> 
     return cv2.Canny(grey, low, high, L2gradient=False)
 
 
+def corresponding_pixels(rows: np.ndarray, cols: np.ndarray, canny: np.ndarray, tolerance: int
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """Stage 8 as pixel lists: for each root-edge pixel (i, j), the Canny pixels of row i
+    in columns [j - tol, j + tol], each pixel once, in raster order (rows, cols)."""
+    rows = np.asarray(rows, np.intp)
+    cols = np.asarray(cols, np.intp)
+    if rows.size == 0:
+        e = np.zeros(0, np.intp)
+        return e, e
+    h, w = canny.shape
+    off = np.arange(-tolerance, tolerance + 1)
+    c = (cols[:, None] + off[None, :]).ravel()
+    r = np.repeat(rows, off.size)
+    ok = (c >= 0) & (c < w) & (r >= 0) & (r < h)
+    flat = r[ok] * w + c[ok]
+    flat = flat[canny.ravel()[flat] > 0]
+    flat = np.unique(flat)
+    return (flat // w).astype(np.intp), (flat % w).astype(np.intp)
+
+
 def corresponding_edges(rows: np.ndarray, cols: np.ndarray, canny: np.ndarray, tolerance: int) -> np.ndarray:
     """Stage 8: for each root-edge pixel (i, j), the Canny pixels of row i in [j - tol, j + tol].
 
-    Vectorised over the root pixels: one pass per column offset.  Returns a
+    Vectorised over the root pixels and the 2 tol + 1 column offsets.  Returns a
     bool map the size of ``canny``.  (The paper's pseudo-code loops k from
     j - tol to j + tol - 1; the symmetric interval of its text is used.)
     """
     out = np.zeros(canny.shape, bool)
-    rows = np.asarray(rows, np.intp)
-    cols = np.asarray(cols, np.intp)
-    if rows.size == 0:
-        return out
-    w = canny.shape[1]
-    for d in range(-tolerance, tolerance + 1):
-        c = cols + d
-        ok = (c >= 0) & (c < w)
-        r_, c_ = rows[ok], c[ok]
-        hit = canny[r_, c_] > 0
-        out[r_[hit], c_[hit]] = True
+    r, c = corresponding_pixels(rows, cols, canny, tolerance)
+    out[r, c] = True
     return out

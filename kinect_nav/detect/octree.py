@@ -95,8 +95,14 @@ class Palette:
         return self.lut[codes]
 
 
+_CENTRE_CACHE: dict = {}
+
+
 def _cell_centres(depth: int, level: int) -> np.ndarray:
-    """Centre colour of every node at ``level`` (8**level, 3) float32."""
+    """Centre colour of every node at ``level`` (8**level, 3) float32 (cached)."""
+    key = (depth, level)
+    if key in _CENTRE_CACHE:
+        return _CENTRE_CACHE[key]
     n = 8 ** level
     codes = np.arange(n)
     ch = np.zeros((n, 3), np.int64)
@@ -104,7 +110,10 @@ def _cell_centres(depth: int, level: int) -> np.ndarray:
         tri = (codes >> (3 * (level - 1 - k))) & 7
         for c in range(3):
             ch[:, c] |= ((tri >> (2 - c)) & 1) << (7 - k)
-    return (ch + (1 << (8 - level)) / 2.0).astype(np.float32)
+    out = (ch + (1 << (8 - level)) / 2.0).astype(np.float32)
+    out.setflags(write=False)
+    _CENTRE_CACHE[key] = out
+    return out
 
 
 def reduce_counts(counts_leaf: np.ndarray, depth: int, max_leaves: int):
@@ -158,14 +167,16 @@ def octree_quantize(codes: np.ndarray, channels: np.ndarray | None = None, depth
     ends = (prefixes + 1) << shift
     means = np.zeros((n, 3), np.float32)
     if n:
+        nz = np.flatnonzero(counts_leaf)
         if channels is not None:
             ch = np.asarray(channels).reshape(-1, 3)
-            sums = np.stack([np.bincount(codes, weights=ch[:, c], minlength=nleaf) for c in range(3)], axis=1)
-        else:
-            centres = _cell_centres(depth, depth)
-            sums = centres * counts_leaf[:, None]
-        csum = np.vstack([np.zeros((1, 3)), np.cumsum(sums, axis=0)])
-        means = ((csum[ends] - csum[starts]) / np.maximum(counts, 1)[:, None]).astype(np.float32)
+            sums = np.stack([np.bincount(codes, weights=ch[:, c], minlength=nleaf)[nz] for c in range(3)], axis=1)
+        else:  # cell centres stand for the colours
+            sums = _cell_centres(depth, depth)[nz] * counts_leaf[nz, None]
+        lo = np.searchsorted(nz, starts)
+        hi = np.searchsorted(nz, ends)
+        for i in range(n):  # at most palette_colors leaves
+            means[i] = sums[lo[i]:hi[i]].sum(axis=0) / max(int(counts[i]), 1)
     lut = np.full(nleaf, NO_COLOR, np.uint8)
     if n:
         # unseen colours: nearest palette colour of their coarse cell, if close enough

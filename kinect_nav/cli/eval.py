@@ -1,0 +1,67 @@
+"""``kinect-nav eval SUITE_DIR [--config FILE] [--out report.json]``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from kinect_nav.cli import add_config_options, load_config_from_args
+
+MODES = ("full", "paper", "depth_only", "color_only")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("eval", help="score the detector against a synthetic suite's ground truth",
+                       description="Replay every recording of SUITE_DIR (kinect-nav synth OUTDIR --suite) and "
+                                   "score it per scenario family: detection rate, false detections, heading and "
+                                   "offset errors, edge precision/recall/F1 at 3 px.")
+    p.add_argument("suite", metavar="SUITE_DIR")
+    add_config_options(p)
+    p.add_argument("--out", metavar="report.json", help="write the full report as JSON")
+    p.add_argument("--replay-dir", metavar="DIR",
+                   help="score existing replay output instead of replaying: DIR/<name>.jsonl and "
+                        "DIR/<name>/edges/{frame:06d}.png")
+    p.add_argument("--baseline", choices=("depth_only", "color_only"),
+                   help="score a baseline instead (same as --set detect.mode=...)")
+    p.add_argument("--compare", action="store_true",
+                   help="score the configured detector AND both baselines, printed side by side")
+    p.add_argument("--scenarios", action="store_true", help="print one row per scenario instead of per family")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    import cv2
+
+    from kinect_nav.errors import UsageError
+    from kinect_nav.evaluate import evaluate_suite, format_comparison, format_table
+
+    cv2.setNumThreads(1)
+    cfg = load_config_from_args(args)
+    if args.baseline:
+        cfg = cfg.replace(detect=__import__("dataclasses").replace(cfg.detect, mode=args.baseline))
+    if args.compare and args.replay_dir:
+        raise UsageError("--compare replays the suite itself; it cannot be combined with --replay-dir")
+    cfgs = [cfg]
+    if args.compare:
+        import dataclasses
+
+        cfgs += [cfg.replace(detect=dataclasses.replace(cfg.detect, mode=m))
+                 for m in ("depth_only", "color_only") if m != cfg.detect.mode]
+    reports = []
+    for c in cfgs:
+        rep = evaluate_suite(args.suite, c, args.replay_dir, progress=sys.stderr.isatty())
+        reports.append(rep)
+        print(format_table(rep, scenarios=args.scenarios))
+        print()
+    if len(reports) > 1:
+        print(format_comparison(reports))
+    if args.out:
+        data = reports[0] if len(reports) == 1 else {"reports": reports}
+        try:
+            with open(args.out, "w", encoding="utf-8") as fh:
+                json.dump(data, fh, indent=2)
+                fh.write("\n")
+        except OSError as exc:
+            raise UsageError(f"{args.out}: cannot write ({exc.strerror})") from exc
+    return 0

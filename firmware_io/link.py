@@ -332,7 +332,7 @@ class MotorLink:
                     self._stop_slot = (P.Stop(P.STOP_SHUTDOWN), time.monotonic())
                     self._final_stop_seq = -1  # "to be sent"
                 else:
-                    if send_stop:
+                    if send_stop and self._started:
                         log.warning("closing %s: link down, STOP(shutdown) not sent", self.port)
                     self._stop_slot = None
                 self._cond.notify_all()
@@ -410,6 +410,8 @@ class MotorLink:
             port = self._serial
             self._serial = None
             self._gen += 1
+            # packets still waiting for an ACK will never get one on this port
+            self._c["missed"] += len(self._pending)
             self._pending.clear()
             if reason is not None and self._lost_reason is None:
                 self._lost_reason = reason
@@ -594,15 +596,15 @@ class MotorLink:
                 sent_at = time.monotonic()
                 self._pending[seq] = _Pending(seq, msg.NAME, sent_at)
                 self._last_sent = sent_at
+                self._c["sent"] += 1
+                self._c["sent_" + msg.NAME.lower()] += 1
                 if self._closing and isinstance(msg, P.Stop):
                     self._final_stop_seq = seq
             try:
                 port.write(data)
             except (serial.SerialException, OSError, TypeError, AttributeError, ValueError) as exc:
                 with self._cond:
-                    self._pending.pop(seq, None)
+                    if self._pending.pop(seq, None) is not None:  # not sent after all
+                        self._c["sent"] -= 1
+                        self._c["sent_" + msg.NAME.lower()] -= 1
                     self._declare_lost(gen, f"write failed: {exc}", serial_error=True)
-                continue
-            with self._cond:
-                self._c["sent"] += 1
-                self._c["sent_" + msg.NAME.lower()] += 1

@@ -154,7 +154,7 @@ def _run(args: argparse.Namespace) -> int:
               + (", ".join(f"{k} {v}" for k, v in st.drops.items() if v) or "none") + ")")
         print(f"STATUS        {st.status_received} received"
               + ("" if link.status is None else f", last state {link.status.status.state_name}"))
-    if st.acknowledged == 0:
+    if st.acknowledged == 0 and st.late_acks == 0:
         print("kinect-nav: error: the controller never acknowledged a packet", file=sys.stderr)
         return 1
     return 0

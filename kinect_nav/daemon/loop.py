@@ -416,12 +416,12 @@ class Daemon:
 
     # ------------------------------------------------------------------ shutdown
     def _shutdown(self) -> None:
-        self.notifier.stopping(status=f"stopping ({self.exit_reason or 'requested'})")
         log.info("stopping (%s): STOP(shutdown) to the controller", self.exit_reason or "requested")
         try:
-            self._emit_status(time.monotonic())
+            self._emit_status(time.monotonic())  # the last figures
         except Exception:  # pragma: no cover - never block the shutdown
             pass
+        self.notifier.stopping(status=f"stopping ({self.exit_reason or 'requested'})")
         if self.link is not None:
             try:
                 self.link.close()

@@ -13,8 +13,10 @@ it applies only to the process named by ``$WATCHDOG_PID`` when that is set.
 sd_watchdog_enabled(3) recommends.
 
 Without ``$NOTIFY_SOCKET`` (not under systemd, or ``Type=simple``) every call
-is a cheap no-op.  A failed send is logged once at warning level and never
-raised: notification must not break the navigation loop.
+is a cheap no-op.  The socket is non-blocking: a full receive queue (EAGAIN)
+or a missing receiver loses that message, it never stalls the caller.  A
+failed send is logged once at warning level and never raised: notification
+must not break the navigation loop.
 
 >>> n = Notifier.from_environment()
 >>> n.ready(status="camera and link open")
@@ -78,6 +80,9 @@ class Notifier:
         if self.socket_path:
             try:
                 self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
+                # never block the frame loop: a receiver that does not drain its queue
+                # (EAGAIN) costs a lost message, not a hung robot
+                self._sock.setblocking(False)
             except OSError as exc:  # pragma: no cover - AF_UNIX always exists on Linux
                 log.warning("cannot create the notify socket: %s", exc)
                 self._sock = None

@@ -183,3 +183,69 @@ BENCH = ROOT / "config" / "bench.yaml"
 
 def have_synth() -> bool:
     return shutil.which(PY) is not None and bool(synth_scenarios())
+
+
+# --------------------------------------------------------------------------- a small corridor drive
+
+def simple_drive(out: Path, frames: int = 40, fps: float = 15.0, corrupt: tuple = (),
+                 lost: tuple = ()) -> Path:
+    """A TUM recording of the detector's analytic corridor scene, the robot weaving gently.
+
+    ``corrupt``: frame indices whose colour PNG is overwritten with garbage (bad frames);
+    ``lost``: frame indices where an obstacle fills the corridor (typically not detected).
+    Deterministic, about 0.1 s per frame to render.
+    """
+    import math
+
+    from kinect_nav.detect.simple_scene import SimpleScene, render
+    from kinect_nav.geometry import TUM_DEFAULT_INTRINSICS, Mount
+    from kinect_nav.recordings import TumWriter, default_calibration
+
+    mount = Mount(0.6, 20.0, 0.0)
+    writer = TumWriter(out, default_calibration("tum", mount))
+    for i in range(frames):
+        scene = SimpleScene(heading_rad=0.1 * math.sin(i / 8.0), offset_m=0.1 * math.cos(i / 10.0), seed=i,
+                            obstacle_y_m=1.3 if i in lost else None)
+        rgb, depth, _ = render(scene, TUM_DEFAULT_INTRINSICS, mount)
+        writer.write(rgb, depth, 1000.0 + i / fps)
+    if hasattr(writer, "close"):
+        writer.close()
+    if corrupt:
+        lines = [ln for ln in (out / "rgb.txt").read_text().splitlines() if ln and not ln.startswith("#")]
+        for i in corrupt:
+            name = lines[i].split()[1]
+            (out / name).write_bytes(b"\x89PNG\r\n\x1a\n this is not a picture")
+    return out
+
+
+def expected_commands(replay_lines: list[dict], overrides: tuple = ()) -> list[tuple]:
+    """What the daemon must send for each replay line: the policy applied to replay's output."""
+    from types import SimpleNamespace
+
+    from firmware_io import protocol as P
+    from kinect_nav.config import load_config
+    from kinect_nav.daemon.policy import DriveCommand, SafetyPolicy
+
+    policy = SafetyPolicy(load_config(BENCH, list(overrides)).daemon)
+    out = []
+    for line in replay_lines:
+        cmd = policy.decide(SimpleNamespace(**line))
+        if isinstance(cmd, DriveCommand):
+            d = P.Drive.from_floats(cmd.heading_rad, cmd.offset_m, cmd.speed_limit_mm_s, cmd.confidence,
+                                    cmd.left_seen, cmd.right_seen)
+            out.append(("DRIVE", d.heading_mrad, d.offset_mm, d.speed_limit_mm_s, d.confidence,
+                        d.left_seen, d.right_seen))
+        else:
+            out.append(("STOP", cmd.reason))
+    return out
+
+
+def received_commands(records: list[dict]) -> list[tuple]:
+    out = []
+    for r in records:
+        if r.get("type") == "DRIVE":
+            out.append(("DRIVE", r["heading_mrad"], r["offset_mm"], r["speed_limit_mm_s"], r["confidence"],
+                        r["left_seen"], r["right_seen"]))
+        elif r.get("type") == "STOP":
+            out.append(("STOP", r["reason"]))
+    return out

@@ -108,6 +108,10 @@ class FakePipeline:
         self.resets = 0
 
     def process(self, frame):
+        if not frame.ok:  # the real Pipeline: not detected, error set
+            r = _res(detected=False, confidence=0.0)
+            r.error = frame.error
+            return r
         if frame.index == 99:
             raise ValueError("boom")
         return _res(heading=frame.index / 1000.0)

@@ -91,3 +91,13 @@ def test_daemon_sdnotify_unset_environment(monkeypatch, tmp_path):
     n = Notifier.from_environment(unset=True)
     assert n.socket_path == str(tmp_path / "s")
     assert "NOTIFY_SOCKET" not in os.environ and "WATCHDOG_USEC" not in os.environ
+
+
+def test_daemon_sdnotify_never_blocks_on_a_full_queue(tmp_path):
+    sock, path = _receiver(tmp_path)
+    with sock:
+        n = Notifier(path, 1.0)
+        t0 = __import__("time").monotonic()
+        results = [n.status("x" * 200) for _ in range(5000)]  # nobody reads: the queue fills up
+        assert __import__("time").monotonic() - t0 < 30
+        assert results[0] is True and results[-1] is False and n.errors > 0

@@ -1,0 +1,106 @@
+"""End to end: the daemon (a subprocess) driving the mock controller (a subprocess, on a pty).
+
+DRIVEs at the frame rate, the same values as `kinect-nav replay`, STOP(shutdown) on SIGTERM.
+"""
+
+from __future__ import annotations
+
+import subprocess
+
+import pytest
+
+from daemon_e2e_helpers import (
+    BENCH,
+    ENV_BASE,
+    Daemon,
+    MockController,
+    bench_sets,
+    expected_commands,
+    kinect_nav,
+    received_commands,
+    replay,
+    simple_drive,
+    wait_for,
+)
+
+FPS = 15.0
+
+
+@pytest.fixture(scope="module")
+def drive(tmp_path_factory):
+    # frames 20..23: an obstacle fills the corridor (STOPs); 30, 31: corrupt colour files
+    return simple_drive(tmp_path_factory.mktemp("rec") / "drive", frames=40, fps=FPS,
+                        corrupt=(30, 31), lost=(20, 21, 22, 23))
+
+
+def _have_replay() -> bool:
+    proc = subprocess.run(kinect_nav("replay", "--help"), capture_output=True, env=ENV_BASE, timeout=60)
+    return proc.returncode == 0
+
+
+def test_daemon_e2e_drives_match_replay(tmp_path, drive):
+    """Every frame processed (capture.realtime false): the DRIVE/STOP sequence is replay's, to the mrad/mm."""
+    if not _have_replay():
+        pytest.skip("kinect-nav replay is not available yet")
+    lines = replay(drive, tmp_path / "replay.jsonl", config=BENCH)
+    assert len(lines) == 40
+    expected = expected_commands(lines)
+    assert any(c[0] == "DRIVE" for c in expected) and any(c[0] == "STOP" for c in expected)
+
+    ctl = MockController(tmp_path / "ctl.jsonl")
+    try:
+        d = Daemon(tmp_path, bench_sets(drive, ctl.path, realtime=False, loop=False), config=BENCH)
+        rc = d.wait(120)  # a non-looping recording ends the run by itself
+        assert rc == 0, d.stderr()
+        wait_for(lambda: any(r.get("type") == "STOP" and r.get("reason") == 3 for r in ctl.records()), 10,
+                 "STOP(shutdown)")
+    finally:
+        ctl.stop()
+    got = received_commands(ctl.records())
+    assert got[-1] == ("STOP", 3), got[-5:]
+    got = got[:-1]
+    # the link keeps only the newest unsent command: with a link that keeps up nothing is lost, but allow
+    # (and count) a superseded one on a loaded machine; what arrives must be replay's, in order
+    it = iter(expected)
+    assert all(any(g == e for e in it) for g in got), f"not replay's sequence:\n{got}\n{expected}"
+    assert len(got) >= 0.95 * len(expected), f"only {len(got)} of {len(expected)} commands arrived"
+    assert sum(1 for c in got if c[0] == "DRIVE") >= 0.9 * sum(1 for c in expected if c[0] == "DRIVE")
+
+
+def test_daemon_e2e_rate_and_sigterm(tmp_path, drive):
+    """Real time: one command per frame at the recording's rate, PINGs between, STOP(3) and exit 0 on SIGTERM."""
+    ctl = MockController(tmp_path / "ctl.jsonl")
+    try:
+        d = Daemon(tmp_path, bench_sets(drive, ctl.path, realtime=True, loop=True), config=BENCH)
+        try:
+            wait_for(lambda: len(ctl.commands()) > 0, 60, "the first command")
+            t0 = ctl.commands()[0]["t"]
+            wait_for(lambda: ctl.commands()[-1]["t"] > t0 + 4.0, 60, "4 s of commands")
+            assert d.proc.poll() is None, d.stderr()
+        finally:
+            rc = d.terminate()
+        assert rc == 0, d.stderr()
+        wait_for(lambda: any(r.get("type") == "STOP" and r.get("reason") == 3 for r in ctl.records()), 10,
+                 "STOP(shutdown)")
+    finally:
+        ctl.stop()
+    recs = ctl.records()
+    cmds = [r for r in recs if r["type"] in ("DRIVE", "STOP")]
+    window = [r for r in cmds if t0 + 1.0 <= r["t"] <= t0 + 4.0]
+    rate = len(window) / 3.0
+    assert 0.7 * FPS <= rate <= 1.15 * FPS, f"{rate:.1f} commands/s for a {FPS} fps recording"
+    assert any(r["type"] == "DRIVE" for r in window)
+    # nothing is ever silent for the failsafe's 300 ms while the daemon runs, and it never trips
+    packets = [r for r in recs if r["type"] in ("DRIVE", "STOP", "PING")]
+    gaps = [b["t"] - a["t"] for a, b in zip(packets, packets[1:])]
+    assert max(gaps) < 0.3, f"a {max(gaps) * 1000:.0f} ms silence on the link"
+    assert not [r for r in recs if r["type"] == "STATE" and r["to"] == 2]
+    # STOP(shutdown) is the last command
+    assert cmds[-1]["type"] == "STOP" and cmds[-1]["reason"] == 3
+    err = d.stderr()
+    status = [ln for ln in err.splitlines() if " status fps=" in ln]
+    assert status, err
+    assert "\x1b" not in err
+    for key in ("fps=", "detected=", "latency_p50_ms=", "latency_p99_ms=", "rtt_p50_ms=", "reconnects=",
+                "drops="):
+        assert key in status[-1]

@@ -163,7 +163,8 @@ def test_unplug_and_replug_behind_a_symlink(tmp_path):
     a = Mock(tmp_path, "a", "--disconnect-after", "1.0", link=link)
     b = None
     try:
-        proc = subprocess.Popen(_cli("link-test", "--port", str(link), "--seconds", "4", "--json"),
+        proc = subprocess.Popen(_cli("link-test", "--port", str(link), "--seconds", "4", "--json",
+                                     "--set", "serial.reconnect_initial_s=0.1", "--set", "serial.reconnect_max_s=0.2"),
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         assert a.proc.wait(timeout=10) == 0  # it unplugs itself after 1 s and exits
         assert not os.path.lexists(link)

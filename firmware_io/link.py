@@ -307,9 +307,10 @@ class MotorLink:
         """A consistent, frozen snapshot of the counters."""
         with self._lock:
             c = dict(self._c)
-            rtts = sorted(self._rtts)
+            rtts = list(self._rtts)
             drops = dict(self._decoder.drops)
             connected = self._serial is not None and self._lost_reason is None
+        rtts.sort()  # outside the lock: drive() never waits for this
         return LinkStats(
             connected=connected, **c,
             crc_errors=drops.get("crc", 0), decode_errors=sum(drops.values()),

@@ -348,19 +348,46 @@ def test_send_validation_and_nan():
 
 
 def test_caller_thread_never_waits_on_a_stuck_port(mock):
-    """A controller that stops reading: writes back up, drive() still returns at once."""
-    with MotorLink(mock.path, write_timeout_s=0.2) as link:
+    """The writer is stuck inside a write: drive() and stop() still return at once."""
+    release = threading.Event()
+    entered = threading.Event()
+
+    class StuckLink(MotorLink):
+        def _open_serial(self):
+            port = super()._open_serial()
+            real_write = port.write
+
+            def write(data):
+                entered.set()
+                release.wait(10.0)
+                return real_write(data)
+
+            port.write = write
+            return port
+
+    link = StuckLink(mock.path).start()
+    try:
+        assert entered.wait(2.0)  # the opening PING is stuck in write()
         done = threading.Event()
 
-        def hammer():
-            for _ in range(3000):
-                link.drive(0, 0, 0, 0)
+        def caller():
+            for i in range(1000):
+                link.drive(i / 1000, 0, 100, 1.0)
+            link.stats()
+            _ = link.status, link.connected
             done.set()
 
-        th = threading.Thread(target=hammer)
+        th = threading.Thread(target=caller)
         th.start()
-        assert done.wait(10.0)
+        assert done.wait(5.0), "drive() blocked behind a stuck write"
         th.join()
+        assert link.stats().superseded == 999
+        release.set()
+        assert wait_until(lambda: mock.last_drive is not None, 2.0)
+        assert mock.last_drive.heading_mrad == 999  # the newest one
+    finally:
+        release.set()
+        link.close()
 
 
 def test_percentile():

@@ -26,6 +26,9 @@ statuses = st.builds(P.Status, u8, u16, i16, i16, u8)
 messages = st.one_of(drives, stops, pings, acks, statuses)
 packets = st.builds(P.Packet, u8, messages)
 
+#: no per-example deadline: a loaded 2-core machine must not make these flaky
+NO_DEADLINE = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
 
 # --------------------------------------------------------------------------- CRC and COBS
 
@@ -47,6 +50,7 @@ def test_crc_is_ccitt_false_bitwise():
         assert P.crc16(data) == slow(data)
 
 
+@NO_DEADLINE
 @given(st.binary(max_size=1100))
 def test_cobs_encode_matches_reference(data):
     enc = P.cobs_encode(data)
@@ -63,6 +67,7 @@ def test_cobs_edge_cases_match_reference(data):
     assert P.cobs_decode(ref_cobs.encode(data)) == data
 
 
+@NO_DEADLINE
 @given(st.binary(max_size=300))
 def test_cobs_decode_agrees_with_reference_on_any_input(data):
     try:
@@ -103,6 +108,7 @@ def test_payload_sizes_are_the_specs():
 
 # --------------------------------------------------------------------------- messages
 
+@NO_DEADLINE
 @given(packets)
 def test_every_message_round_trips(pkt):
     wire = P.encode_packet(pkt.message, pkt.seq)
@@ -112,6 +118,7 @@ def test_every_message_round_trips(pkt):
     assert P.StreamDecoder().feed(wire) == [pkt]
 
 
+@NO_DEADLINE
 @given(st.lists(packets, max_size=20), st.data())
 def test_stream_of_packets_split_anywhere(pkts, data):
     wire = b"".join(P.encode_packet(p.message, p.seq) for p in pkts)
@@ -163,6 +170,7 @@ def test_drive_from_floats_speed_and_confidence_ranges():
             P.Drive.from_floats(**kwargs)
 
 
+@NO_DEADLINE
 @given(st.floats(allow_nan=False), st.floats(allow_nan=False))
 def test_drive_from_floats_is_monotonic_clamp(h, o):
     d = P.Drive.from_floats(h, o, 100, 0.5)
@@ -238,7 +246,7 @@ def test_reserved_drive_flag_bits_are_ignored():
 
 # --------------------------------------------------------------------------- the stream decoder
 
-@settings(suppress_health_check=[HealthCheck.too_slow])
+@NO_DEADLINE
 @given(st.lists(st.binary(max_size=200), max_size=20))
 def test_random_byte_streams_never_raise(chunks):
     dec = P.StreamDecoder(on_drop=lambda e: None)
@@ -249,6 +257,7 @@ def test_random_byte_streams_never_raise(chunks):
             assert P.decode_packet(P.encode_packet(pkt.message, pkt.seq)[:-1]) == pkt
 
 
+@NO_DEADLINE
 @given(packets)
 def test_a_flipped_bit_anywhere_in_the_packet_is_rejected(pkt):
     raw = P.raw_packet(pkt.message, pkt.seq)
@@ -260,6 +269,7 @@ def test_a_flipped_bit_anywhere_in_the_packet_is_rejected(pkt):
         assert dec.dropped == 1
 
 
+@NO_DEADLINE
 @given(packets)
 def test_a_flipped_bit_anywhere_in_the_frame_is_rejected(pkt):
     """Flips in the COBS-encoded bytes (code bytes too) never yield a packet."""
@@ -273,6 +283,7 @@ def test_a_flipped_bit_anywhere_in_the_frame_is_rejected(pkt):
         assert dec.dropped >= 1
 
 
+@NO_DEADLINE
 @given(st.lists(packets, min_size=1, max_size=12), st.data())
 def test_entering_a_stream_at_any_offset_recovers_at_next_delimiter(pkts, data):
     frames = [P.encode_packet(p.message, p.seq) for p in pkts]

@@ -43,6 +43,8 @@ log = logging.getLogger(__name__)
 #: Kinect v1 depth step per disparity unit is about DEPTH_STEP_K * z^2 metres
 DEPTH_STEP_K = 0.0031
 ACCEL_WARN_DEG = 2.0
+#: depth range of the points used (farther, the Kinect's depth step exceeds 8 cm)
+Z_MIN, Z_MAX = 0.4, 5.0
 
 
 @dataclass
@@ -56,6 +58,7 @@ class FloorFit:
     inliers: int
     frames: int
     threshold_m: float
+    z_range: tuple[float, float] = (Z_MIN, Z_MAX)
     accel_tilt_roll: Optional[tuple[float, float]] = None
     accel_disagreement_deg: Optional[float] = None
     warnings: list[str] = field(default_factory=list)
@@ -83,7 +86,7 @@ def sigma_z(z: np.ndarray, threshold_m: float) -> np.ndarray:
 
 
 def floor_candidates(depth: np.ndarray, intr: Intrinsics, lower_fraction: float = 0.5,
-                     points_per_frame: int = 30000, z_min: float = 0.4, z_max: float = 5.0) -> np.ndarray:
+                     points_per_frame: int = 30000, z_min: float = Z_MIN, z_max: float = Z_MAX) -> np.ndarray:
     """Camera-frame points (N, 3) float64 of the lower part of one depth image."""
     h, w = depth.shape
     v0 = int(round(h * (1.0 - lower_fraction)))
@@ -191,11 +194,11 @@ def fit_floor(frames: Iterable[Frame], intr: Intrinsics, *, lower_fraction: floa
 
 
 def inlier_mask(depth: np.ndarray, intr: Intrinsics, fit: FloorFit) -> np.ndarray:
-    """(H, W) bool: pixels whose 3D point lies on the fitted floor (whole image)."""
+    """(H, W) bool: pixels (whole image, within the fit's depth range) on the fitted floor."""
     P = intr.rays() * np.asarray(depth, np.float32)[..., None]
     z = P[..., 2]
     dist = np.abs(P @ fit.normal.astype(np.float32) + np.float32(fit.d))
-    return (z > 0) & (dist < sigma_z(z, fit.threshold_m))
+    return (z > fit.z_range[0]) & (z < fit.z_range[1]) & (dist < sigma_z(z, fit.threshold_m))
 
 
 def overlay(color_rgb: np.ndarray, mask: np.ndarray, lower_fraction: float = 0.5) -> np.ndarray:

@@ -118,7 +118,7 @@ class LoopStats:
         parts.append(f"bad={self.bad_frames}")
         parts.append(f"camera={camera}")
         rss = rss_bytes()
-        parts.append(f"rss_mb={_fmt(None if rss is None else rss / 1e6)}")
+        parts.append(f"rss_mb={_fmt(None if rss is None else rss / 1048576.0)}")
         if reset:
             self.reset_window(now)
         return " ".join(parts)

@@ -1,0 +1,263 @@
+#!/usr/bin/env python3
+"""Soak benchmark of the navigation daemon (not a test): ``benchmarks/soak.py [--minutes M]``.
+
+Runs the real daemon (``kinect-nav run``, a subprocess) on a looped recording,
+NOT paced (``capture.realtime false``: every frame as fast as the loop goes),
+against the mock controller on a pseudo-terminal, with ``$NOTIFY_SOCKET`` and
+``$WATCHDOG_USEC`` set as systemd would.  Samples every few seconds:
+
+* the daemon's resident memory (VmRSS from /proc/PID/status);
+* its status lines (fps, latency p50/p99 from frame arrival to DRIVE queued);
+* the WATCHDOG=1 datagrams: a gap longer than the watchdog interval is a
+  missed ping (systemd would have killed the service).
+
+Reports RSS after warm-up vs at the end (target: growth <= 10 %), peak RSS
+(target < 200 MB), missed watchdog pings (target: none), latency and fps over
+the run.  Exit status 1 when a target is missed.  The recording: ``--recording
+DIR``, else demo/drive when ``make run`` made it, else a small analytic
+corridor drive generated into a temporary directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import re
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+WATCHDOG_S = 2.0
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "kinect_nav", *args]
+
+
+def make_recording(out: Path, frames: int = 60) -> Path:
+    from kinect_nav.detect.simple_scene import SimpleScene, render
+    from kinect_nav.geometry import TUM_DEFAULT_INTRINSICS, Mount
+    from kinect_nav.recordings import TumWriter, default_calibration
+
+    mount = Mount(0.6, 20.0, 0.0)
+    w = TumWriter(out, default_calibration("tum", mount))
+    for i in range(frames):
+        scene = SimpleScene(heading_rad=0.1 * math.sin(i / 8.0), offset_m=0.1 * math.cos(i / 10.0), seed=i,
+                            obstacle_y_m=1.3 if 40 <= i < 44 else None)
+        rgb, depth, _ = render(scene, TUM_DEFAULT_INTRINSICS, mount)
+        w.write(rgb, depth, 1000.0 + i / 30.0)
+    if hasattr(w, "close"):
+        w.close()
+    return out
+
+
+def rss_mb(pid: int) -> float | None:
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def machine() -> str:
+    cpu = platform.processor() or ""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} CPUs, Linux {platform.release()}, Python {platform.python_version()}"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--minutes", type=float, default=60.0, help="duration (default 60)")
+    ap.add_argument("--warmup-minutes", type=float, default=None,
+                    help="warm-up excluded from the growth figure (default: 10%% of the run, at most 5)")
+    ap.add_argument("--recording", help="the looped recording (default: demo/drive, else a generated one)")
+    ap.add_argument("--sample-s", type=float, default=5.0, help="RSS sampling period (default 5 s)")
+    ap.add_argument("--json", help="also write the figures to this JSON file")
+    args = ap.parse_args(argv)
+
+    duration = args.minutes * 60.0
+    warmup = (args.warmup_minutes * 60.0 if args.warmup_minutes is not None
+              else min(300.0, 0.1 * duration))
+    tmp = tempfile.TemporaryDirectory(prefix="kinect-nav-soak-")
+    tmpd = Path(tmp.name)
+    if args.recording:
+        rec = Path(args.recording)
+    elif (ROOT / "demo" / "drive" / "rgb.txt").is_file() or (ROOT / "demo" / "drive" / "INDEX.txt").is_file():
+        rec = ROOT / "demo" / "drive"
+    else:
+        print("generating a 60-frame analytic corridor drive ...", flush=True)
+        rec = make_recording(tmpd / "drive")
+
+    sock_path = tmpd / "notify.sock"
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(str(sock_path))
+    sock.settimeout(0.2)
+    pings: list[float] = []
+    notify_other: list[str] = []
+    stop_rx = threading.Event()
+
+    def receive():
+        while not stop_rx.is_set():
+            try:
+                data = sock.recv(65536).decode()
+            except socket.timeout:
+                continue
+            except OSError:
+                return
+            now = time.monotonic()
+            if "WATCHDOG=1" in data.split("\n"):
+                pings.append(now)
+            else:
+                notify_other.append(data.strip())
+
+    rx = threading.Thread(target=receive, daemon=True)
+    rx.start()
+
+    ctl = subprocess.Popen(_cli("mock-controller", "--pty"), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True)
+    line = ctl.stdout.readline().strip()
+    if not line.startswith("PTY "):
+        print(f"the mock controller did not start: {line}", file=sys.stderr)
+        return 1
+    port = line.split(" ", 1)[1]
+    env = dict(os.environ, NOTIFY_SOCKET=str(sock_path), WATCHDOG_USEC=str(int(WATCHDOG_S * 1e6)),
+               PYTHONUNBUFFERED="1")
+    env.pop("WATCHDOG_PID", None)
+    cmd = _cli("run", "--config", str(ROOT / "config" / "bench.yaml"), "--set", f"capture.path={rec}",
+               "--set", f"serial.port={port}", "--set", "capture.realtime=false", "--set", "capture.loop=true",
+               "--set", "daemon.status_interval_s=10")
+    daemon = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+    status_lines: list[tuple[float, str]] = []
+
+    def read_stderr():
+        for ln in daemon.stderr:
+            if " status fps=" in ln:
+                status_lines.append((time.monotonic(), ln.strip()))
+            elif " ERROR " in ln or " WARNING " in ln:
+                print("  daemon: " + ln.strip(), flush=True)
+
+    er = threading.Thread(target=read_stderr, daemon=True)
+    er.start()
+
+    t0 = time.monotonic()
+    samples: list[tuple[float, float]] = []
+    print(f"soak: {args.minutes:g} min on {rec} (not paced, looping), warm-up {warmup / 60:.1f} min; "
+          f"daemon pid {daemon.pid}", flush=True)
+    next_report = t0 + 60.0
+    failed_early = None
+    try:
+        while time.monotonic() - t0 < duration:
+            time.sleep(args.sample_s)
+            if daemon.poll() is not None:
+                failed_early = f"the daemon exited early with status {daemon.returncode}"
+                break
+            r = rss_mb(daemon.pid)
+            if r is not None:
+                samples.append((time.monotonic() - t0, r))
+            if time.monotonic() >= next_report:
+                last = status_lines[-1][1] if status_lines else "(no status line yet)"
+                print(f"  {(time.monotonic() - t0) / 60:5.1f} min  rss {r:.1f} MB  | {last.split('status ', 1)[-1]}",
+                      flush=True)
+                next_report += 60.0
+    finally:
+        if daemon.poll() is None:
+            daemon.send_signal(signal.SIGTERM)
+            try:
+                rc = daemon.wait(30)
+            except subprocess.TimeoutExpired:
+                daemon.kill()
+                rc = "killed"
+        else:
+            rc = daemon.returncode
+        ctl.send_signal(signal.SIGTERM)
+        try:
+            ctl.wait(10)
+        except subprocess.TimeoutExpired:
+            ctl.kill()
+        stop_rx.set()
+        rx.join(2)
+        er.join(2)
+        sock.close()
+
+    # ------------------------------------------------------------------ figures
+    after = [r for t, r in samples if t >= warmup]
+    rss_warm = statistics.median(after[: max(1, len(after) // 20)]) if after else None
+    rss_end = statistics.median(after[-max(1, len(after) // 20):]) if after else None
+    growth = None if not (rss_warm and rss_end) else 100.0 * (rss_end - rss_warm) / rss_warm
+    peak = max((r for _, r in samples), default=None)
+    gaps = [b - a for a, b in zip(pings, pings[1:])]
+    missed = sum(1 for g in gaps if g > WATCHDOG_S)
+    fps, p50, p99 = [], [], []
+    frames = drive = 0
+    for _, ln in status_lines:
+        kv = dict(re.findall(r"(\w+)=([^\s]+)", ln))
+        try:
+            fps.append(float(kv["fps"]))
+            if kv.get("latency_p50_ms", "na") != "na":
+                p50.append(float(kv["latency_p50_ms"]))
+                p99.append(float(kv["latency_p99_ms"]))
+            frames = int(kv["frames"])
+            drive = int(kv["drive"])
+        except (KeyError, ValueError):
+            pass
+    elapsed = samples[-1][0] if samples else 0.0
+    res = {
+        "minutes": round(elapsed / 60.0, 2), "warmup_minutes": round(warmup / 60.0, 2),
+        "recording": str(rec), "machine": machine(),
+        "rss_after_warmup_mb": rss_warm, "rss_end_mb": rss_end, "rss_growth_pct": growth, "rss_peak_mb": peak,
+        "watchdog_interval_s": WATCHDOG_S, "watchdog_pings": len(pings),
+        "watchdog_max_gap_s": max(gaps) if gaps else None, "watchdog_missed": missed,
+        "frames": frames, "drive": drive, "fps_mean": statistics.fmean(fps) if fps else None,
+        "latency_p50_ms_median": statistics.median(p50) if p50 else None,
+        "latency_p99_ms_max": max(p99) if p99 else None,
+        "latency_p99_ms_median": statistics.median(p99) if p99 else None,
+        "daemon_exit": rc,
+    }
+
+    def f(v, d=1):
+        return "n/a" if v is None else f"{v:.{d}f}"
+
+    print(f"\nsoak result ({res['minutes']} min, {res['machine']}):")
+    print(f"  RSS after warm-up {f(rss_warm)} MB, at the end {f(rss_end)} MB: growth {f(growth)} % (target <= 10 %)")
+    print(f"  RSS peak {f(peak)} MB (target < 200 MB)")
+    print(f"  watchdog: {len(pings)} pings, longest gap {f(res['watchdog_max_gap_s'], 2)} s for a "
+          f"{WATCHDOG_S:g} s interval, missed {missed} (target 0)")
+    print(f"  {frames} frames, {drive} DRIVE, {f(res['fps_mean'])} fps mean; latency p50 {f(res['latency_p50_ms_median'])} ms "
+          f"(median of 10 s windows), p99 {f(res['latency_p99_ms_median'])} ms median / "
+          f"{f(res['latency_p99_ms_max'])} ms worst window")
+    print(f"  daemon exit status after SIGTERM: {rc}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(res, indent=2) + "\n")
+    ok = (failed_early is None and rc == 0 and missed == 0 and peak is not None and peak < 200
+          and growth is not None and growth <= 10.0)
+    if failed_early:
+        print(f"FAILED: {failed_early}")
+    print("OK" if ok else "TARGET MISSED")
+    tmp.cleanup()
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

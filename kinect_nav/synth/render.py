@@ -1,0 +1,563 @@
+"""Per-frame renderer: ray-casts the analytic surfaces and rasterises the polygons.
+
+For a camera (origin and camera-to-world rotation in the greenhouse frame, and
+pinhole intrinsics) :func:`render` returns per pixel the camera z-depth of the
+first surface hit (``inf`` where the ray escapes, i.e. the sky), what it is
+(``scene`` class codes), linear RGB radiance (if asked) and the quantities the
+sensor model needs (IR reflectivity, specularity, direct sunlight).
+
+Analytic surfaces are intersected for every pixel at once (each is a plane,
+box or cylinder: one vectorised expression).  Leaves and other small parts are
+convex polygons drawn far-to-near with ``cv2.fillConvexPoly`` into an ID buffer
+(painter's order); each polygon's depth is exact per pixel because 1/z is affine
+in the image for a planar polygon.  The nearer of the two wins per pixel.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from kinect_nav.geometry import Intrinsics
+from kinect_nav.synth import scene as S
+from kinect_nav.synth.textures import sky_colour
+
+INF = np.float32(np.inf)
+
+
+@dataclass
+class Lighting:
+    ambient: np.ndarray      # (3,) irradiance from the sky (diffuse)
+    sun: np.ndarray          # (3,) direct sun irradiance (0 for diffuse light)
+    sun_dir: np.ndarray      # (3,) unit vector toward the sun (world)
+    cloud: float
+
+
+def lighting_for(p: S.SceneParams) -> Lighting:
+    e, a = math.radians(p.sun_elev_deg), math.radians(p.sun_azim_deg)
+    sd = np.array([math.cos(e) * math.sin(a), math.cos(e) * math.cos(a), math.sin(e)], np.float32)
+    warm = np.array([1.0 + p.warmth, 1.0, 1.0 - p.warmth], np.float32)
+    if p.light == "sun":
+        return Lighting(np.array([0.55, 0.6, 0.7], np.float32), 2.6 * warm, sd, 0.1)
+    if p.light == "overcast":
+        return Lighting(np.array([1.0, 1.0, 1.02], np.float32), 0.0 * warm, sd, 0.9)
+    # late-afternoon diffuse light: mostly sky, a weak low sun, warm
+    return Lighting(0.8 * warm * np.array([1.0, 0.98, 0.95], np.float32), 0.25 * warm, sd, 0.6)
+
+
+@dataclass
+class Render:
+    z: np.ndarray          # (H, W) float32 camera z-depth, inf = nothing (sky / out of range)
+    cls: np.ndarray        # (H, W) uint8 class codes (scene.*)
+    rgb: np.ndarray | None  # (H, W, 3) float32 linear radiance
+    ir: np.ndarray         # (H, W) float32 IR reflectivity 0..1
+    gloss: np.ndarray      # (H, W) float32 specularity 0..1
+    sunlit: np.ndarray     # (H, W) float32 direct sun on the surface 0..1
+    world: np.ndarray      # (H, W, 3) float32 world point of the hit (undefined where z = inf)
+
+
+def _noise(scene: S.Scene, a: np.ndarray, b: np.ndarray, scale: float) -> np.ndarray:
+    """Tileable scalar noise sampled at world coordinates (nearest texel)."""
+    t = scene.noise_tex
+    n = t.shape[0]
+    i = np.mod((a / scale).astype(np.int64), n)
+    j = np.mod((b / scale).astype(np.int64), n)
+    return t[j, i]
+
+
+def sun_visibility(scene: S.Scene, P: np.ndarray, light: Lighting) -> np.ndarray:
+    """Fraction of direct sun reaching world points P (N, 3): shadows of the rows and roof."""
+    n = P.shape[0]
+    vis = np.ones(n, np.float32)
+    if float(light.sun.max()) <= 0 or n == 0:
+        return vis
+    s = light.sun_dir
+    hw = scene.half_width
+    X, Y, Z = P[:, 0], P[:, 1], P[:, 2]
+    for side in (1, -1):
+        sx = s[0] * side
+        if sx <= 1e-3:
+            continue
+        face = side * (hw + 0.05)
+        t = (face - X) / s[0]
+        ok = t > 0
+        yh = Y + t * s[1]
+        zh = Z + t * s[2]
+        canopy = scene.lookup(scene.canopy_height[side], yh)
+        # ragged canopy outline and sun flecks through it
+        nz = _noise(scene, yh, zh, 0.03)
+        canopy = canopy + 0.12 * nz
+        shadow = ok & (zh < canopy) & (nz < 0.55)
+        vis = np.where(shadow, vis * np.float32(0.08), vis)
+        # inside the row itself
+        inside = (X * side) > (hw + 0.1)
+        vis = np.where(inside & (Z < scene.lookup(scene.canopy_height[side], Y)), vis * 0.3, vis)
+    # roof structure: trusses across, gutters along, glazing bars
+    if s[2] > 0.05:
+        zr = scene.params.roof_height
+        k = (zr - Z) / s[2]
+        xr = X + k * s[0]
+        yr = Y + k * s[1]
+        truss = np.mod(yr, 4.0) < 0.18
+        gutter = np.mod(xr + 1.0, 3.2) < 0.22
+        bars = np.mod(xr, 0.8) < 0.04
+        vis = vis * np.where(truss | gutter, 0.15, 1.0) * np.where(bars, 0.6, 1.0)
+    return vis.astype(np.float32)
+
+
+def _plane_hits(o: np.ndarray, D: tuple, axis: int, value: float) -> np.ndarray:
+    """Ray parameter of the plane ``coord[axis] = value`` (inf where missed / behind)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = (np.float32(value) - np.float32(o[axis])) / D[axis]
+    lam[~(lam > 1e-3)] = INF
+    lam[np.isnan(lam)] = INF
+    return lam
+
+
+class _Best:
+    def __init__(self, n: int):
+        self.lam = np.full(n, INF, np.float32)
+        self.surf = np.zeros(n, np.int16)   # surface code
+
+    def offer(self, lam: np.ndarray, code: int, ok: np.ndarray | None = None) -> None:
+        better = lam < self.lam
+        if ok is not None:
+            better &= ok
+        np.copyto(self.lam, lam, where=better)
+        np.copyto(self.surf, np.int16(code), where=better)
+
+    def offer_idx(self, idx: np.ndarray, lam: np.ndarray, code: int) -> None:
+        """Offer hits at pixel indices ``idx`` (already known to be nearer)."""
+        self.lam[idx] = lam
+        self.surf[idx] = code
+
+
+# surface codes
+_FLOOR, _WALL_L, _WALL_R, _WALL_END, _WALL_BACK, _ROOF = 1, 2, 3, 4, 5, 6
+_BODY_L, _BODY_R, _BACK_L, _BACK_R = 7, 8, 9, 10
+_BAGF_L, _BAGF_R, _BAGT_L, _BAGT_R = 11, 12, 13, 14
+_HEAD_L, _HEAD_R = 15, 16
+_RAIL0 = 20   # + rail index
+_BOX0 = 40    # + box index * 3 + axis
+_POLY = 100
+
+_IR_BY_CLASS = np.array([0.0, 0.5, 0.6, 0.5, 0.7, 0.6, 0.4, 0.3, 0.4, 0.6, 0.5, 0.4], np.float32)
+
+
+def _poly_sun(scene: S.Scene, light: Lighting) -> np.ndarray:
+    """Direct-sun visibility of every polygon (computed once per scene and lighting)."""
+    key = ("poly_sun", tuple(np.round(light.sun_dir, 6)))
+    cache = scene.__dict__.setdefault("_cache", {})
+    if key not in cache:
+        pol = scene.polys
+        if pol.verts.shape[0] == 0:
+            cache[key] = np.zeros(0, np.float32)
+        else:
+            cen = pol.verts.mean(axis=1)
+            vis = sun_visibility(scene, cen.astype(np.float32), light)
+            hw = scene.half_width
+            depth_in = np.clip((np.abs(cen[:, 0]) - hw) / scene.row_depth, 0, 1)
+            rng = np.random.default_rng(scene.seed + 7)
+            fleck = rng.random(cen.shape[0]) < np.clip(0.9 - 1.6 * depth_in, 0.05, 0.9)
+            vis = vis * np.where(fleck, 1.0, 0.12)
+            ndl = np.abs(pol.normal @ light.sun_dir)
+            cache[key] = (vis * np.maximum(ndl, 0.3)).astype(np.float32)
+    return cache[key]
+
+
+def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: Intrinsics,
+           light: Lighting, want_rgb: bool = True) -> Render:
+    p = scene.params
+    H, W = intr.height, intr.width
+    rays = intr.rays()
+    rx = rays[..., 0].reshape(-1)
+    ry = rays[..., 1].reshape(-1)
+    M = np.asarray(cam_to_world, np.float32)
+    D = tuple((rx * M[k, 0] + ry * M[k, 1] + M[k, 2]).astype(np.float32) for k in range(3))
+    Dx, Dy, Dz = D
+    o = np.asarray(origin, np.float32)
+    n = Dx.shape[0]
+    best = _Best(n)
+    hw = np.float32(scene.half_width)
+
+    # ---- floor
+    with np.errstate(divide="ignore"):
+        lam_floor = -o[2] / Dz
+    lam_floor[~(Dz < -1e-6)] = INF
+    best.offer(lam_floor, _FLOOR)
+    # ---- walls and roof
+    Xw = p.house_half_width
+    best.offer(_plane_hits(o, D, 0, Xw), _WALL_L)
+    best.offer(_plane_hits(o, D, 0, -Xw), _WALL_R)
+    best.offer(_plane_hits(o, D, 1, scene.end_wall_y), _WALL_END)
+    best.offer(_plane_hits(o, D, 1, p.row_start - 6.0), _WALL_BACK)
+    best.offer(_plane_hits(o, D, 2, p.roof_height), _ROOF)
+    # ---- row bodies (dense foliage inside the rows), backdrop of further rows, bags, row heads
+    # (each plane is only evaluated where it could beat what is already nearest)
+    def plane_cands(axis: int, value: float):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lam = (np.float32(value) - o[axis]) / D[axis]
+        idx = np.nonzero((lam > 1e-3) & (lam < best.lam))[0]
+        lam = lam[idx]
+        return idx, lam, tuple(o[k] + lam * D[k][idx] for k in range(3))
+
+    for side, c_body, c_back, c_bf, c_bt, c_head in ((1, _BODY_L, _BACK_L, _BAGF_L, _BAGT_L, _HEAD_L),
+                                                     (-1, _BODY_R, _BACK_R, _BAGF_R, _BAGT_R, _HEAD_R)):
+        idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.body_inset))
+        ok = (Z >= 0) & (Z < scene.lookup(scene.body_height[side], Y)) & scene.lookup(scene.body_present[side], Y)
+        best.offer_idx(idx[ok], lam[ok], c_body)
+        idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.row_depth))
+        ok = (Z >= 0) & (Z < np.maximum(scene.lookup(scene.canopy_height[side], Y) * 1.05, 1.5))
+        ok &= (Y > p.row_start) & (Y < p.row_end)
+        best.offer_idx(idx[ok], lam[ok], c_back)
+        for yh in (p.row_start + 0.15, p.row_end - 0.15):
+            idx, lam, (X, Y, Z) = plane_cands(1, yh)
+            X = X * side
+            ok = (X > scene.half_width + scene.body_inset) & (X < scene.half_width + scene.row_depth)
+            hb = float(scene.lookup(scene.body_height[side], np.array([yh], np.float32))[0])
+            ok &= (Z >= 0) & (Z < hb)
+            best.offer_idx(idx[ok], lam[ok], c_head)
+        if scene.base_height > 0:
+            idx, lam, (X, Y, Z) = plane_cands(0, side * scene.half_width)
+            ok = (Z >= 0) & (Z < scene.base_height) & scene.lookup(scene.bag_present[side], Y)
+            best.offer_idx(idx[ok], lam[ok], c_bf)
+            idx, lam, (X, Y, Z) = plane_cands(2, scene.base_height)
+            X = X * side
+            ok = (X >= scene.half_width) & (X < scene.half_width + scene.base_depth)
+            ok &= scene.lookup(scene.bag_present[side], Y)
+            best.offer_idx(idx[ok], lam[ok], c_bt)
+    # ---- pipe-rails (cylinders along Y)
+    for i, (xc, zc, r) in enumerate(scene.rails):
+        ox, oz = np.float32(o[0] - xc), np.float32(o[2] - zc)
+        a = Dx * Dx + Dz * Dz
+        b = 2 * (ox * Dx + oz * Dz)
+        c = np.float32(ox * ox + oz * oz - r * r)
+        disc = b * b - 4 * a * c
+        with np.errstate(invalid="ignore", divide="ignore"):
+            lam = (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a)
+        Y = o[1] + lam * Dy
+        ok = (disc > 0) & (lam > 1e-3) & (Y > p.row_start) & (Y < p.row_end)
+        best.offer(lam, _RAIL0 + i, ok)
+    # ---- boxes (slab method; a few only)
+    for bi, (lo, hi, _alb, _cls) in enumerate(scene.boxes):
+        tn = np.full(n, -np.inf, np.float32)
+        tf = np.full(n, np.inf, np.float32)
+        axis = np.zeros(n, np.int8)
+        for ax in range(3):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t1 = (np.float32(lo[ax]) - o[ax]) / D[ax]
+                t2 = (np.float32(hi[ax]) - o[ax]) / D[ax]
+            t_near = np.fmin(t1, t2)
+            t_far = np.fmax(t1, t2)
+            par = D[ax] == 0
+            inside = (o[ax] >= lo[ax]) & (o[ax] <= hi[ax])
+            t_near[par] = -np.inf if inside else np.inf
+            t_far[par] = np.inf if inside else -np.inf
+            upd = t_near > tn
+            np.copyto(tn, t_near, where=upd)
+            np.copyto(axis, np.int8(ax), where=upd)
+            np.minimum(tf, t_far, out=tf)
+        ok = (tn <= tf) & (tn > 1e-3)
+        for ax in range(3):
+            best.offer(tn, _BOX0 + bi * 3 + ax, ok & (axis == ax))
+
+    # ---- polygons
+    poly_id, poly_lam, poly_uv = _raster_polys(scene, o, M, intr)
+    best.offer(poly_lam, _POLY)
+    surf = best.surf
+    lam = best.lam
+    hit = np.isfinite(lam)
+    lam0 = np.where(hit, lam, np.float32(0))
+    PX = o[0] + lam0 * Dx
+    PY = o[1] + lam0 * Dy
+    PZ = o[2] + lam0 * Dz
+    cls = np.full(n, S.SKY, np.uint8)
+    gloss = np.zeros(n, np.float32)
+    ir = None
+    if want_rgb:
+        alb = np.zeros((n, 3), np.float32)
+        normal = np.zeros((n, 3), np.float32)
+        normal[:, 2] = 1
+        emit = np.zeros((n, 3), np.float32)      # sky / seen through glass (not lit)
+        ao = np.ones(n, np.float32)
+    footprint = lam0 / np.float32(intr.fx)
+    codes = np.unique(surf)
+    idx_of = {int(c): np.nonzero(surf == c)[0] for c in codes}
+    empty = np.zeros(0, np.int64)
+
+    def sel(code):
+        return idx_of.get(code, empty)
+
+    # floor
+    m = sel(_FLOOR)
+    if m.size:
+        X, Y = PX[m], PY[m]
+        in_rows = (Y >= p.row_start) & (Y <= p.row_end)
+        corridor = in_rows & (np.abs(X) < hw)
+        side_floor = in_rows & ~corridor
+        c = np.where(corridor, S.FLOOR_CORRIDOR, np.where(side_floor, S.FLOOR_SIDE, S.FLOOR_END)).astype(np.uint8)
+        use_cover = side_floor.copy()
+        if p.side_path is not None:
+            sp_side, sy0, sy1 = p.side_path
+            path = side_floor & (X * sp_side > 0) & (Y > sy0) & (Y < sy1)
+            use_cover &= ~path
+        if p.bench_side:
+            bench = side_floor & (X * p.bench_side > 0) & (np.abs(X) < hw + scene.row_depth)
+            c = np.where(bench, S.BENCH_FLOOR, c).astype(np.uint8)
+            use_cover &= ~bench
+        cls[m] = c
+        g = np.full(m.size, 0.05, np.float32)
+        wet_any = np.zeros(m.size, bool)
+        for wx, wy, rx_, ry_ in scene.wet:
+            wet = ((X - wx) / rx_) ** 2 + ((Y - wy) / ry_) ** 2 < 1
+            wet &= _noise(scene, X * 3, Y * 3, 0.05) > -0.3
+            wet_any |= wet
+        g[wet_any] = 0.9
+        gloss[m] = g
+        if want_rgb:
+            col = scene.floor_tex.sample(X, Y, footprint[m])
+            if use_cover.any():
+                k = np.nonzero(use_cover)[0]
+                col[k] = scene.cover_tex.sample(X[k], Y[k], footprint[m][k])
+            col[wet_any] *= 0.55
+            # ambient occlusion near the rows (the rows hide part of the sky)
+            dist_edge = np.maximum(hw - np.abs(X), 0)
+            ao[m] = np.where(corridor, 1.0 - 0.45 * np.exp(-dist_edge / 0.18), 0.5)
+            alb[m] = col
+    # walls / roof / background
+    for code in (_WALL_L, _WALL_R, _WALL_END, _WALL_BACK, _ROOF):
+        m = sel(code)
+        if not m.size:
+            continue
+        cls[m] = S.WALL
+        gloss[m] = 0.0 if code == _ROOF else 0.6
+        if not want_rgb:
+            continue
+        X, Y, Z = PX[m], PY[m], PZ[m]
+        d = np.stack([Dx[m], Dy[m], Dz[m]], axis=1)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        elev = np.arcsin(np.clip(d[:, 2], -1, 1))
+        outside = sky_colour(np.maximum(elev, 0.0), np.zeros_like(elev), light.cloud)
+        below = elev < 0.02
+        amb = float(light.ambient.mean())
+        if code == _ROOF:
+            # whitewashed glass with glazing bars along X every 0.8 m, trusses every 4 m, gutters
+            bars = (np.mod(X, 0.8) < 0.05) | (np.mod(Y, 4.0) < 0.15) | (np.mod(X + 1.0, 3.2) < 0.25)
+            col = outside * 0.9 + 0.25
+            col = np.where(bars[:, None], np.array([0.25, 0.26, 0.27], np.float32) * (amb + 0.3), col)
+            emit[m] = col
+        else:
+            a = Y if code in (_WALL_L, _WALL_R) else X
+            mull = (np.mod(a, 1.0) < 0.05) | (np.abs(Z - 2.5) < 0.04) | (np.abs(Z - 0.55) < 0.03)
+            kick = Z < 0.55
+            # outside through the glass: hazy landscape below the horizon, sky above
+            land = np.array([0.35, 0.38, 0.3], np.float32) * (1 + 0.2 * _noise(scene, a, Z, 0.15))[:, None]
+            col = np.where(below[:, None], land, outside) * 0.85
+            col = np.where(mull[:, None], np.array([0.45, 0.46, 0.47], np.float32) * (amb + 0.2), col)
+            kick_col = np.array([0.38, 0.37, 0.35], np.float32) * (0.9 + 0.1 * _noise(scene, a, Z, 0.02))[:, None]
+            if code == _WALL_END and p.end_wall_door:
+                door = (np.abs(X) < 0.6) & (Z < 2.1)
+                frame_ = door & ((np.abs(np.abs(X) - 0.58) < 0.03) | (np.abs(X) < 0.015) | (Z > 2.05))
+                col = np.where(door[:, None], np.array([0.5, 0.55, 0.52], np.float32), col)
+                col = np.where(frame_[:, None], np.array([0.2, 0.2, 0.21], np.float32), col)
+                kick = kick & ~door
+            col = np.where(kick[:, None], kick_col * (amb + 0.2), col)
+            emit[m] = col
+    # sky (nothing hit)
+    if want_rgb:
+        m = np.nonzero(~hit)[0]
+        if m.size:
+            dz = Dz[m] / np.sqrt(Dx[m] ** 2 + Dy[m] ** 2 + Dz[m] ** 2)
+            emit[m] = sky_colour(np.arcsin(np.clip(dz, 0, 1)), np.zeros(m.size), light.cloud)
+    # row bodies, row heads and backdrop: dense foliage textures
+    for code, dark in ((_BODY_L, 0.45), (_BODY_R, 0.45), (_BACK_L, 0.6), (_BACK_R, 0.6), (_HEAD_L, 0.5),
+                       (_HEAD_R, 0.5)):
+        m = sel(code)
+        if not m.size:
+            continue
+        cls[m] = S.PLANT
+        if want_rgb:
+            Y, Z = PY[m], PZ[m]
+            a = PX[m] if code in (_HEAD_L, _HEAD_R) else Y
+            alb[m] = scene.backdrop_tex.sample(a, Z, footprint[m]) * dark
+            ao[m] = 0.5 + 0.3 * np.clip(Z / 1.5, 0, 1)
+    # bags / pots
+    white = p.base_colour == "white"
+    for code, side, face in ((_BAGF_L, 1, True), (_BAGF_R, -1, True), (_BAGT_L, 1, False), (_BAGT_R, -1, False)):
+        m = sel(code)
+        if not m.size:
+            continue
+        cls[m] = S.BASE
+        gloss[m] = 0.25 if white else 0.5
+        if want_rgb:
+            base = np.array([0.72, 0.72, 0.68] if white else [0.045, 0.045, 0.05], np.float32)
+            v = 1.0 + 0.06 * _noise(scene, PY[m], PZ[m] + PX[m], 0.01)
+            alb[m] = base[None, :] * v[:, None]
+            normal[m] = np.array([-side, 0, 0.0], np.float32) if face else np.array([0, 0, 1.0], np.float32)
+            ao[m] = 0.8
+    # rails
+    for i, (xc, zc, r) in enumerate(scene.rails):
+        m = sel(_RAIL0 + i)
+        if not m.size:
+            continue
+        cls[m] = S.RAIL
+        gloss[m] = 0.9
+        if want_rgb:
+            nrm = np.stack([PX[m] - xc, np.zeros(m.size, np.float32), PZ[m] - zc], axis=1) / r
+            normal[m] = nrm
+            alb[m] = np.array([0.5, 0.5, 0.52], np.float32)
+            # specular highlight of the steel where the normal faces up toward the bright roof
+            emit[m] = (np.clip(nrm[:, 2], 0, 1) ** 8)[:, None] * np.array([0.9, 0.9, 0.95], np.float32)
+    # boxes
+    for bi, (lo, hi, balb, bcls) in enumerate(scene.boxes):
+        for ax in range(3):
+            m = sel(_BOX0 + bi * 3 + ax)
+            if not m.size:
+                continue
+            cls[m] = bcls
+            gloss[m] = 0.3
+            if want_rgb:
+                nrm = np.zeros(3, np.float32)
+                nrm[ax] = -np.sign(D[ax][m[0]]) if D[ax][m[0]] != 0 else 1
+                normal[m] = nrm
+                Pm = (PX[m], PY[m], PZ[m])
+                v = 1.0 + 0.05 * _noise(scene, Pm[(ax + 1) % 3], Pm[(ax + 2) % 3], 0.01)
+                alb[m] = np.asarray(balb, np.float32)[None, :] * v[:, None]
+    # polygons
+    m = sel(_POLY)
+    pol = scene.polys
+    if m.size:
+        pid = poly_id[m]
+        cls[m] = pol.cls[pid]
+        gloss[m] = pol.gloss[pid]
+        if want_rgb:
+            col = pol.albedo[pid]
+            al, ac = poly_uv[0][m], poly_uv[1][m]
+            leaf = pol.kind[pid] == 0
+            # leaf-local shading: darker rim, light midrib, faint side veins
+            r2 = al * al + ac * ac
+            vein = np.where(np.abs(ac) < 0.06, 1.3, 1.0) * (1.0 + 0.06 * np.sin((al - np.abs(ac) * 0.9) * 14.0))
+            f = np.where(leaf, (1.05 - 0.3 * r2) * vein, 1.0)
+            alb[m] = col * f[:, None]
+            normal[m] = pol.normal[pid]
+            ao[m] = pol.shade[pid]
+    ir = _IR_BY_CLASS[cls].copy()
+    if want_rgb:
+        lum = alb.mean(axis=1)
+        nz = lum > 0
+        ir[nz] = np.clip(lum[nz] * 1.6, 0.03, 1.0)
+        if m.size:
+            ir[m] = np.where(pol.kind[poly_id[m]] == 0, 0.7, ir[m])   # leaves are bright in near-IR
+    elif m.size:
+        ir[m] = np.where(pol.kind[poly_id[m]] == 0, 0.7, 0.5)
+    if not white:
+        for code in (_BAGF_L, _BAGF_R, _BAGT_L, _BAGT_R):
+            ir[sel(code)] = 0.06
+    if p.cover == "black":
+        ir[cls == S.FLOOR_SIDE] = 0.06
+
+    sunlit = np.zeros(n, np.float32)
+    if float(light.sun.max()) > 0:
+        li = np.nonzero(hit & (cls != S.WALL) & (surf != _POLY))[0]
+        Pli = np.stack([PX[li], PY[li], PZ[li]], axis=1)
+        vis = sun_visibility(scene, Pli, light)
+        if want_rgb:
+            ndl = np.clip(normal[li] @ light.sun_dir, 0, 1)
+        else:
+            ndl = np.float32(light.sun_dir[2])
+        sunlit[li] = vis * ndl
+        if m.size:
+            sunlit[m] = _poly_sun(scene, light)[poly_id[m]]
+    rgb = None
+    if want_rgb:
+        sky_term = (0.55 + 0.45 * np.clip(normal[:, 2], 0, 1))
+        irr = (ao * sky_term)[:, None] * light.ambient[None, :] + sunlit[:, None] * light.sun[None, :]
+        rgb = alb * irr + emit          # walls/sky have albedo 0 and only "emit" (seen through glass)
+        # aerial perspective: a little haze with distance (greenhouse air, condensation)
+        dist = np.where(hit, lam, 80.0)
+        haze = (1 - np.exp(-dist / 70.0)).astype(np.float32)[:, None]
+        rgb = rgb * (1 - haze) + haze * np.array([0.7, 0.72, 0.72], np.float32) * light.ambient.mean()
+        rgb = rgb.reshape(H, W, 3).astype(np.float32)
+    z = lam.reshape(H, W)
+    return Render(z=z, cls=cls.reshape(H, W), rgb=rgb, ir=ir.reshape(H, W), gloss=gloss.reshape(H, W),
+                  sunlit=sunlit.reshape(H, W), world=np.stack([PX, PY, PZ], axis=1).reshape(H, W, 3))
+
+
+def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics):
+    """Painter's-order ID buffer of the scene's polygons, with exact per-pixel depth.
+
+    Returns (poly index per pixel (N,), lambda per pixel (N,) inf where none,
+    (along, across) leaf-local coordinates per pixel).
+    """
+    H, W = intr.height, intr.width
+    n = H * W
+    pol = scene.polys
+    none = (np.zeros(n, np.int64), np.full(n, INF, np.float32), (np.zeros(n, np.float32), np.zeros(n, np.float32)))
+    if pol.verts.shape[0] == 0:
+        return none
+    V = pol.verts
+    # quick cull on the centroid distance before the full projection
+    cen = V.mean(axis=1)
+    rel = cen - o[None, :]
+    zc = rel @ M[:, 2]
+    keep = np.nonzero((zc > 0.05) & (zc < 40.0))[0]
+    if keep.size == 0:
+        return none
+    Pc = (V[keep] - o[None, None, :]) @ M          # camera coordinates (k, K, 3)
+    zz = Pc[..., 2]
+    ok = zz.min(axis=1) > 0.05
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = Pc[..., 0] / zz * intr.fx + intr.cx
+        v = Pc[..., 1] / zz * intr.fy + intr.cy
+    ok &= (u.max(axis=1) >= 0) & (u.min(axis=1) < W) & (v.max(axis=1) >= 0) & (v.min(axis=1) < H)
+    ok &= (u.max(axis=1) - u.min(axis=1) < W) & (v.max(axis=1) - v.min(axis=1) < H)
+    sel = np.nonzero(ok)[0]
+    if sel.size == 0:
+        return none
+    keep = keep[sel]
+    u, v, zz, Pc = u[sel], v[sel], zz[sel], Pc[sel]
+    order = np.argsort(-zz.mean(axis=1), kind="stable")
+    pts = np.stack([u, v], axis=-1)
+    pts = np.rint(pts * 4.0).astype(np.int32)
+    ids = np.zeros((H, W), np.int32)
+    fill = cv2.fillConvexPoly
+    for j, pt in zip((order + 1).tolist(), list(pts[order])):
+        fill(ids, pt, j, 8, 2)
+    idf = ids.reshape(-1)
+    pix = np.nonzero(idf)[0]
+    lam = np.full(n, INF, np.float32)
+    local_a = np.zeros(n, np.float32)
+    local_c = np.zeros(n, np.float32)
+    out_id = np.zeros(n, np.int64)
+    if pix.size == 0:
+        return out_id, lam, (local_a, local_c)
+    j = idf[pix] - 1
+    # plane of each polygon in camera coordinates: n . p = d
+    nrm_c = pol.normal[keep] @ M                    # (k, 3)
+    dpl = np.einsum("ij,ij->i", nrm_c, Pc[:, 0, :])
+    rays = intr.rays().reshape(-1, 3)[pix]
+    denom = np.einsum("ij,ij->i", rays, nrm_c[j])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lz = dpl[j] / denom
+    zmin, zmax = zz.min(axis=1), zz.max(axis=1)
+    lz = np.where(np.isfinite(lz) & (lz > 0), lz, zz.mean(axis=1)[j])
+    lz = np.clip(lz, zmin[j], zmax[j])
+    lam[pix] = lz
+    out_id[pix] = keep[j]
+    # leaf-local coordinates from the projected outline (vertex 0 = tip, K/4 = side)
+    K = u.shape[1]
+    cu, cv = u.mean(axis=1), v.mean(axis=1)
+    e1 = np.stack([u[:, 0] - cu, v[:, 0] - cv], axis=1)
+    e2 = np.stack([u[:, K // 4] - cu, v[:, K // 4] - cv], axis=1)
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    det = np.where(np.abs(det) < 1e-6, 1e-6, det)
+    pu = (pix % W).astype(np.float32) - cu[j]
+    pv = (pix // W).astype(np.float32) - cv[j]
+    a_ = (pu * e2[j, 1] - pv * e2[j, 0]) / det[j]
+    c_ = (e1[j, 0] * pv - e1[j, 1] * pu) / det[j]
+    local_a[pix] = np.clip(a_, -1.5, 1.5)
+    local_c[pix] = np.clip(c_, -1.5, 1.5)
+    return out_id, lam, (local_a, local_c)

@@ -1,0 +1,239 @@
+"""The scenario registry: families of greenhouse scenes with their camera paths.
+
+A :class:`Scenario` fixes the scene parameters, the mount (one per recording:
+it goes into calibration.yaml), the sensor models and how the sensor moves from
+frame to frame.  ``kinect-nav synth --list`` prints them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from kinect_nav.geometry import Mount
+from kinect_nav.synth.scene import SceneParams
+from kinect_nav.synth.sensor import ColourModel, DepthModel
+from kinect_nav.synth.truth import Pose
+
+PoseFn = Callable[[int, Mount, np.random.Generator], list]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    family: str
+    description: str
+    scene: SceneParams = SceneParams()
+    mount: Mount = Mount()
+    poses: PoseFn = None  # type: ignore[assignment]
+    depth: DepthModel = DepthModel()
+    colour: ColourModel = ColourModel()
+    positive: bool = True
+    frames: int = 20              # default number of frames (CLI without --frames)
+    suite_frames: int = 10        # frames in the default suite
+    suite_layout: str = "tum"     # layout in the default suite
+    exposure_jitter: float = 0.08
+    wb_jitter: float = 0.03
+    start_y: float = 0.0          # where the sensor starts along the corridor
+
+    def parameters(self) -> dict:
+        """JSON-able description of everything that defines the scenario (scenario.json)."""
+        return {
+            "scene": _jsonable(dataclasses.asdict(self.scene)),
+            "mount": dataclasses.asdict(self.mount),
+            "depth_model": dataclasses.asdict(self.depth),
+            "colour_model": _jsonable(dataclasses.asdict(self.colour)),
+            "positive": self.positive,
+            "exposure_jitter": self.exposure_jitter,
+            "wb_jitter": self.wb_jitter,
+            "start_y": self.start_y,
+        }
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    return x
+
+
+# --------------------------------------------------------------------------- camera paths
+
+
+def jitter_path(offset_sd=0.05, heading_sd_deg=3.0, step=0.35, start=0.0) -> PoseFn:
+    """Independent frames along the corridor: the sensor a little off the centre line."""
+    def fn(n: int, mount: Mount, rng: np.random.Generator) -> list:
+        out = []
+        for i in range(n):
+            off = float(np.clip(rng.normal(0, offset_sd), -0.3, 0.3))
+            hd = math.radians(float(np.clip(rng.normal(0, heading_sd_deg), -20, 20)))
+            y = start + i * step + float(rng.uniform(-0.1, 0.1))
+            out.append(Pose.from_truth(hd, off, y, mount))
+        return out
+    return fn
+
+
+def sweep_path(kind: str, start=0.0) -> PoseFn:
+    """offset: -0.25..0.25 m at heading 0; heading: -15..15 deg at offset 0; grid: both at random."""
+    def fn(n: int, mount: Mount, rng: np.random.Generator) -> list:
+        out = []
+        t = np.linspace(0.0, 1.0, n) if n > 1 else np.array([0.5])
+        for i in range(n):
+            y = start + 0.2 * i
+            if kind == "offset":
+                off, hd = -0.25 + 0.5 * t[i], 0.0
+            elif kind == "heading":
+                off, hd = 0.0, math.radians(-15 + 30 * t[i])
+            else:
+                off, hd = float(rng.uniform(-0.25, 0.25)), math.radians(float(rng.uniform(-15, 15)))
+            out.append(Pose.from_truth(hd, off, y, mount))
+        return out
+    return fn
+
+
+def drive_path(speed=0.4, start=0.0) -> PoseFn:
+    """A continuous drive at 30 fps with slow weaving: smooth heading and offset."""
+    def fn(n: int, mount: Mount, rng: np.random.Generator) -> list:
+        ph1, ph2 = rng.uniform(0, 2 * np.pi, 2)
+        w1, w2 = rng.uniform(0.25, 0.4), rng.uniform(0.12, 0.2)   # rad/s
+        out = []
+        for i in range(n):
+            t = i / 30.0
+            # offset follows the integral of the heading's lateral motion, kept bounded
+            hd = math.radians(7.0) * math.sin(w1 * 2 * np.pi * t / 2 + ph1)
+            off = 0.12 * math.sin(w2 * 2 * np.pi * t + ph2)
+            out.append(Pose.from_truth(hd, off, start + speed * t, mount))
+        return out
+    return fn
+
+
+def fixed_path(x: float, y: float, yaw_deg: float, jitter=0.03) -> PoseFn:
+    def fn(n: int, mount: Mount, rng: np.random.Generator) -> list:
+        return [Pose(x + float(rng.uniform(-jitter, jitter)), y + float(rng.uniform(-jitter, jitter)),
+                     math.radians(yaw_deg + float(rng.uniform(-3, 3))), mount) for _ in range(n)]
+    return fn
+
+
+# --------------------------------------------------------------------------- the registry
+
+_P = SceneParams()
+_PAPER_DEPTH = DepthModel()
+_SUN = dataclasses.replace(_P, light="sun", sun_elev_deg=58.0, sun_azim_deg=25.0, warmth=0.05)
+
+SCENARIOS: list[Scenario] = [
+    Scenario("paper_concrete", "paper",
+             "the paper's conditions: 0.5 m level mount, late-afternoon diffuse light, tomatoes, concrete path",
+             _P, poses=jitter_path(), suite_layout="fakenect"),
+    Scenario("paper_soil", "paper",
+             "the paper's conditions on a soil path between cucumber rows (soil under the rows too)",
+             dataclasses.replace(_P, floor="soil", cover="soil", plant_left="cucumber", plant_right="cucumber",
+                                 base="none", overhang=0.08, corridor_width=1.0), poses=jitter_path()),
+    Scenario("sweep_offset", "sweep", "offset swept -0.25..0.25 m at heading 0 (0.5 m, level)",
+             _P, poses=sweep_path("offset"), suite_frames=11),
+    Scenario("sweep_heading", "sweep", "heading swept -15..15 deg at offset 0 (0.5 m, level)",
+             dataclasses.replace(_P, plant_left="pepper", plant_right="pepper", height_left=(0.8, 1.3),
+                                 height_right=(0.8, 1.3)),
+             poses=sweep_path("heading"), suite_frames=11, suite_layout="fakenect"),
+    Scenario("sweep_grid", "sweep", "random offsets -0.25..0.25 m and headings -15..15 deg",
+             dataclasses.replace(_P, floor="gravel"), poses=sweep_path("grid")),
+    Scenario("tilt_down_10", "tilt_roll", "sensor tilted down 10 deg at 0.6 m",
+             _P, mount=Mount(0.6, 10.0, 0.0), poses=jitter_path()),
+    Scenario("tilt_down_20", "tilt_roll", "sensor tilted down 20 deg at 0.8 m, young plants 0.3-0.6 m",
+             dataclasses.replace(_P, plant_left="young", plant_right="young", height_left=(0.3, 0.6),
+                                 height_right=(0.3, 0.6), base="pots", base_colour="black"),
+             mount=Mount(0.8, 20.0, 0.0), poses=jitter_path(), suite_layout="fakenect"),
+    Scenario("roll_left", "tilt_roll", "left side raised 8 deg, tilt 5 deg, at 0.4 m",
+             _P, mount=Mount(0.4, 5.0, 8.0), poses=jitter_path()),
+    Scenario("roll_right", "tilt_roll", "right side raised 8 deg (roll -8), tilt 12 deg, at 0.7 m",
+             dataclasses.replace(_P, floor="soil", cover="black"), mount=Mount(0.7, 12.0, -8.0),
+             poses=jitter_path()),
+    Scenario("distractors_weeds", "distractors",
+             "floor-height weeds and low plants of other colours, dead leaves, a hose and crate lids in the corridor",
+             dataclasses.replace(_P, weeds=28, debris=8), poses=jitter_path()),
+    Scenario("colour_side_path", "corridor_colour_elsewhere",
+             "a side path of the same concrete leaves through a gap in the left row; headland floor at the end",
+             dataclasses.replace(_P, side_path=(1, 2.2, 3.6), row_end=9.0, headland=3.0),
+             poses=jitter_path(step=0.1), suite_layout="fakenect"),
+    Scenario("colour_benches", "corridor_colour_elsewhere",
+             "the right row stands on a bench: corridor-coloured floor visible beneath it",
+             dataclasses.replace(_P, bench_side=-1, height_right=(0.5, 0.8)), poses=jitter_path()),
+    Scenario("pipe_rails", "pipe_rails",
+             "heating pipe-rails (two steel tubes 0.1 m above the floor) along both rows, 0.5 m level",
+             dataclasses.replace(_P, rails=True, corridor_width=1.05), poses=jitter_path(),
+             suite_layout="fakenect"),
+    Scenario("sunlight_shadows", "sunlight",
+             "hard sun: shadows of the rows and the roof structure across the floor, overexposure",
+             _SUN, poses=jitter_path(), depth=dataclasses.replace(_PAPER_DEPTH, sun_washout=1.0),
+             colour=ColourModel(exposure=1.5, target_grey=0.24)),
+    Scenario("sunlight_low", "sunlight",
+             "low sun along a young crop: long ragged row shadows, strong washout of the depth in sunlit patches",
+             dataclasses.replace(_SUN, sun_elev_deg=24.0, sun_azim_deg=-12.0, warmth=0.2, plant_left="young",
+                                 plant_right="young", height_left=(0.5, 0.8), height_right=(0.5, 0.8)),
+             poses=jitter_path(), depth=dataclasses.replace(_PAPER_DEPTH, sun_washout=1.6),
+             colour=ColourModel(exposure=1.8, target_grey=0.22), suite_layout="fakenect"),
+    Scenario("broken_gaps", "broken_edges", "gaps in both rows (missing plants and grow-bags)",
+             dataclasses.replace(_P, gaps=((1, 1.2, 2.1), (-1, 2.6, 3.3), (1, 4.5, 5.2), (-1, 6.0, 7.5))),
+             poses=jitter_path(step=0.15)),
+    Scenario("broken_overhang", "broken_edges", "big leaves overhanging the corridor edges, plants leaning in",
+             dataclasses.replace(_P, plant_left="cucumber", overhang=0.16, big_leaves=40),
+             poses=jitter_path(), suite_layout="fakenect"),
+    Scenario("depth_loss_heavy", "depth_loss", "heavy depth loss: blotches, short range, more noise",
+             _P, poses=jitter_path(),
+             depth=DepthModel(sigma_raw=0.5, max_range_m=3.9, blob_drop=0.35, random_drop=0.03,
+                              edge_drop=0.8)),
+    Scenario("depth_loss_black", "depth_loss",
+             "black grow-bags and ground cover, wet patches on the floor: dropouts on dark/specular surfaces",
+             dataclasses.replace(_P, base_colour="black", cover="black", wet_patches=4),
+             poses=jitter_path(), depth=DepthModel(dark_drop=0.9, specular_drop=0.9, max_range_m=4.6),
+             suite_layout="fakenect"),
+    Scenario("drive", "drive",
+             "a continuous drive at 30 fps with slow weaving (smooth heading and offset), 0.4 m/s",
+             dataclasses.replace(_P, row_end=30.0), poses=drive_path(), frames=150, suite_frames=120,
+             exposure_jitter=0.02, wb_jitter=0.005),
+    Scenario("neg_end_wall", "negative", "end of the row: the end wall with its door 1.5-2 m ahead",
+             dataclasses.replace(_P, row_end=8.0, headland=1.6), poses=fixed_path(0.0, 7.7, 0.0),
+             positive=False, suite_frames=6),
+    Scenario("neg_cart", "negative", "a harvesting cart standing in the corridor 1.2 m ahead",
+             dataclasses.replace(_P, obstacle="cart", obstacle_y=1.2), poses=fixed_path(0.0, 0.0, 0.0),
+             positive=False, suite_frames=6, suite_layout="fakenect"),
+    Scenario("neg_person", "negative", "a person-sized obstacle standing in the corridor 1.0 m ahead",
+             dataclasses.replace(_P, obstacle="person", obstacle_y=1.0), poses=fixed_path(0.0, 0.0, 0.0),
+             positive=False, suite_frames=6),
+    Scenario("neg_facing_row", "negative", "in the headland, facing the head of a plant row 1.5 m away",
+             dataclasses.replace(_P, row_end=8.0, headland=4.0), poses=fixed_path(0.82, 9.6, 180.0),
+             positive=False, suite_frames=6),
+]
+
+FAMILIES = ["paper", "sweep", "tilt_roll", "distractors", "corridor_colour_elsewhere", "pipe_rails", "sunlight",
+            "broken_edges", "depth_loss", "drive", "negative"]
+
+
+def scenario_names() -> list[str]:
+    return [s.name for s in SCENARIOS]
+
+
+def get_scenario(name: str) -> Scenario:
+    for s in SCENARIOS:
+        if s.name == name:
+            return s
+    import difflib
+
+    from kinect_nav.errors import UsageError
+
+    close = difflib.get_close_matches(name, scenario_names(), n=1)
+    hint = f" (did you mean '{close[0]}'?)" if close else ""
+    raise UsageError(f"unknown scenario '{name}'{hint}; `kinect-nav synth --list` lists them")
+
+
+def scenario_index(name: str) -> int:
+    return scenario_names().index(name)
+
+
+def suite() -> list[Scenario]:
+    """The default suite: every scenario (all families, both layouts)."""
+    return list(SCENARIOS)

@@ -1,0 +1,519 @@
+"""The greenhouse scene model.
+
+World frame ("greenhouse frame" G): X to the LEFT of the corridor's direction, Y
+along the corridor (toward its far end), Z up, the floor at Z = 0.  The
+corridor's centre line is X = 0; the corridor floor is the strip |X| < width/2
+between the inner faces of the two rows' bases (grow-bags or pots), from
+``row_start`` to ``row_end`` along Y.  Beyond ``row_end`` there is a headland
+(cross path, same floor) and the end wall.
+
+The scene is made of
+
+* analytic surfaces intersected per pixel (floor, ground cover under the rows,
+  grow-bags, the rows' dense inner "body", backdrop of further rows, glass side
+  and end walls, roof, heating pipe-rails (cylinders), obstacle boxes);
+* many small planar polygons (leaves, stems, twine, fruit, weeds) rasterised
+  with a painter's-order ID buffer and per-polygon planar depth (see render.py).
+
+Everything here is generated once per scene (vectorised numpy); the renderer is
+called per frame with a camera pose.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from kinect_nav.synth import textures as tx
+
+log = logging.getLogger(__name__)
+
+# pixel classes (the renderer's per-pixel "what is seen")
+SKY = 0
+FLOOR_CORRIDOR = 1      # the corridor floor: |X| < width/2, row_start <= Y <= row_end
+FLOOR_SIDE = 2          # floor/ground cover beside the corridor (under rows, in gaps, side paths)
+FLOOR_END = 3           # floor beyond the rows' end (headland) or before their start
+PLANT = 4               # leaves, stems, twine, fruit, the rows' foliage body
+BASE = 5                # grow-bags / pots
+RAIL = 6                # heating pipe-rails
+WALL = 7                # glass walls, roof, structure, far rows backdrop
+OBSTACLE = 8            # cart, boxes, person
+WEED = 9                # floor-height distractors in the corridor
+BENCH_FLOOR = 10        # floor under a bench (corridor-coloured, counts as the row side)
+STRUCTURE = 11          # bench legs, posts
+CLASS_NAMES = {SKY: "sky", FLOOR_CORRIDOR: "floor_corridor", FLOOR_SIDE: "floor_side", FLOOR_END: "floor_end",
+               PLANT: "plant", BASE: "base", RAIL: "rail", WALL: "wall", OBSTACLE: "obstacle", WEED: "weed",
+               BENCH_FLOOR: "bench_floor", STRUCTURE: "structure"}
+#: classes whose boundary with the corridor floor is a corridor edge (the row side)
+ROW_SIDE_CLASSES = (PLANT, BASE, RAIL, BENCH_FLOOR, STRUCTURE)
+
+
+@dataclass(frozen=True)
+class SceneParams:
+    """Everything that defines a scene (the scenario sets these; the seed does the rest)."""
+
+    corridor_width: float = 0.9           # m between the rows' base inner faces
+    row_start: float = -4.0               # Y where the rows begin
+    row_end: float = 22.0                 # Y where the rows end
+    headland: float = 2.5                 # m of cross path between row end and end wall
+    plant_left: str = "tomato"            # tomato | cucumber | pepper | young
+    plant_right: str = "tomato"
+    height_left: tuple = (1.2, 1.9)       # plant heights (m), uniform range
+    height_right: tuple = (1.2, 1.9)
+    overhang: float = 0.06                # mean reach of leaves over the base line into the corridor (m)
+    floor: str = "concrete"               # concrete | soil | gravel
+    cover: str = "white"                  # ground cover under the rows: white | black | soil
+    base: str = "bags"                    # bags | pots | none
+    base_colour: str = "white"            # white | black
+    rails: bool = False                   # heating pipe-rails along both rows
+    gaps: tuple = ()                      # ((side, y0, y1), ...) side +1 left, -1 right: missing plants/bags
+    big_leaves: int = 0                   # large leaves overhanging the corridor edges
+    weeds: int = 0                        # floor-height distractor plants in the corridor
+    debris: int = 0                       # other coloured floor things (hose, crate, dead leaves)
+    side_path: Optional[tuple] = None     # (side, y0, y1): a path of corridor floor leaving sideways
+    bench_side: int = 0                   # +1/-1: that row is on a bench with floor visible beneath
+    light: str = "diffuse"                # diffuse | sun | overcast
+    sun_elev_deg: float = 25.0
+    sun_azim_deg: float = 60.0            # azimuth of the sun from +Y toward +X (left)
+    warmth: float = 0.15                  # warm tint of the light (late afternoon)
+    obstacle: Optional[str] = None        # cart | box | person
+    obstacle_y: float = 2.0               # Y of the obstacle's near face
+    end_wall_door: bool = True
+    house_half_width: float = 7.5
+    roof_height: float = 4.2
+    wet_patches: int = 0                  # dark specular wet patches on the corridor floor
+
+
+@dataclass
+class Polys:
+    """Planar convex polygons (K vertices each) in the world frame."""
+
+    verts: np.ndarray        # (N, K, 3) float32
+    albedo: np.ndarray       # (N, 3) float32 linear reflectance
+    normal: np.ndarray       # (N, 3) float32 unit
+    cls: np.ndarray          # (N,) uint8
+    kind: np.ndarray         # (N,) uint8 0 leaf, 1 stem/twine, 2 fruit, 3 weed/debris
+    shade: np.ndarray        # (N,) float32 ambient occlusion factor 0..1
+    gloss: np.ndarray        # (N,) float32 (specular; also IR dropout tendency)
+
+
+@dataclass
+class Scene:
+    params: SceneParams
+    seed: int
+    floor_tex: tx.Texture
+    cover_tex: tx.Texture
+    backdrop_tex: tx.Texture
+    polys: Polys
+    y0: float                      # lookup tables along Y
+    dy: float
+    bag_present: dict              # side -> bool (n,)
+    body_present: dict             # side -> bool (n,)
+    body_height: dict              # side -> float (n,)
+    canopy_height: dict            # side -> float (n,) (for cast shadows)
+    base_height: float
+    base_depth: float
+    body_inset: float
+    row_depth: float
+    rails: list = field(default_factory=list)          # [(x, z, r)]
+    boxes: list = field(default_factory=list)          # [(lo(3), hi(3), albedo(3), cls)]
+    wet: list = field(default_factory=list)            # [(x, y, rx, ry)]
+    noise_tex: Optional[np.ndarray] = None             # generic 256x256 tileable noise
+
+    @property
+    def half_width(self) -> float:
+        return self.params.corridor_width / 2.0
+
+    def lookup(self, table: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """table value at world Y (the tables are padded: 0/False outside the rows)."""
+        with np.errstate(invalid="ignore"):
+            f = (y - np.float32(self.y0)) * np.float32(1.0 / self.dy)
+            np.clip(f, 0, table.shape[0] - 1, out=f)
+            i = f.astype(np.int32)
+        return np.take(table, i, mode="clip")
+
+    @property
+    def end_wall_y(self) -> float:
+        return self.params.row_end + self.params.headland
+
+
+# --------------------------------------------------------------------------- plant models
+
+_KINDS = {
+    # leaf half-length range (m), aspect (width/length), leaves per metre of stem,
+    # base colour (linear), bare stem bottom fraction
+    "tomato": dict(size=(0.035, 0.07), aspect=0.55, density=90, colour=(0.040, 0.095, 0.020), bare=0.28,
+                   spread=0.32, fruit=True),
+    "cucumber": dict(size=(0.07, 0.12), aspect=0.9, density=30, colour=(0.060, 0.130, 0.025), bare=0.18,
+                     spread=0.34, fruit=False),
+    "pepper": dict(size=(0.03, 0.055), aspect=0.45, density=120, colour=(0.030, 0.080, 0.018), bare=0.1,
+                   spread=0.26, fruit=True),
+    "young": dict(size=(0.025, 0.05), aspect=0.6, density=140, colour=(0.060, 0.135, 0.030), bare=0.0,
+                  spread=0.2, fruit=False),
+}
+
+_K = 10  # vertices per polygon
+
+
+def _leaf_outline(aspect: np.ndarray, kind_round: float) -> np.ndarray:
+    """Unit leaf outlines (N, K, 2): along the midrib (-1 petiole .. +1 tip) and across."""
+    n = aspect.shape[0]
+    th = np.linspace(0.0, 2 * np.pi, _K, endpoint=False)
+    a = np.cos(th)
+    b = np.sin(th)
+    # a pointed tip (toward +a), rounder base; convex for these exponents
+    bw = np.sign(b) * np.abs(b) ** (0.8 + 0.4 * kind_round)
+    along = a + 0.0 * b
+    across = bw * (1.0 - 0.25 * (1 - kind_round) * np.clip(a, 0, 1) ** 2)
+    out = np.empty((n, _K, 2), np.float32)
+    out[..., 0] = along[None, :]
+    out[..., 1] = across[None, :] * aspect[:, None]
+    return out
+
+
+def _orient(centre, midrib, across_dir, half_len, outline):
+    """World vertices (N, K, 3) from centre (N,3), unit axes (N,3) and unit outline (N,K,2)."""
+    return (centre[:, None, :] + outline[..., 0:1] * (half_len[:, None, None] * midrib[:, None, :])
+            + outline[..., 1:2] * (half_len[:, None, None] * across_dir[:, None, :]))
+
+
+def _leaves_for_row(rng: np.random.Generator, p: SceneParams, side: int, kind: str, hrange: tuple,
+                    gaps: list[tuple[float, float]], y_lo: float, y_hi: float, cam_y: float, row_depth: float):
+    """Leaves, stems, twine and fruit of one row (side +1 = left, -1 = right)."""
+    k = _KINDS[kind]
+    hw = p.corridor_width / 2.0
+    spacing = 0.45 if kind != "young" else 0.3
+    ys = np.arange(y_lo + rng.uniform(0, spacing), y_hi, spacing)
+    ys = ys + rng.uniform(-0.06, 0.06, ys.size)
+    keep = np.ones(ys.size, bool)
+    for g0, g1 in gaps:
+        keep &= ~((ys > g0 - 0.15) & (ys < g1 + 0.15))
+    ys = ys[keep]
+    # two plant lines per row: inner (toward the corridor) and outer
+    lines = [(hw + 0.16, 1.0), (hw + row_depth - 0.18, 0.55)]
+    leaf_c, leaf_m, leaf_a, leaf_len, leaf_aspect, leaf_col, leaf_shade, leaf_round = [], [], [], [], [], [], [], []
+    stems = []
+    fruit = []
+    reach = _reach_profile(rng, ys.size, p.overhang)
+    for line_x, frac in lines:
+        n_pl = ys.size
+        if n_pl == 0:
+            continue
+        heights = rng.uniform(hrange[0], hrange[1], n_pl)
+        px = side * (line_x + rng.uniform(-0.03, 0.03, n_pl))
+        py = ys + (rng.uniform(-0.1, 0.1, n_pl) if frac < 1 else 0)
+        # level of detail: fewer, larger leaves far from where the camera will be
+        dist = np.abs(py - cam_y)
+        lod = np.clip(dist / 4.5, 1.0, 4.0)
+        plant_tone = rng.uniform(0.75, 1.25, n_pl)
+        plant_hue = rng.uniform(-0.15, 0.15, n_pl)
+        counts = np.maximum(4, (k["density"] * heights * frac / lod ** 2)).astype(np.int64)
+        idx = np.repeat(np.arange(n_pl), counts)
+        m = idx.size
+        H = heights[idx]
+        bare = k["bare"] * H
+        z = bare + (H - bare) * rng.beta(1.3, 1.0, m)
+        az = rng.uniform(0, 2 * np.pi, m)
+        r = k["spread"] * (0.25 + 0.75 * rng.random(m) ** 0.7) * np.where(z > H * 0.85, 0.6, 1.0)
+        cx = px[idx] + r * np.cos(az)
+        cy = py[idx] + r * np.sin(az) * 0.8
+        # leaves reaching into the corridor: limited by a smoothly varying reach
+        lim = side * (hw - reach[idx % max(1, reach.size)] * (0.6 + 0.8 * (z / np.maximum(H, 1e-3)) * (1 - z / (H + 0.5))))
+        inner = (cx - lim) * side < 0
+        cx = np.where(inner, lim + (cx - lim) * 0.15, cx)
+        cz = z
+        size = rng.uniform(k["size"][0], k["size"][1], m) * lod[idx] ** 0.85
+        droop = np.radians(rng.uniform(10, 55, m))
+        mid = np.stack([np.cos(az) * np.cos(droop), np.sin(az) * np.cos(droop), -np.sin(droop)], axis=1)
+        twist = rng.uniform(-0.6, 0.6, m)
+        acr = np.stack([-np.sin(az), np.cos(az), np.zeros(m)], axis=1)
+        acr = acr * np.cos(twist)[:, None] + np.array([0, 0, 1.0])[None, :] * np.sin(twist)[:, None]
+        acr /= np.linalg.norm(acr, axis=1, keepdims=True)
+        centre = np.stack([cx + mid[:, 0] * size, cy + mid[:, 1] * size, cz + mid[:, 2] * size], axis=1)
+        base_col = np.asarray(k["colour"], np.float32)
+        tone = plant_tone[idx] * rng.uniform(0.7, 1.3, m)
+        col = base_col[None, :] * tone[:, None]
+        # hue: yellower (more red) or bluer, lower/older leaves yellow a bit
+        old = np.clip((0.5 - z / np.maximum(H, 1e-3)), 0, 0.5) * rng.random(m)
+        col[:, 0] *= 1.0 + plant_hue[idx] + 1.6 * old
+        col[:, 2] *= 1.0 - 0.5 * plant_hue[idx]
+        yellow = rng.random(m) < 0.015
+        col[yellow] = np.array([0.16, 0.14, 0.03]) * rng.uniform(0.7, 1.2, (int(yellow.sum()), 1))
+        # ambient occlusion: deeper into the row and lower = darker
+        depth_in = np.clip((side * cx - hw) / row_depth, 0, 1)
+        shade = (0.35 + 0.65 * (1 - depth_in) ** 1.5) * (0.55 + 0.45 * np.clip(z / 1.2, 0, 1))
+        leaf_c.append(centre)
+        leaf_m.append(mid)
+        leaf_a.append(acr)
+        leaf_len.append(size)
+        leaf_aspect.append(k["aspect"] * rng.uniform(0.8, 1.2, m))
+        leaf_col.append(col)
+        leaf_shade.append(shade)
+        leaf_round.append(np.full(m, 1.0 if kind == "cucumber" else 0.0))
+        # stems (vertical quads) and twine to the wire above
+        stems.append((px, py, heights, frac))
+        if k["fruit"] and frac == 1.0:
+            nf = int(n_pl * 1.5)
+            j = rng.integers(0, n_pl, nf)
+            fz = rng.uniform(0.35, 0.9, nf) * heights[j]
+            fx = px[j] + side * rng.uniform(-0.05, 0.1, nf)
+            fy = py[j] + rng.uniform(-0.1, 0.1, nf)
+            ripe = rng.random(nf)
+            fcol = np.where(ripe[:, None] < 0.4, np.array([[0.35, 0.03, 0.02]]),
+                            np.where(ripe[:, None] < 0.6, np.array([[0.3, 0.12, 0.02]]),
+                                     np.array([[0.08, 0.15, 0.03]])))
+            if kind == "pepper":
+                fcol = np.where(ripe[:, None] < 0.5, np.array([[0.3, 0.02, 0.01]]), np.array([[0.35, 0.2, 0.0]]))
+            fruit.append((fx, fy, fz, rng.uniform(0.025, 0.04, nf), fcol))
+    return (leaf_c, leaf_m, leaf_a, leaf_len, leaf_aspect, leaf_col, leaf_shade, leaf_round), stems, fruit
+
+
+def _reach_profile(rng: np.random.Generator, n: int, mean: float) -> np.ndarray:
+    """Per-plant reach over the base line (m), smoothly varying along the row."""
+    if n == 0:
+        return np.zeros(1)
+    raw = rng.gamma(2.0, mean / 2.0, n)
+    k = np.array([0.25, 0.5, 0.25])
+    return np.convolve(np.pad(raw, 1, mode="edge"), k, mode="valid")
+
+
+def _stem_polys(stems, side: int, base_h: float):
+    """Vertical thin quads for stems and (above the plants) white twine."""
+    out_v, out_c, out_k = [], [], []
+    for px, py, heights, frac in stems:
+        n = px.size
+        w = 0.007
+        z0 = np.full(n, base_h)
+        for (za, zb, col, width) in ((z0, heights, (0.05, 0.07, 0.02), w), (heights, np.full(n, 3.2),
+                                                                              (0.55, 0.55, 0.5), 0.0015)):
+            if frac < 1 and width < w:
+                continue
+            v = np.zeros((n, _K, 3), np.float32)
+            # a quad repeated to K vertices: (x-w, z0) (x+w, z0) (x+w, z1) (x-w, z1)
+            q = [(-width, za), (width, za), (width, zb), (-width, zb)]
+            for i in range(_K):
+                dx, zz = q[min(i * 4 // _K, 3)]
+                v[:, i, 0] = px + dx
+                v[:, i, 1] = py
+                v[:, i, 2] = zz
+            out_v.append(v)
+            out_c.append(np.tile(np.asarray(col, np.float32), (n, 1)) * np.random.default_rng(n).uniform(0.8, 1.2, (n, 1)))
+            out_k.append(np.full(n, 1, np.uint8))
+    return out_v, out_c, out_k
+
+
+def _disc_polys(cx, cy, cz, r, normal_hint):
+    """Small round polygons facing ``normal_hint`` (N, 3)."""
+    n = cx.size
+    nrm = normal_hint / np.linalg.norm(normal_hint, axis=1, keepdims=True)
+    up = np.array([0, 0, 1.0])
+    a = np.cross(nrm, up)
+    bad = np.linalg.norm(a, axis=1) < 1e-6
+    a[bad] = np.array([1.0, 0, 0])
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    b = np.cross(nrm, a)
+    th = np.linspace(0, 2 * np.pi, _K, endpoint=False)
+    c = np.stack([cx, cy, cz], axis=1)
+    v = c[:, None, :] + r[:, None, None] * (np.cos(th)[None, :, None] * a[:, None, :]
+                                           + np.sin(th)[None, :, None] * b[:, None, :])
+    return v.astype(np.float32), nrm.astype(np.float32)
+
+
+def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0) -> Scene:
+    """Generate the scene's textures, tables and polygons (deterministic for a seed)."""
+    rng = np.random.default_rng(seed)
+    p = params
+    hw = p.corridor_width / 2
+    floor_tex = {"concrete": tx.concrete, "soil": tx.soil, "gravel": tx.gravel}[p.floor](rng)
+    if p.cover == "soil":
+        cover_tex = tx.soil(rng)
+    else:
+        cover_tex = tx.ground_cover(rng, white=(p.cover == "white"))
+    backdrop = tx.foliage_backdrop(rng)
+    noise_tex = tx.tileable_noise(rng, 256, 6, 5)
+    row_depth = 0.75
+    base_h = {"bags": 0.11, "pots": 0.22, "none": 0.0}[p.base]
+    base_d = {"bags": 0.2, "pots": 0.24, "none": 0.0}[p.base]
+    body_inset = 0.12
+    y_lo = p.row_start
+    y_hi = p.row_end
+    dy = 0.02
+    ygrid = np.arange(y_lo - 10.0, p.row_end + p.headland + 10.0, dy)
+    bag_present, body_present, body_height, canopy_height = {}, {}, {}, {}
+    polys_parts = []
+    fruit_all = []
+    stems_all = []
+    for side, kind, hr in ((1, p.plant_left, p.height_left), (-1, p.plant_right, p.height_right)):
+        gaps = [(g0, g1) for (s, g0, g1) in p.gaps if s == side]
+        if p.side_path is not None and p.side_path[0] == side:
+            gaps.append((p.side_path[1], p.side_path[2]))
+        in_row = (ygrid >= y_lo) & (ygrid <= y_hi)
+        for g0, g1 in gaps:
+            in_row &= ~((ygrid >= g0) & (ygrid <= g1))
+        if p.base == "bags":
+            period, length = 1.0, 0.92
+        else:
+            period, length = 0.45, 0.26
+        ph = rng.uniform(0, period)
+        bag = in_row & (np.mod(ygrid - y_lo + ph, period) < length) if p.base != "none" else np.zeros_like(in_row)
+        bag_present[side] = bag
+        body_present[side] = in_row
+        # foliage body height follows a smooth random profile
+        prof = tx.value_noise(rng, (1, ygrid.size), ygrid.size * dy / 2.0, 2)[0]
+        h_mean = 0.5 * (hr[0] + hr[1])
+        canopy = np.clip(h_mean + 0.5 * (hr[1] - hr[0]) * prof, 0.2, 3.0)
+        canopy_height[side] = np.where(in_row, canopy, 0.0).astype(np.float32)
+        body_height[side] = np.where(in_row, np.maximum(0.0, canopy * 0.8 - 0.05), 0.0).astype(np.float32)
+        (lc, lm, la, ll, lasp, lcol, lsh, lround), stems, fruit = _leaves_for_row(
+            rng, p, side, kind, hr, gaps, y_lo, y_hi, cam_y, row_depth)
+        for c, m, a, L, asp, col, sh, rd in zip(lc, lm, la, ll, lasp, lcol, lsh, lround):
+            outline = _leaf_outline(asp.astype(np.float32), float(rd[0]) if rd.size else 0.0)
+            v = _orient(c, m, a, L, outline)
+            nrm = np.cross(m, a)
+            nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+            nrm[nrm[:, 2] < 0] *= -1
+            polys_parts.append(dict(v=v, col=col, n=nrm, cls=PLANT, kind=0, shade=sh,
+                                    gloss=np.full(col.shape[0], 0.15, np.float32)))
+        stems_all.append((stems, side))
+        fruit_all.extend(fruit)
+    # big overhanging leaves at the corridor edges
+    if p.big_leaves:
+        nb = p.big_leaves
+        side = np.where(rng.random(nb) < 0.5, 1, -1)
+        by = rng.uniform(max(y_lo, cam_y + 0.8), min(y_hi, cam_y + 7.0), nb)
+        bz = rng.uniform(0.15, 0.7, nb)
+        L = rng.uniform(0.12, 0.22, nb)
+        az = np.where(side > 0, np.pi, 0.0) + rng.uniform(-0.5, 0.5, nb)
+        droop = np.radians(rng.uniform(15, 45, nb))
+        mid = np.stack([np.cos(az) * np.cos(droop), np.sin(az) * np.cos(droop), -np.sin(droop)], axis=1)
+        acr = np.stack([-np.sin(az), np.cos(az), np.zeros(nb)], axis=1)
+        cx = side * (hw + 0.05) + mid[:, 0] * L
+        centre = np.stack([cx, by + mid[:, 1] * L, bz + mid[:, 2] * L], axis=1)
+        outline = _leaf_outline(np.full(nb, 0.8, np.float32), 1.0)
+        v = _orient(centre, mid, acr, L, outline)
+        nrm = np.cross(mid, acr)
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+        nrm[nrm[:, 2] < 0] *= -1
+        col = np.array([0.06, 0.13, 0.025])[None, :] * rng.uniform(0.8, 1.3, (nb, 1))
+        polys_parts.append(dict(v=v, col=col, n=nrm, cls=PLANT, kind=0, shade=np.full(nb, 0.9),
+                                gloss=np.full(nb, 0.15, np.float32)))
+    for stems, side in stems_all:
+        sv, sc, sk = _stem_polys(stems, side, base_h)
+        for v, c, k in zip(sv, sc, sk):
+            nrm = np.tile(np.array([0, -1.0, 0], np.float32), (v.shape[0], 1))
+            polys_parts.append(dict(v=v, col=c, n=nrm, cls=PLANT, kind=1, shade=np.full(v.shape[0], 0.7),
+                                    gloss=np.zeros(v.shape[0], np.float32)))
+    for fx, fy, fz, fr, fcol in fruit_all:
+        v, nrm = _disc_polys(fx, fy, fz, fr, np.tile(np.array([0, -1.0, 0.2]), (fx.size, 1)))
+        polys_parts.append(dict(v=v, col=fcol, n=nrm, cls=PLANT, kind=2, shade=np.full(fx.size, 0.8),
+                                gloss=np.full(fx.size, 0.5, np.float32)))
+    # floor-height distractors in the corridor: weeds (rosettes) of other colours
+    if p.weeds:
+        nw = p.weeds
+        wy = rng.uniform(max(y_lo, cam_y + 0.9), min(y_hi, cam_y + 4.5), nw)
+        wx = rng.uniform(-hw + 0.05, hw - 0.05, nw)
+        palette = np.array([[0.20, 0.22, 0.02], [0.16, 0.04, 0.10], [0.22, 0.15, 0.07], [0.05, 0.2, 0.04],
+                            [0.3, 0.28, 0.05]])
+        per = rng.integers(5, 14, nw)
+        idx = np.repeat(np.arange(nw), per)
+        m = idx.size
+        az = rng.uniform(0, 2 * np.pi, m)
+        L = rng.uniform(0.02, 0.06, m) * rng.uniform(0.7, 1.8, nw)[idx]
+        mid = np.stack([np.cos(az), np.sin(az), np.full(m, 0.25)], axis=1)
+        mid /= np.linalg.norm(mid, axis=1, keepdims=True)
+        acr = np.stack([-np.sin(az), np.cos(az), np.zeros(m)], axis=1)
+        centre = np.stack([wx[idx] + mid[:, 0] * L, wy[idx] + mid[:, 1] * L, 0.008 + mid[:, 2] * L], axis=1)
+        outline = _leaf_outline(np.full(m, 0.5, np.float32), 0.0)
+        v = _orient(centre, mid, acr, L, outline)
+        nrm = np.cross(mid, acr)
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+        nrm[nrm[:, 2] < 0] *= -1
+        col = palette[rng.integers(0, len(palette), nw)][idx] * rng.uniform(0.8, 1.2, (m, 1))
+        polys_parts.append(dict(v=v, col=col, n=nrm, cls=WEED, kind=3, shade=np.full(m, 1.0),
+                                gloss=np.zeros(m, np.float32)))
+    if p.debris:
+        nd = p.debris
+        dyy = rng.uniform(cam_y + 1.0, cam_y + 5.0, nd)
+        dxx = rng.uniform(-hw + 0.1, hw - 0.1, nd)
+        r = rng.uniform(0.04, 0.12, nd)
+        v, nrm = _disc_polys(dxx, dyy, np.full(nd, 0.006), r, np.tile(np.array([0, 0, 1.0]), (nd, 1)))
+        pal = np.array([[0.5, 0.15, 0.02], [0.05, 0.1, 0.4], [0.22, 0.14, 0.06], [0.6, 0.6, 0.1]])
+        col = pal[rng.integers(0, len(pal), nd)]
+        polys_parts.append(dict(v=v, col=col, n=nrm, cls=WEED, kind=3, shade=np.ones(nd),
+                                gloss=np.full(nd, 0.3, np.float32)))
+    polys = _concat_polys(polys_parts)
+    rails = []
+    if p.rails:
+        for side in (1, -1):
+            # two steel tubes on brackets: one just inside the corridor edge, one under the row
+            rails.append((side * (hw - 0.07), 0.1, 0.0255))
+            rails.append((side * (hw + 0.18), 0.1, 0.0255))
+    boxes = []
+    if p.obstacle == "cart":
+        y = p.obstacle_y
+        boxes.append((np.array([-0.33, y, 0.15]), np.array([0.33, y + 1.2, 0.9]), np.array([0.35, 0.36, 0.38]), OBSTACLE))
+        boxes.append((np.array([-0.3, y, 0.0]), np.array([0.3, y + 1.1, 0.15]), np.array([0.08, 0.08, 0.09]), OBSTACLE))
+    elif p.obstacle == "box":
+        y = p.obstacle_y
+        boxes.append((np.array([-0.4, y, 0.0]), np.array([0.4, y + 0.6, 1.75]), np.array([0.45, 0.33, 0.2]), OBSTACLE))
+    elif p.obstacle == "person":
+        y = p.obstacle_y
+        boxes.append((np.array([-0.22, y, 0.0]), np.array([0.22, y + 0.3, 0.85]), np.array([0.06, 0.07, 0.12]), OBSTACLE))
+        boxes.append((np.array([-0.25, y, 0.85]), np.array([0.25, y + 0.3, 1.45]), np.array([0.5, 0.12, 0.08]), OBSTACLE))
+        boxes.append((np.array([-0.1, y + 0.05, 1.45]), np.array([0.1, y + 0.25, 1.72]), np.array([0.5, 0.35, 0.28]), OBSTACLE))
+    if p.bench_side:
+        s = p.bench_side
+        x0, x1 = sorted((s * hw, s * (hw + row_depth)))
+        boxes.append((np.array([x0, y_lo, 0.72]), np.array([x1, y_hi, 0.78]), np.array([0.5, 0.5, 0.52]), STRUCTURE))
+        for yl in np.arange(y_lo + 0.5, y_hi, 2.0):
+            xl = s * (hw + 0.03)
+            boxes.append((np.array([min(xl, xl + s * 0.04), yl, 0.0]), np.array([max(xl, xl + s * 0.04), yl + 0.04, 0.72]),
+                          np.array([0.4, 0.4, 0.42]), STRUCTURE))
+    wet = []
+    for _ in range(p.wet_patches):
+        wet.append((rng.uniform(-hw, hw), rng.uniform(cam_y + 1.0, cam_y + 6.0), rng.uniform(0.1, 0.35),
+                    rng.uniform(0.2, 0.8)))
+    sc = Scene(params=p, seed=seed, floor_tex=floor_tex, cover_tex=cover_tex, backdrop_tex=backdrop, polys=polys,
+               y0=float(ygrid[0]), dy=dy, bag_present=bag_present, body_present=body_present,
+               body_height=body_height, canopy_height=canopy_height, base_height=base_h, base_depth=base_d,
+               body_inset=body_inset, row_depth=row_depth, rails=rails, boxes=boxes, wet=wet, noise_tex=noise_tex)
+    if p.bench_side:
+        # the bench row: plants sit on the bench, no bags on the floor, floor visible beneath
+        s = p.bench_side
+        sc.bag_present[s] = np.zeros_like(sc.bag_present[s])
+        sc.body_present[s] = np.zeros_like(sc.body_present[s])
+    log.debug("scene %d: %d polygons", seed, polys.verts.shape[0])
+    return sc
+
+
+def _concat_polys(parts: list[dict]) -> Polys:
+    if not parts:
+        z = np.zeros((0, _K, 3), np.float32)
+        return Polys(z, np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32), np.zeros(0, np.uint8),
+                     np.zeros(0, np.uint8), np.zeros(0, np.float32), np.zeros(0, np.float32))
+    verts = np.concatenate([d["v"] for d in parts]).astype(np.float32)
+    albedo = np.concatenate([np.asarray(d["col"], np.float32) for d in parts])
+    normal = np.concatenate([np.asarray(d["n"], np.float32) for d in parts])
+    cls = np.concatenate([np.full(d["v"].shape[0], d["cls"], np.uint8) for d in parts])
+    kind = np.concatenate([np.full(d["v"].shape[0], d["kind"], np.uint8) for d in parts])
+    shade = np.concatenate([np.asarray(d["shade"], np.float32) for d in parts])
+    gloss = np.concatenate([np.asarray(d["gloss"], np.float32) for d in parts])
+    return Polys(verts, np.clip(albedo, 0, 1), normal, cls, kind, shade, gloss)
+
+
+def bench_polys_offset(scene: Scene) -> float:  # pragma: no cover - reserved
+    return 0.0
+
+
+def corridor_direction() -> np.ndarray:
+    """The corridor's centre line direction in the world frame (pointing away)."""
+    return np.array([0.0, 1.0, 0.0])
+
+
+def rot_z(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

@@ -1,0 +1,153 @@
+"""The Kinect v1 sensor model: structured-light depth and the colour camera.
+
+Depth (:func:`kinect_raw_depth`) works in the disparity domain, like the device:
+the exact z-depth from the renderer becomes continuous raw disparity with
+libfreenect's formula (geometry.metres_to_raw's inverse), gets Gaussian noise
+(white plus a low-frequency component), and is rounded to integer raw units,
+so the quantisation steps are exactly Kinect's (about 2.6 mm at 1 m, 4 cm at
+4 m).  Readings are then removed where a Kinect loses them: the projector's
+shadow beside foreground edges, a band at depth discontinuities, beyond the
+range limit, on dark or specular surfaces, and where direct sunlight washes the
+projected pattern out.  2047 = no reading.
+
+Colour (:func:`colour_image`): exposure and white balance, vignetting, lens
+blur, shot and read noise, a display gamma and 8-bit clipping.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from kinect_nav.geometry import DISPARITY_A, DISPARITY_B, RAW_NO_READING, Intrinsics
+from kinect_nav.synth import scene as S
+
+#: the IR projector sits ~7.5 cm along +x (image right) of the IR camera
+PROJECTOR_BASELINE_IR_M = 0.075
+
+
+@dataclass(frozen=True)
+class DepthModel:
+    sigma_raw: float = 0.4            # white disparity noise (raw units)
+    sigma_raw_lowfreq: float = 0.25   # spatially correlated disparity noise (raw units)
+    max_range_m: float = 5.2          # readings fade out over the last metre before this
+    min_range_m: float = 0.5
+    edge_drop: float = 0.5            # probability of losing a pixel at a depth discontinuity
+    dark_drop: float = 0.6            # probability scale of losing dark (low IR) surfaces
+    specular_drop: float = 0.6        # probability scale of losing specular surfaces
+    sun_washout: float = 0.0          # 0..1: how strongly direct sun washes the pattern out
+    random_drop: float = 0.003        # isolated missing pixels
+    blob_drop: float = 0.0            # heavy loss: fraction of the image lost in blotches
+
+
+def _blobs(rng: np.random.Generator, shape: tuple[int, int], cells: tuple[int, int]) -> np.ndarray:
+    """Smooth random field in ~[-1, 1] (bicubic upsampled random grid)."""
+    g = rng.uniform(-1, 1, (cells[1], cells[0])).astype(np.float32)
+    return cv2.resize(g, (shape[1], shape[0]), interpolation=cv2.INTER_CUBIC)
+
+
+def projector_shadow(z: np.ndarray, intr: Intrinsics, baseline_m: float) -> np.ndarray:
+    """Pixels the projector (``baseline_m`` along +x of this camera) does not illuminate.
+
+    A point at column u and depth z is at projector column u - f*b/z.  Scanning
+    a row, a point is hidden from the projector if some point to its right has
+    a projector column at or left of its own (the order flips): a band of no
+    reading just left of every foreground edge, as on the device.
+    """
+    H, W = z.shape
+    u = np.arange(W, dtype=np.float32)[None, :]
+    zf = np.where(np.isfinite(z) & (z > 0), z, np.float32(1e6))
+    up = u - np.float32(intr.fx * baseline_m) / zf
+    # minimum of up over columns strictly to the right
+    rev = np.minimum.accumulate(up[:, ::-1], axis=1)[:, ::-1]
+    right_min = np.concatenate([rev[:, 1:], np.full((H, 1), np.inf, np.float32)], axis=1)
+    return right_min < up - 0.35
+
+
+def kinect_raw_depth(z: np.ndarray, cls: np.ndarray, ir: np.ndarray, gloss: np.ndarray, sunlit: np.ndarray,
+                     intr: Intrinsics, model: DepthModel, rng: np.random.Generator,
+                     projector_baseline_m: float = PROJECTOR_BASELINE_IR_M) -> np.ndarray:
+    """Raw 11-bit disparity (uint16, 2047 = none) from exact z-depth (inf = nothing)."""
+    H, W = z.shape
+    valid = np.isfinite(z) & (z > model.min_range_m)
+    zf = np.where(valid, z, np.float32(1.0)).astype(np.float32)
+    # ---- projector shadow and discontinuity band
+    valid &= ~projector_shadow(np.where(valid, z, np.inf), intr, projector_baseline_m)
+    zmin = cv2.erode(zf, np.ones((3, 3), np.uint8))
+    zmax = cv2.dilate(zf, np.ones((3, 3), np.uint8))
+    jump = (zmax - zmin) > 0.06 * zf
+    drop = rng.random((H, W), dtype=np.float32) < model.edge_drop
+    valid &= ~(jump & drop & (zf > zmin + 0.03 * zf))        # the background side of edges mostly
+    valid &= ~(jump & (rng.random((H, W), dtype=np.float32) < model.edge_drop * 0.3))
+    # ---- range limit: fades over the last metre, earlier for dark surfaces; blotchy
+    blob = _blobs(rng, (H, W), (24, 18))
+    speck = rng.random((H, W), dtype=np.float32)
+    refl = np.clip(ir, 0.05, 1.0)
+    eff = zf / np.sqrt(np.clip(refl / 0.6, 0.25, 1.5))
+    fade = np.clip((eff - (model.max_range_m - 1.0)) / 1.0, 0, 1)
+    valid &= ~(fade > 0.5 * (blob * 0.5 + 0.5) + 0.5 * speck)
+    # ---- dark and specular surfaces
+    blob2 = _blobs(rng, (H, W), (64, 48)) * 0.5 + 0.5
+    dark = np.clip((0.15 - refl) / 0.15, 0, 1) * model.dark_drop
+    spec = np.clip((gloss - 0.4) / 0.6, 0, 1) * model.specular_drop
+    valid &= ~((dark * (0.4 + 0.6 * blob2)) > speck * 0.9)
+    valid &= ~((spec * blob2) > 0.35 + 0.3 * speck)
+    # ---- sunlight washout
+    if model.sun_washout > 0:
+        blob3 = _blobs(rng, (H, W), (16, 12)) * 0.5 + 0.5
+        wash = sunlit * refl * model.sun_washout
+        valid &= ~(wash > 0.25 + 0.5 * blob3 * (0.7 + 0.3 * speck))
+    # ---- heavy loss in blotches
+    if model.blob_drop > 0:
+        blob4 = _blobs(rng, (H, W), (12, 9)) * 0.5 + 0.5
+        valid &= ~(blob4 < model.blob_drop)
+    valid &= ~(rng.random((H, W), dtype=np.float32) < model.random_drop)
+    # ---- disparity noise and quantisation
+    disp = (1.0 / zf - DISPARITY_B) / DISPARITY_A
+    lf = _blobs(rng, (H, W), (40, 30)) * np.float32(model.sigma_raw_lowfreq * 1.7)
+    disp = disp + rng.normal(0.0, model.sigma_raw, (H, W)).astype(np.float32) + lf
+    raw = np.rint(disp)
+    valid &= (raw >= 0) & (raw < RAW_NO_READING) & (1.0 / (raw * DISPARITY_A + DISPARITY_B) > 0)
+    out = np.where(valid, raw, RAW_NO_READING).astype(np.uint16)
+    return out
+
+
+@dataclass(frozen=True)
+class ColourModel:
+    exposure: float = 1.0          # overall gain on top of auto-exposure
+    wb: tuple = (1.0, 1.0, 1.0)    # white-balance gains (R, G, B)
+    vignette: float = 0.35         # relative fall-off at the image corners
+    blur_sigma: float = 0.8        # px
+    read_noise: float = 0.006      # linear units
+    shot_noise: float = 0.012
+    target_grey: float = 0.20      # auto-exposure target (mean linear luminance)
+
+
+def auto_exposure(rgb: np.ndarray, target: float) -> float:
+    """Gain that brings the frame's (sub-sampled, clipped) mean luminance to ``target``."""
+    lum = rgb[::8, ::8].mean(axis=2)
+    m = float(np.clip(lum, 0, 4.0).mean())
+    return target / max(m, 1e-4)
+
+
+def colour_image(rgb_lin: np.ndarray, model: ColourModel, gain: float, rng: np.random.Generator) -> np.ndarray:
+    """Linear radiance (H, W, 3) to an 8-bit RGB image."""
+    H, W = rgb_lin.shape[:2]
+    x = rgb_lin * np.float32(gain * model.exposure) * np.asarray(model.wb, np.float32)[None, None, :]
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    r2 = ((xx - W / 2) ** 2 + (yy - H / 2) ** 2) / ((W / 2) ** 2 + (H / 2) ** 2)
+    x *= (1.0 - model.vignette * r2 ** 1.5)[..., None]
+    if model.blur_sigma > 0:
+        x = cv2.GaussianBlur(x, (0, 0), model.blur_sigma)
+    sd = np.sqrt(model.read_noise ** 2 + model.shot_noise ** 2 * np.clip(x, 0, None))
+    x = x + rng.standard_normal(x.shape, dtype=np.float32) * sd
+    x = np.clip(x, 0.0, 1.0)
+    # sRGB-like transfer with a gentle shoulder
+    y = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    return np.clip(np.rint(y * 255.0), 0, 255).astype(np.uint8)
+
+
+def floor_mask(cls: np.ndarray) -> np.ndarray:
+    return cls == S.FLOOR_CORRIDOR

@@ -1,0 +1,215 @@
+"""Write synthetic recordings (TUM or fakenect layout) with their ground truth.
+
+Output of one scenario (a recording directory):
+
+* the recording itself (TumWriter / FakenectWriter) with ``calibration.yaml``;
+* ``scenario.json``: name, family, seed, layout, frames, parameters;
+* ``truth.jsonl``: one JSON object per colour frame, in frame order;
+* ``truth/{frame:06d}.png``: 8-bit edge labels (0, 1 = left edge, 2 = right edge).
+
+Everything is a pure function of (scenario, frames, seed, layout): the same
+arguments give byte-identical files.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+import zlib
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Optional
+
+import cv2
+import numpy as np
+
+from kinect_nav.errors import RecordingError, UsageError
+from kinect_nav.geometry import KINECT_COLOR_INTRINSICS, KINECT_DEPTH_INTRINSICS, KINECT_DEPTH_TO_COLOR, \
+    TUM_DEFAULT_INTRINSICS, raw_to_metres
+from kinect_nav.recordings import FakenectWriter, TumWriter
+from kinect_nav.recordings.calibration import Calibration
+from kinect_nav.synth import render as R
+from kinect_nav.synth import scenarios as SC
+from kinect_nav.synth import sensor as SN
+from kinect_nav.synth import truth as T
+from kinect_nav.synth.scene import build_scene
+
+log = logging.getLogger(__name__)
+
+EPOCH = 1_700_000_000.0
+FPS = 30.0
+LAYOUTS = ("tum", "fakenect")
+
+
+def scenario_seed(name: str, seed: int) -> list[int]:
+    return [int(seed) & 0xFFFFFFFF, zlib.crc32(name.encode("utf-8"))]
+
+
+def calibration_for(layout: str, mount, color_intrinsics=None) -> Calibration:
+    """Kinect v1 defaults for fakenect, 525/319.5/239.5 for TUM (or the given colour intrinsics)."""
+    if layout == "fakenect":
+        return Calibration(color_intrinsics or KINECT_COLOR_INTRINSICS, mount, KINECT_DEPTH_INTRINSICS,
+                           KINECT_DEPTH_TO_COLOR)
+    return Calibration(color_intrinsics or TUM_DEFAULT_INTRINSICS, mount)
+
+
+class FrameRenderer:
+    """Renders the frames of one scenario (scene built once; a pose per frame)."""
+
+    def __init__(self, scenario: SC.Scenario, seed: int, layout: str, frames: int, color_intrinsics=None):
+        if layout not in LAYOUTS:
+            raise UsageError(f"unknown layout '{layout}' (tum or fakenect)")
+        self.scenario = scenario
+        self.layout = layout
+        self.seed = int(seed)
+        ss = scenario_seed(scenario.name, seed)
+        pose_rng = np.random.default_rng(ss + [1])
+        self.poses = scenario.poses(frames, scenario.mount, pose_rng)
+        cam_y = float(np.mean([p.y for p in self.poses])) if self.poses else 0.0
+        self.scene = build_scene(scenario.scene, seed=int(np.random.default_rng(ss + [0]).integers(2 ** 31)),
+                                 cam_y=cam_y)
+        self.light = R.lighting_for(scenario.scene)
+        self.calibration = calibration_for(layout, scenario.mount, color_intrinsics)
+        self._rng = np.random.default_rng(ss + [2])
+        # per-recording colour offsets (white balance, exposure bias) and slowly varying per frame
+        self._wb0 = np.exp(self._rng.normal(0, scenario.wb_jitter * 2, 3))
+        self._gain = None
+
+    def frame(self, i: int) -> dict:
+        """Render frame i: colour (uint8 RGB), depth (TUM: metres registered; fakenect: raw IR uint16),
+        labels (uint8) and the truth record."""
+        sc = self.scenario
+        pose = self.poses[i]
+        rng = np.random.default_rng(scenario_seed(sc.name, self.seed) + [3, i])
+        intr = self.calibration.color
+        o, M = pose.colour_camera()
+        rc = R.render(self.scene, o, M, intr, self.light, want_rgb=True)
+        # colour camera: auto-exposure with lag, jitter, white balance drift
+        target = SN.auto_exposure(rc.rgb, sc.colour.target_grey)
+        if self._gain is None or sc.family != "drive":
+            self._gain = target
+        else:
+            self._gain = 0.8 * self._gain + 0.2 * target
+        R_gain = self._gain * float(np.exp(rng.normal(0, sc.exposure_jitter)))
+        wb = self._wb0 * np.exp(rng.normal(0, sc.wb_jitter, 3))
+        cm = SN.ColourModel(**{**sc.colour.__dict__, "wb": tuple(float(w) for w in wb * np.asarray(sc.colour.wb))})
+        colour = SN.colour_image(rc.rgb, cm, R_gain, rng)
+        labels = T.edge_labels(rc.cls)
+        if not sc.positive:
+            labels[:] = 0          # negative scenarios: no corridor to follow, empty truth map
+        if self.layout == "tum":
+            raw = SN.kinect_raw_depth(rc.z, rc.cls, rc.ir, rc.gloss, rc.sunlit, intr, sc.depth, rng,
+                                      projector_baseline_m=SN.PROJECTOR_BASELINE_IR_M - 0.025)
+            depth = raw_to_metres(raw)
+        else:
+            d = self.calibration
+            oi, Mi = pose.ir_camera(d.depth_to_color)
+            ri = R.render(self.scene, oi, Mi, d.depth, self.light, want_rgb=False)
+            depth = SN.kinect_raw_depth(ri.z, ri.cls, ri.ir, ri.gloss, ri.sunlit, d.depth, sc.depth, rng)
+        visible = T.corridor_visible(labels, sc.positive)
+        heading, offset = pose.truth()
+        rec = {
+            "frame": i,
+            "timestamp": round(self.timestamp(i), 6),
+            "heading_rad": round(heading, 6) if visible else None,
+            "offset_m": round(offset, 6) if visible else None,
+            "corridor_visible": bool(visible),
+            "scenario": sc.name,
+            "family": sc.family,
+            "geometric_heading_rad": round(heading, 6),
+            "geometric_offset_m": round(offset, 6),
+            "corridor_width_m": sc.scene.corridor_width,
+            "mount": {"height_m": sc.mount.height_m, "tilt_down_deg": sc.mount.tilt_down_deg,
+                      "roll_deg": sc.mount.roll_deg},
+            "sensor_xy_m": [round(pose.x, 6), round(pose.y, 6)],
+            "distance_to_row_end_m": round(sc.scene.row_end - pose.y, 3),
+            "edge_pixels": [int((labels == 1).sum()), int((labels == 2).sum())],
+            "floor_rows": int((rc.cls == 1).any(axis=1).sum()),
+            "floor_pixels": int((rc.cls == 1).sum()),
+        }
+        return {"color": colour, "depth": depth, "labels": labels, "truth": rec}
+
+    def timestamp(self, i: int) -> float:
+        return EPOCH + 1000.0 * SC.scenario_index(self.scenario.name) + i / FPS
+
+
+def generate(outdir: str | Path, name: str, frames: Optional[int] = None, seed: int = 0,
+             layout: Optional[str] = None, color_intrinsics=None) -> dict:
+    """Write one scenario's recording and truth into ``outdir``; returns its suite entry.
+
+    ``color_intrinsics`` overrides the layout's default colour camera (tests use it to
+    render the same scene in both layouts on the same pixel grid)."""
+    sc = SC.get_scenario(name)
+    frames = sc.frames if frames is None else int(frames)
+    if frames < 1:
+        raise UsageError(f"--frames must be at least 1, got {frames}")
+    layout = layout or sc.suite_layout
+    out = Path(outdir)
+    t0 = time.monotonic()
+    fr = FrameRenderer(sc, seed, layout, frames, color_intrinsics)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        if (out / "truth.jsonl").exists():
+            raise RecordingError(f"{out}: already holds a synthetic recording (truth.jsonl); choose an empty directory")
+        writer = TumWriter(out, fr.calibration, accelerometer=False) if layout == "tum" \
+            else FakenectWriter(out, fr.calibration)
+        (out / "truth").mkdir(exist_ok=True)
+        _write_json(out / "scenario.json", {
+            "name": sc.name, "family": sc.family, "description": sc.description, "seed": int(seed),
+            "layout": layout, "frames": frames, "fps": FPS, "positive": sc.positive,
+            "parameters": sc.parameters(),
+        })
+        with writer, open(out / "truth.jsonl", "w", encoding="utf-8") as tf:
+            for i in range(frames):
+                f = fr.frame(i)
+                ts = fr.timestamp(i)
+                if layout == "tum":
+                    writer.write(f["color"], f["depth"], ts)
+                else:
+                    writer.write(f["color"], f["depth"], ts, sensor_stamp=i * 2_000_000)
+                if not cv2.imwrite(str(out / "truth" / f"{i:06d}.png"), f["labels"]):
+                    raise RecordingError(f"{out}/truth/{i:06d}.png: could not write")
+                tf.write(json.dumps(f["truth"], sort_keys=False) + "\n")
+    except OSError as exc:
+        raise RecordingError(f"{out}: cannot write the recording ({exc})") from exc
+    log.info("%s: %d frames (%s) in %.1f s", sc.name, frames, layout, time.monotonic() - t0)
+    return {"name": sc.name, "family": sc.family, "layout": layout, "frames": frames, "positive": sc.positive}
+
+
+def _write_json(path: Path, obj) -> None:
+    path.write_text(json.dumps(obj, indent=2, sort_keys=False) + "\n", encoding="utf-8")
+
+
+def _suite_job(args):
+    outdir, name, frames, seed, layout = args
+    return generate(Path(outdir) / name, name, frames, seed, layout)
+
+
+def generate_suite(outdir: str | Path, seed: int = 0, frames: Optional[int] = None,
+                   layout: Optional[str] = None, workers: Optional[int] = None) -> list[dict]:
+    """Every scenario of the default suite into OUTDIR/<scenario>/, plus OUTDIR/suite.json."""
+    out = Path(outdir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RecordingError(f"{out}: cannot create ({exc})") from exc
+    scen = SC.suite()
+    jobs = [(str(out), s.name, frames if frames is not None else s.suite_frames, seed, layout or s.suite_layout)
+            for s in scen]
+    # longest first for a better schedule; the results do not depend on the order
+    order = sorted(range(len(jobs)), key=lambda k: -jobs[k][2])
+    workers = workers or max(1, min(len(jobs), os.cpu_count() or 1))
+    results: dict[int, dict] = {}
+    if workers == 1:
+        for k in order:
+            results[k] = _suite_job(jobs[k])
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            futs = {k: ex.submit(_suite_job, jobs[k]) for k in order}
+            for k, f in futs.items():
+                results[k] = f.result()
+    entries = [results[k] for k in range(len(jobs))]
+    _write_json(out / "suite.json", {"seed": int(seed), "scenarios": entries})
+    return entries

@@ -10,7 +10,7 @@ import threading
 import time
 
 import pytest
-from fio_helpers import RawHost, records, wait_until
+from fio_helpers import records, wait_until
 
 from firmware_io import protocol as P
 from firmware_io.errors import FirmwareIOError, LinkError, PortUnavailable

@@ -68,3 +68,8 @@ class EndOfStream(CaptureError):
 
 class MotorDeviceError(CaptureError):
     """The Kinect's motor/accelerometer USB device is absent or not accessible."""
+
+
+class RecordingUnavailable(RecordingError, BackendUnavailable):
+    """The files capture backend cannot open its recording (both a RecordingError and
+    a BackendUnavailable, so either handler catches it)."""

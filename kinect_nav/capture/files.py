@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Iterator, Optional
 
 from kinect_nav.capture.base import CaptureSource, LatestSlot
-from kinect_nav.errors import BackendUnavailable, EndOfStream, RecordingError
+from kinect_nav.errors import EndOfStream, RecordingError, RecordingUnavailable
 from kinect_nav.geometry import Mount
 from kinect_nav.recordings import Recording, open_recording
 from kinect_nav.recordings.calibration import Calibration
@@ -61,7 +61,7 @@ class FilesSource(CaptureSource):
             try:
                 self._rec = open_recording(self.path, mount=self.mount)
             except RecordingError as exc:
-                raise BackendUnavailable(f"files capture: {exc}") from exc
+                raise RecordingUnavailable(f"files capture: {exc}") from exc
         return self._rec
 
     @property

@@ -11,7 +11,7 @@ import pytest
 from kinect_nav.capture import open_capture
 from kinect_nav.capture.files import FilesSource
 from kinect_nav.config import load_config
-from kinect_nav.errors import BackendUnavailable, CaptureTimeout, ConfigError, EndOfStream
+from kinect_nav.errors import BackendUnavailable, CaptureTimeout, ConfigError, EndOfStream, RecordingError
 from kinect_nav.geometry import Intrinsics, Mount
 from kinect_nav.recordings import Calibration, TumWriter, open_recording
 
@@ -150,8 +150,9 @@ def test_open_capture_files_errors(tmp_path):
     with pytest.raises(ConfigError, match="capture.path"):
         open_capture(load_config(None, ["capture.backend=files"]))
     cam = open_capture(load_config(None, [f"capture.path={tmp_path / 'nothing'}"]))
-    with pytest.raises(BackendUnavailable, match="no such recording"):
+    with pytest.raises(BackendUnavailable, match="no such recording") as exc:
         cam.open()
+    assert isinstance(exc.value, RecordingError)  # the daemon treats an unreadable recording as a config mistake
 
 
 def test_open_capture_files_uses_config(tmp_path):

@@ -25,9 +25,13 @@ depth delivered just before colour (as fakenect plays what FakenectWriter
 writes, d- then r- with the same TIME) it is released at once.
 
 Timestamps: libfreenect's callbacks get only the sensor's 32-bit stamp, not
-fakenect's TIME, so ``Frame.timestamp`` is the wall clock (``time.time()``)
-when the colour image reached the process, as ``fakenect-record`` would write
-it; ``arrival`` is ``time.monotonic()`` at the same moment.  ``Frame.index``
+fakenect's TIME.  With a real Kinect, ``Frame.timestamp`` is the wall clock
+(``time.time()``) when the colour image reached the process, as
+``fakenect-record`` would write it.  Under fakenect, which plays every line of
+INDEX.txt in file order, the k-th colour callback is the k-th ``r-`` line, so
+``Frame.timestamp`` is that file's recorded TIME (and ``depth_timestamp`` that
+of the depth file): a recording played and re-recorded keeps its timestamps.
+``arrival`` is always ``time.monotonic()`` at the callback.  ``Frame.index``
 counts colour images since open (a dropped frame leaves a gap); under fakenect
 it is the colour frame's index in the recording.  The 32-bit sensor stamp is in
 ``Frame.source`` (``"freenect:<stamp>"``).
@@ -46,6 +50,7 @@ import os
 import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Optional
 
 import numpy as np
@@ -259,6 +264,8 @@ class FreenectSource(CaptureSource):
         self._stop = threading.Event()
         self._callbacks: tuple = ()
         self._colour_count = 0
+        self._depth_count = 0
+        self._played: Optional[tuple[list[float], list[float]]] = None
         self._fakenect = False
         self._accel_ok = True
         self._last_accel_poll = 0.0
@@ -307,6 +314,8 @@ class FreenectSource(CaptureSource):
             self._slot.reset()
             self._pairer.reset()
             self._colour_count = 0
+            self._depth_count = 0
+            self._played = played_times() if self._fakenect else None
             self._accel = None
             if lib.freenect_start_depth(self._dev) < 0 or lib.freenect_start_video(self._dev) < 0:
                 raise BackendUnavailable(f"freenect capture: cannot start the streams; {UDEV_HINT}")
@@ -397,6 +406,8 @@ class FreenectSource(CaptureSource):
 
     def _on_video(self, dev, buf, stamp) -> None:
         t_mono, t_wall = time.monotonic(), time.time()
+        if self._played is not None and self._colour_count < len(self._played[0]):
+            t_wall = self._played[0][self._colour_count]  # fakenect: the recorded TIME of this r- file
         try:
             rgb = np.empty((HEIGHT, WIDTH, 3), np.uint8)
             ctypes.memmove(rgb.ctypes.data, buf, self._video_bytes)
@@ -408,6 +419,9 @@ class FreenectSource(CaptureSource):
 
     def _on_depth(self, dev, buf, stamp) -> None:
         t_mono, t_wall = time.monotonic(), time.time()
+        if self._played is not None and self._depth_count < len(self._played[1]):
+            t_wall = self._played[1][self._depth_count]
+        self._depth_count += 1
         try:
             raw = np.empty((HEIGHT, WIDTH), np.uint16)  # native order, as libfreenect delivers it
             ctypes.memmove(raw.ctypes.data, buf, self._depth_bytes)
@@ -440,6 +454,26 @@ class FreenectSource(CaptureSource):
             depth_t = c.depth[1]
         return Frame(index=c.index, timestamp=c.t_wall, color=c.rgb, depth=depth, accel=c.accel,
                      depth_timestamp=depth_t, source=f"freenect:{c.stamp}", arrival=c.t_mono)
+
+
+def played_times() -> tuple[list[float], list[float]]:
+    """Under fakenect: the TIME of every r- and d- file of FAKENECT_PATH's INDEX.txt, in
+    playback (file) order.  fakenect plays every line in order, so the k-th colour
+    callback is the k-th r- line: its recorded TIME becomes ``Frame.timestamp``."""
+    from kinect_nav.recordings.reader import _FAKENECT_NAME
+
+    rgb: list[float] = []
+    depth: list[float] = []
+    try:
+        lines = (Path(os.environ["FAKENECT_PATH"]) / "INDEX.txt").read_text(encoding="utf-8",
+                                                                            errors="replace").splitlines()
+    except (KeyError, OSError):
+        return rgb, depth
+    for line in lines:
+        m = _FAKENECT_NAME.match(line.strip())
+        if m and m.group(1) in "rd":
+            (rgb if m.group(1) == "r" else depth).append(float(m.group(2)))
+    return rgb, depth
 
 
 def fakenect_library_dir() -> Optional[str]:

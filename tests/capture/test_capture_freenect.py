@@ -37,6 +37,7 @@ with cam:
 st = cam.stats()
 np.savez(sys.argv[1],
          index=np.array([f.index for f in frames]),
+         timestamp=np.array([f.timestamp for f in frames]),
          color=np.stack([f.color for f in frames]),
          has_depth=np.array([f.depth is not None for f in frames]),
          depth=np.stack([f.depth if f.depth is not None else np.zeros((480, 640), np.float32) for f in frames]),
@@ -93,6 +94,7 @@ def files_frames(path: Path) -> list:
 def assert_same(got: dict, expected: list) -> None:
     assert int(got["dropped"]) == 0
     assert list(got["index"]) == [f.index for f in expected]
+    assert np.allclose(got["timestamp"], [f.timestamp for f in expected], rtol=0, atol=1e-6)
     for k, f in enumerate(expected):
         assert np.array_equal(got["color"][k], f.color), f"colour of frame {f.index} differs"
         assert bool(got["has_depth"][k]) == (f.depth is not None), f"depth pairing of frame {f.index} differs"

@@ -60,8 +60,8 @@ def test_record_from_fakenect_replays_the_same_frames(tmp_path):
             assert np.max(np.abs(a.depth - b.depth)) <= 0.5 / 5000 + 1e-6  # TUM's 1/5000 m steps
             assert np.array_equal(a.depth > 0, b.depth > 0)
         assert np.allclose(a.accel, b.accel, atol=1e-5)
-    ts = [f.timestamp for f in got]
-    assert ts == sorted(ts)
+    # under fakenect the recorded TIME of each colour file is kept
+    assert [round(f.timestamp, 6) for f in got] == [round(f.timestamp, 6) for f in original]
 
 
 def make_tum(path: Path, n: int, interval: float) -> None:

@@ -88,10 +88,24 @@ detect:
   color_space: chroma
   # chroma space: weight of the brightness channel [range 0.0..1.0]
   brightness_weight: 0.25
+  # full mode: fit this frame's floor plane to the candidates and measure heights from it with floor_fine_tolerance_m
+  floor_fit: true
+  # full mode: height tolerance around the fitted floor plane [m; range 0.005..1.0]
+  floor_fine_tolerance_m: 0.03
+  # full mode: pixels whose valid depth is off the floor are not dominant colour
+  depth_veto: true
+  # full mode: root edges and corresponding edges may lie this far inward of the floor-height boundary (it runs up the rows' vertical faces) [px; range 0..100]
+  inward_search_px: 14
+  # full mode: box blur (reduced image) before quantisation, against sensor noise; 1 = none [px; range 1..15]
+  color_blur_px: 3
   # octree levels (bits per channel) of the colour codes [range 2..7]
   octree_depth: 5
   # a colour absent from the candidates maps to the nearest palette colour within this distance (quantisation units), else to none [range 0.0..500.0]
   unseen_color_max_dist: 40.0
+  # full mode: a palette colour covering at least this share of the dominant colour's candidates and of similar chromaticity is floor too (shadows, gradients); 0 = off [range 0.0..1.0]
+  dominant_merge_share: 0.15
+  # full mode: chromaticity distance for that merge (quantisation units) [range 0.0..255.0]
+  dominant_merge_chroma: 20.0
   # which dominant-colour region to keep: the one overlapping the candidate region most, or the largest (paper) [one of overlap, largest]
   dominant_region: overlap
   # full mode: morphological closing of the dominant-colour region (reduced image) [px; range 0..10]
@@ -99,7 +113,7 @@ detect:
   # root edges: boundaries of the two regions this close in a row are common [px; range 0..10]
   root_slack_px: 1
   # full mode: growth stays within this of the dominant region's side boundary (reduced image; 0 = off) [px; range 0..50]
-  guard_px: 4
+  guard_px: 8
   # full mode: bridge breaks in the Canny edge along the fitted edge line
   bridge_gaps: true
   # edge line fit: inlier distance and re-seeding band [px; range 0.5..20.0]

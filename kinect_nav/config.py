@@ -113,10 +113,25 @@ class DetectConfig:
         "chroma", "colour space of the octree quantisation: chroma (normalised rg + weak brightness, robust "
                   "to shadows and exposure) or rgb (the paper's)")
     brightness_weight: float = opt(0.25, "chroma space: weight of the brightness channel", min=0.0, max=1.0)
+    floor_fit: bool = opt(True, "full mode: fit this frame's floor plane to the candidates and measure heights "
+                                "from it with floor_fine_tolerance_m")
+    floor_fine_tolerance_m: float = opt(0.03, "full mode: height tolerance around the fitted floor plane",
+                                        unit="m", min=0.005, max=1.0)
+    depth_veto: bool = opt(True, "full mode: pixels whose valid depth is off the floor are not dominant colour")
+    inward_search_px: int = opt(14, "full mode: root edges and corresponding edges may lie this far inward of "
+                                    "the floor-height boundary (it runs up the rows' vertical faces)",
+                                unit="px", min=0, max=100)
+    color_blur_px: int = opt(3, "full mode: box blur (reduced image) before quantisation, against sensor noise; "
+                                "1 = none", unit="px", min=1, max=15)
     octree_depth: int = opt(5, "octree levels (bits per channel) of the colour codes", min=2, max=7)
     unseen_color_max_dist: float = opt(
         40.0, "a colour absent from the candidates maps to the nearest palette colour within this distance "
               "(quantisation units), else to none", min=0.0, max=500.0)
+    dominant_merge_share: float = opt(
+        0.15, "full mode: a palette colour covering at least this share of the dominant colour's candidates "
+              "and of similar chromaticity is floor too (shadows, gradients); 0 = off", min=0.0, max=1.0)
+    dominant_merge_chroma: float = opt(20.0, "full mode: chromaticity distance for that merge (quantisation units)",
+                                       min=0.0, max=255.0)
     dominant_region: Literal["overlap", "largest"] = opt(
         "overlap", "which dominant-colour region to keep: the one overlapping the candidate region most, "
                    "or the largest (paper)")
@@ -124,7 +139,7 @@ class DetectConfig:
                                unit="px", min=0, max=10)
     root_slack_px: int = opt(1, "root edges: boundaries of the two regions this close in a row are common",
                              unit="px", min=0, max=10)
-    guard_px: int = opt(4, "full mode: growth stays within this of the dominant region's side boundary "
+    guard_px: int = opt(8, "full mode: growth stays within this of the dominant region's side boundary "
                            "(reduced image; 0 = off)", unit="px", min=0, max=50)
     bridge_gaps: bool = opt(True, "full mode: bridge breaks in the Canny edge along the fitted edge line")
     bridge_tolerance_px: float = opt(2.5, "edge line fit: inlier distance and re-seeding band", unit="px",

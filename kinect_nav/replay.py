@@ -205,9 +205,11 @@ def montage(color: Optional[np.ndarray], res: Result, pipe: Pipeline) -> np.ndar
         means = d["palette_means"]
         pal = np.array([[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48],
                         [145, 30, 180], [70, 240, 240], [240, 50, 230]] * 8, np.uint8)
-        pidx = full("palette_index").astype(np.intp)
+        pidx = np.full((h, w), 255, np.intp)
+        pi = _to_full(d["palette_index"], r0, s, h, w).astype(np.intp)
+        pidx[r0:] = pi[r0:]
         qimg = np.where((pidx < len(pal))[..., None], pal[np.minimum(pidx, len(pal) - 1)], 0).astype(np.uint8)
-        dom = int(d["dominant"][0])
+        dom = ",".join(str(int(x)) for x in d["dominant"])
         tiles.append(_tile(qimg, f"octree palette ({len(means)}), dominant #{dom}"))
     else:
         tiles.append(_tile(blank, "octree palette: not used (depth only)"))

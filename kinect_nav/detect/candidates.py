@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from kinect_nav.geometry import Intrinsics, Mount, world_heights
+from kinect_nav.geometry import Intrinsics, Mount, depth_to_world, world_heights
 
 _FACTOR_CACHE: dict = {}
 
@@ -44,3 +44,68 @@ def corridor_candidates(depth_m: np.ndarray, valid: np.ndarray, intr: Intrinsics
     z += np.float32(mount.height_m)
     np.abs(z, out=z)
     return (z <= np.float32(floor_tolerance_m)) & valid
+
+
+# --------------------------------------------------------------------------- beyond the paper: the local floor
+
+_WORLD_CACHE: dict = {}
+
+
+def world_factors(intr: Intrinsics, mount: Mount) -> np.ndarray:
+    """Per-pixel (3, H, W) float32 factors: the paper-frame point is depth * factors (cached)."""
+    key = (intr, mount)
+    f = _WORLD_CACHE.get(key)
+    if f is None:
+        w = depth_to_world(np.ones((intr.height, intr.width), np.float32), intr, mount)
+        f = np.ascontiguousarray(np.moveaxis(w, -1, 0), dtype=np.float32)
+        f.setflags(write=False)
+        if len(_WORLD_CACHE) > 16:
+            _WORLD_CACHE.clear()
+        _WORLD_CACHE[key] = f
+    return f
+
+
+def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsics, mount: Mount,
+                    max_points: int = 3000, max_tilt: float = 0.15, max_shift_m: float = 0.15):
+    """Robust least-squares floor Z = a X + b Y + c through the candidate points.
+
+    The calibrated floor (Z = -height) is only as good as the mount
+    calibration; a real floor also slopes and undulates.  Fitting the plane
+    to this frame's candidates and measuring heights from it allows a much
+    tighter floor tolerance (:func:`floor_residual`).  Two trimming rounds
+    drop points off the plane (low plants, edges of the bags).  Returns
+    (a, b, c), or the calibrated floor (0, 0, -height) when the candidates do not
+    support a plausible plane (too few, too steep, too far from the calibration).
+    """
+    flat = np.flatnonzero(candidates.ravel())
+    calib = (0.0, 0.0, -float(mount.height_m))
+    if flat.size < 50:
+        return calib
+    if flat.size > max_points:
+        flat = flat[:: int(np.ceil(flat.size / max_points))]
+    F = world_factors(intr, mount).reshape(3, -1)
+    d = np.asarray(depth_m, np.float32).ravel()[flat]
+    X, Y, Z = (F[0, flat] * d).astype(np.float64), (F[1, flat] * d).astype(np.float64), \
+        (F[2, flat] * d).astype(np.float64)
+    keep = np.ones(flat.size, bool)
+    sol = None
+    for thr in (None, 0.04, 0.02):
+        if thr is not None and sol is not None:
+            keep = np.abs(Z - (sol[0] * X + sol[1] * Y + sol[2])) <= thr
+        if keep.sum() < 30:
+            break
+        A = np.stack([X[keep], Y[keep], np.ones(int(keep.sum()))], axis=1)
+        sol, *_ = np.linalg.lstsq(A, Z[keep], rcond=None)
+    if sol is None or abs(sol[0]) > max_tilt or abs(sol[1]) > max_tilt or abs(sol[2] - calib[2]) > max_shift_m:
+        return calib
+    return float(sol[0]), float(sol[1]), float(sol[2])
+
+
+def floor_residual(depth_m: np.ndarray, intr: Intrinsics, mount: Mount, plane) -> np.ndarray:
+    """Height above the plane Z = a X + b Y + c of every pixel (float32; meaningless where depth is 0)."""
+    a, b, c = plane
+    F = world_factors(intr, mount)
+    g = F[2] - np.float32(a) * F[0] - np.float32(b) * F[1]
+    r = g * np.asarray(depth_m, np.float32)
+    r -= np.float32(c)
+    return r

@@ -39,13 +39,16 @@ import numpy as np
 
 from kinect_nav.config import DetectConfig
 from kinect_nav.detect.bridge import ImageLine, bridge_gaps, fit_line
-from kinect_nav.detect.candidates import corridor_candidates
+from kinect_nav.detect.candidates import corridor_candidates, fit_floor_plane, floor_residual
 from kinect_nav.detect.colorspace import quant_channels
-from kinect_nav.detect.edges import canny_edges, corresponding_pixels, root_edges, side_boundaries
+from kinect_nav.detect.edges import (canny_edges, corresponding_pixels, corresponding_pixels_inward, root_edges,
+                                    region_centre_line, root_edges_inward, side_boundaries,
+                                    split_by_centre)
 from kinect_nav.detect.growth import directional_growth
 from kinect_nav.detect.octree import NO_COLOR, color_codes, octree_quantize
 from kinect_nav.detect.points import valid_points
-from kinect_nav.detect.regions import candidate_binary_map, dominant_binary_map, largest_component
+from kinect_nav.detect.regions import (candidate_binary_map, dominant_binary_map, dominant_set,
+                                      largest_component)
 from kinect_nav.geometry import Intrinsics, Mount, horizon_row
 from kinect_nav.recordings.calibration import Calibration
 
@@ -188,6 +191,17 @@ class Detector:
             lap("points")
             cand = corridor_candidates(depth_s, valid, small, mount, cfg.floor_tolerance_m)
             lap("candidates")
+        veto = None
+        if mode == "full" and cfg.floor_fit:
+            # beyond the paper: this frame's floor plane, a tight tolerance around it
+            plane = fit_floor_plane(depth_s, cand, small, mount)
+            resid = floor_residual(depth_s, small, mount, plane)
+            np.abs(resid, out=resid)
+            off_floor = resid > np.float32(cfg.floor_fine_tolerance_m)
+            cand = valid & ~off_floor
+            if cfg.depth_veto:
+                veto = valid & off_floor
+            lap("floor_fit")
         n_cand = int(np.count_nonzero(cand))
         if dbg is not None:
             dbg["roi_row"] = np.array([r0])
@@ -215,34 +229,50 @@ class Detector:
 
         # 3: dominant colour by octree quantisation of the candidates' colours
         space = "rgb" if mode == "paper" else cfg.color_space
-        q = quant_channels(color_s, space, cfg.brightness_weight)
+        if mode != "paper" and cfg.color_blur_px > 1:
+            color_q = cv2.blur(color_s, (cfg.color_blur_px, cfg.color_blur_px))
+        else:
+            color_q = color_s
+        q = quant_channels(color_q, space, cfg.brightness_weight)
         codes = color_codes(q, cfg.octree_depth)
         palette = octree_quantize(codes[cand], None, cfg.octree_depth, cfg.palette_colors,
                                   cfg.unseen_color_max_dist)
         dom = palette.dominant()
         pidx = palette.lut[codes]
+        if mode != "paper" and cfg.dominant_merge_share > 0:
+            ccount = np.bincount(pidx[cand], minlength=256)[: palette.size]
+            dom_set = dominant_set(palette.means, ccount, dom, cfg.dominant_merge_share,
+                                   cfg.dominant_merge_chroma)
+            dom = dom if len(dom_set) == 1 else dom_set
         lap("quantise")
         # 4: corridor-candidate-binary map
         region_a = candidate_binary_map(pidx, cand, dom)
         lap("candidate_map")
         # 5: dominant-colour-binary map
         keep = "largest" if mode == "paper" else cfg.dominant_region
-        region_b = dominant_binary_map(pidx, dom, region_a, keep)
+        region_b = dominant_binary_map(pidx, dom, region_a, keep, exclude=veto)
         if mode != "paper" and cfg.region_close_px > 0:
             k = 2 * cfg.region_close_px + 1
             region_b = cv2.morphologyEx(region_b.view(np.uint8), cv2.MORPH_CLOSE,
                                         np.ones((k, k), np.uint8)).view(bool)
         lap("dominant_map")
         # 6: root edges
+        inward = mode == "full" and cfg.inward_search_px > 0
         if mode == "color_only":
             rl, rr = side_boundaries(region_b)
+        elif inward:
+            rl, rr = root_edges_inward(region_a, region_b, cfg.root_slack_px, -(-cfg.inward_search_px // s))
         else:
             rl, rr = root_edges(region_a, region_b, slack=cfg.root_slack_px)
+        centre = None
+        if mode != "paper":
+            centre = region_centre_line(region_a if mode != "color_only" else region_b)
+            rl, rr = split_by_centre(rl, rr, centre)
         lap("root_edges")
         if dbg is not None:
             dbg["palette_index"] = pidx
             dbg["palette_means"] = palette.means
-            dbg["dominant"] = np.array([dom])
+            dbg["dominant"] = np.atleast_1d(np.asarray(dom))
             dbg["candidate_map"] = region_a
             dbg["dominant_map"] = region_b
             dbg["root_edges"] = rl | rr
@@ -254,16 +284,22 @@ class Detector:
         # 8: corresponding edges
         guard_on = mode != "paper" and cfg.guard_px > 0
         roots = []
-        for root in (rl, rr):
+        for root, side_name in ((rl, "left"), (rr, "right")):
             ri, ci = np.nonzero(root)
             fr, fc = self._upsample_pixels(ri, ci, s)
-            roots.append((corresponding_pixels(fr, fc, canny, cfg.column_tolerance + (s - 1)), int(ri.size)))
+            tol = cfg.column_tolerance + (s - 1)
+            if inward:
+                px = corresponding_pixels_inward(fr, fc, canny, tol, cfg.inward_search_px, side_name)
+            else:
+                px = corresponding_pixels(fr, fc, canny, tol)
+            roots.append((px, int(ri.size)))
         lap("corresponding")
         allowed_maps = [canny, canny]
         if guard_on:
             bl, br = side_boundaries(region_b)
             k = np.ones((2 * cfg.guard_px + 1, 2 * cfg.guard_px + 1), np.uint8)
             hh, ww = canny.shape
+            bl, br = split_by_centre(bl, br, centre)
             allowed_maps = []
             for g in (bl, br):
                 g = cv2.dilate(g.view(np.uint8), k)

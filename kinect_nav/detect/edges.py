@@ -81,3 +81,101 @@ def corresponding_edges(rows: np.ndarray, cols: np.ndarray, canny: np.ndarray, t
     r, c = corresponding_pixels(rows, cols, canny, tolerance)
     out[r, c] = True
     return out
+
+
+# --------------------------------------------------------------------------- beyond the paper
+
+
+def _shift_dilate(m: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """out[i, j] = any(m[i, j + k] for k in lo..hi)."""
+    k = hi - lo + 1
+    kernel = np.ones((1, k), np.uint8)
+    # cv2.dilate: dst(j) = max over kernel columns c of src(j + c - anchor)
+    return cv2.dilate(m.view(np.uint8), kernel, anchor=(-lo, 0), borderType=cv2.BORDER_CONSTANT,
+                      borderValue=0).view(bool)
+
+
+def root_edges_inward(candidate_region: np.ndarray, dominant_region: np.ndarray, slack: int = 1,
+                      inward: int = 7) -> tuple[np.ndarray, np.ndarray]:
+    """Root edges where the two regions' side boundaries may be up to ``inward`` pixels apart.
+
+    The floor-height (candidate) region runs a little way up the rows' vertical
+    faces (grow-bags, pots, pipe-rails): everything within the height tolerance
+    is "floor".  Its side boundary therefore lies OUTWARD of the true edge, by a
+    few pixels at the far end and more near the sensor.  The dominant-colour
+    boundary is at the true edge wherever the colours differ.  A left root-edge
+    pixel is a left boundary pixel of the dominant-colour region with a left
+    boundary pixel of the candidate region at most ``inward`` pixels to its
+    left (or ``slack`` to its right); mirrored on the right.  The root pixel is
+    the colour boundary, the more precise of the two.
+    """
+    al, ar = side_boundaries(candidate_region)
+    bl, br = side_boundaries(dominant_region)
+    # left: A's boundary at column j + k, k in [-inward, slack]
+    left = bl & _shift_dilate(al, -inward, slack)
+    right = br & _shift_dilate(ar, -slack, inward)
+    return left, right
+
+
+def corresponding_pixels_inward(rows: np.ndarray, cols: np.ndarray, canny: np.ndarray, tolerance: int,
+                                inward: int, side: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per root pixel, the OUTERMOST Canny pixel of its row in [j - tol, j + tol + inward] (left side;
+    mirrored on the right): the first edge met coming from the row side, i.e. where
+    the floor begins.  Unique pixels, raster order."""
+    rows = np.asarray(rows, np.intp)
+    cols = np.asarray(cols, np.intp)
+    if rows.size == 0:
+        e = np.zeros(0, np.intp)
+        return e, e
+    h, w = canny.shape
+    if side == "left":
+        off = np.arange(-tolerance, tolerance + inward + 1)          # outermost first
+    else:
+        off = np.arange(tolerance, -(tolerance + inward) - 1, -1)
+    c = cols[:, None] + off[None, :]
+    inside = (c >= 0) & (c < w)
+    cc = np.clip(c, 0, w - 1)
+    hit = (canny[rows[:, None], cc] > 0) & inside
+    anyhit = hit.any(axis=1)
+    first = np.argmax(hit, axis=1)
+    r = rows[anyhit]
+    cs = cc[anyhit, first[anyhit]]
+    flat = np.unique(r * w + cs)
+    return (flat // w).astype(np.intp), (flat % w).astype(np.intp)
+
+
+def region_centre_line(region: np.ndarray) -> tuple[float, float] | None:
+    """The region's centre column per row as a line col = a * row + b (weighted least squares).
+
+    The corridor floor's centre line is a straight line in the image; left-edge
+    pixels lie left of it and right-edge pixels right of it, which keeps a
+    notch or hole in a region (whose sides also have left and right
+    boundaries) from feeding the wrong edge.  None without 3 rows of support.
+    """
+    r = np.asarray(region, bool)
+    n = r.sum(axis=1).astype(np.float64)
+    rows = np.flatnonzero(n >= 2)
+    if rows.size < 3:
+        return None
+    cols = np.arange(r.shape[1], dtype=np.float64)
+    mean = (r[rows].astype(np.float32) @ cols.astype(np.float32)) / n[rows]
+    wts = n[rows]
+    rm = np.average(rows, weights=wts)
+    cm = np.average(mean, weights=wts)
+    var = np.sum(wts * (rows - rm) ** 2)
+    if var <= 0:
+        return 0.0, float(cm)
+    a = float(np.sum(wts * (rows - rm) * (mean - cm)) / var)
+    return a, float(cm - a * rm)
+
+
+def split_by_centre(left: np.ndarray, right: np.ndarray, line: tuple[float, float] | None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Drop left-boundary pixels right of the centre line and right-boundary pixels left of it."""
+    if line is None:
+        return left, right
+    h, w = left.shape
+    centre = line[0] * np.arange(h, dtype=np.float32) + np.float32(line[1])
+    cols = np.arange(w, dtype=np.float32)
+    is_left = cols[None, :] < centre[:, None]
+    return left & is_left, right & ~is_left

@@ -34,13 +34,22 @@ def component_overlapping(mask: np.ndarray, reference: np.ndarray, connectivity:
     return labels == best
 
 
-def candidate_binary_map(palette_index: np.ndarray, candidates: np.ndarray, dominant: int) -> np.ndarray:
+def is_dominant(palette_index: np.ndarray, dominant) -> np.ndarray:
+    """Pixels whose palette index is the dominant colour (an int) or one of a set of them."""
+    if np.isscalar(dominant):
+        return palette_index == dominant
+    lut = np.zeros(256, bool)
+    lut[np.asarray(list(dominant), np.intp)] = True
+    return lut[palette_index]
+
+
+def candidate_binary_map(palette_index: np.ndarray, candidates: np.ndarray, dominant) -> np.ndarray:
     """Stage 4: candidates whose colour maps to the dominant colour, largest connected region."""
-    return largest_component((palette_index == dominant) & candidates)
+    return largest_component(is_dominant(palette_index, dominant) & candidates)
 
 
-def dominant_binary_map(palette_index: np.ndarray, dominant: int, candidate_region: np.ndarray,
-                        keep: str = "overlap") -> np.ndarray:
+def dominant_binary_map(palette_index: np.ndarray, dominant, candidate_region: np.ndarray,
+                        keep: str = "overlap", exclude: np.ndarray | None = None) -> np.ndarray:
     """Stage 5: the dominant colour over the whole image, one connected region.
 
     The paper keeps "the biggest connected region".  In a greenhouse the largest
@@ -48,9 +57,39 @@ def dominant_binary_map(palette_index: np.ndarray, dominant: int, candidate_regi
     benches, a side path, a sunlit wall), so by default (``keep="overlap"``) the
     region kept is the one overlapping the candidate region most: the corridor
     the candidates found, which is what the paper means.  ``keep="largest"`` is
-    the paper's literal rule.
+    the paper's literal rule.  ``exclude`` (beyond the paper, the depth veto):
+    pixels that are not floor whatever their colour, e.g. those whose valid
+    depth puts them above the floor (grow-bags as pale as a sunlit path).
     """
-    m = palette_index == dominant
+    m = is_dominant(palette_index, dominant)
+    if exclude is not None:
+        m &= ~exclude
     if keep == "largest":
         return largest_component(m)
     return component_overlapping(m, candidate_region)
+
+
+def dominant_set(palette_means: np.ndarray, candidate_counts: np.ndarray, dominant: int, share: float,
+                 chroma_dist: float) -> list[int]:
+    """Beyond the paper: the palette colours that are the floor too.
+
+    Under a hard shadow, or a smooth brightness gradient along the floor, the
+    octree splits the floor into several palette colours of the same
+    chromaticity; the paper's single dominant colour then covers only part of
+    it.  A palette colour joins the dominant one when it covers at least
+    ``share`` times as many candidates (floor-height points: floor evidence
+    from depth) and its mean chromaticity (the first two quantised channels)
+    is within ``chroma_dist``.  Colours of few candidates (grow-bags, plants
+    at floor height) stay out whatever their colour.
+    """
+    out = [int(dominant)]
+    if share <= 0 and chroma_dist <= 0:
+        return out
+    ref = palette_means[dominant, :2]
+    need = share * candidate_counts[dominant]
+    for i in range(palette_means.shape[0]):
+        if i == dominant or candidate_counts[i] < need:
+            continue
+        if float(np.hypot(*(palette_means[i, :2] - ref))) <= chroma_dist:
+            out.append(i)
+    return out

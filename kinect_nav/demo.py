@@ -54,11 +54,11 @@ def _is_recording(path: Path) -> bool:
 
 
 def _scenarios() -> list[str]:
-    proc = subprocess.run(_cli("synth", "--help"), capture_output=True, text=True)
+    """Scenario names `kinect-nav synth --list` offers (first word of each line), empty without synth."""
+    proc = subprocess.run(_cli("synth", "--list"), capture_output=True, text=True)
     if proc.returncode != 0:
         return []
-    m = re.search(r"--scenario\s+\{([^}]*)\}", proc.stdout)
-    return [s.strip() for s in m.group(1).split(",")] if m else []
+    return [line.split()[0] for line in proc.stdout.splitlines() if line.strip()]
 
 
 def ensure_drive(drive: Path, frames: int, scenario: Optional[str]) -> None:
@@ -267,7 +267,7 @@ def write_debug_video(drive: Path, out_dir: Path, config: Path, max_frames: int 
 def main(argv: Optional[list[str]] = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m kinect_nav.demo", description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="how long the daemon drives (default 20)")
-    ap.add_argument("--frames", type=int, default=300, help="frames of the synthetic drive (default 300)")
+    ap.add_argument("--frames", type=int, default=240, help="frames of the synthetic drive (default 240, 8 s at 30 fps)")
     ap.add_argument("--scenario", default=None, help="synth scenario (default: the first of "
                     + ", ".join(PREFERRED_SCENARIOS) + " that synth offers)")
     ap.add_argument("--out", default=str(ROOT / "demo"), help="output directory (default demo/)")

@@ -415,6 +415,23 @@ class Daemon:
         self.notifier.ready(status=self._readiness_text())
 
     # ------------------------------------------------------------------ shutdown
+    def _flush_link(self, timeout_s: float) -> None:
+        """Let the link send the last frame's command before close() replaces it with STOP(shutdown)."""
+        queued = self.stats.drives + sum(self.stats.stops.values())
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                st = self.link.stats()
+            except Exception:
+                return
+            if not getattr(st, "connected", False):
+                return
+            done = (getattr(st, "sent_drive", 0) + getattr(st, "sent_stop", 0) + getattr(st, "superseded", 0)
+                    + getattr(st, "stale", 0))
+            if done >= queued:
+                return
+            time.sleep(0.005)
+
     def _shutdown(self) -> None:
         log.info("stopping (%s): STOP(shutdown) to the controller", self.exit_reason or "requested")
         try:
@@ -423,6 +440,7 @@ class Daemon:
             pass
         self.notifier.stopping(status=f"stopping ({self.exit_reason or 'requested'})")
         if self.link is not None:
+            self._flush_link(0.25)
             try:
                 self.link.close()
             except Exception as exc:

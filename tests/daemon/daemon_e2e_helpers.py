@@ -45,16 +45,12 @@ SYNTH_SCENARIOS = ("straight", "drive", "demo", "default")
 
 
 def synth_scenarios() -> list[str]:
-    """Scenario names `kinect-nav synth` offers (from its --help), empty if it has none."""
-    proc = subprocess.run(kinect_nav("synth", "--help"), capture_output=True, text=True, env=ENV_BASE,
+    """Scenario names `kinect-nav synth --list` offers, empty if it is not available."""
+    proc = subprocess.run(kinect_nav("synth", "--list"), capture_output=True, text=True, env=ENV_BASE,
                           timeout=120)
     if proc.returncode != 0:
         return []
-    text = proc.stdout
-    import re
-
-    m = re.search(r"--scenario\s+\{([^}]*)\}", text)
-    return [s.strip() for s in m.group(1).split(",")] if m else []
+    return [line.split()[0] for line in proc.stdout.splitlines() if line.strip()]
 
 
 def make_recording(out: Path, frames: int, scenario: Optional[str] = None, extra: tuple = ()) -> Path:

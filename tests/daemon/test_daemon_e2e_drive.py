@@ -24,6 +24,9 @@ from daemon_e2e_helpers import (
 )
 
 FPS = 15.0
+#: these tests are about the frame loop, not about declaring the link lost: on a loaded 2-core machine
+#: five ACKs later than 50 ms in a row would make the link reconnect and drop commands meanwhile
+PATIENT_LINK = ("serial.ack_timeout_ms=1000", "serial.missed_acks_lost=1000")
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +52,7 @@ def test_daemon_e2e_drives_match_replay(tmp_path, drive):
 
     ctl = MockController(tmp_path / "ctl.jsonl")
     try:
-        d = Daemon(tmp_path, bench_sets(drive, ctl.path, realtime=False, loop=False), config=BENCH)
+        d = Daemon(tmp_path, bench_sets(drive, ctl.path, False, False, *PATIENT_LINK), config=BENCH)
         rc = d.wait(120)  # a non-looping recording ends the run by itself
         assert rc == 0, d.stderr()
         wait_for(lambda: any(r.get("type") == "STOP" and r.get("reason") == 3 for r in ctl.records()), 10,
@@ -71,7 +74,7 @@ def test_daemon_e2e_rate_and_sigterm(tmp_path, drive):
     """Real time: one command per frame at the recording's rate, PINGs between, STOP(3) and exit 0 on SIGTERM."""
     ctl = MockController(tmp_path / "ctl.jsonl")
     try:
-        d = Daemon(tmp_path, bench_sets(drive, ctl.path, realtime=True, loop=True), config=BENCH)
+        d = Daemon(tmp_path, bench_sets(drive, ctl.path, True, True, *PATIENT_LINK), config=BENCH)
         try:
             wait_for(lambda: len(ctl.commands()) > 0, 60, "the first command")
             t0 = ctl.commands()[0]["t"]

@@ -77,9 +77,9 @@ detect:
   # median filter aperture before Canny (odd) [px; range 1..15]
   median_ksize: 5
   # Canny hysteresis low threshold [range 0.0..1000.0]
-  canny_low: 40.0
+  canny_low: 15.0
   # Canny hysteresis high threshold [range 0.0..2000.0]
-  canny_high: 110.0
+  canny_high: 45.0
   # corresponding-edge search half-width around a root-edge pixel (paper's x) [px; range 0..50]
   column_tolerance: 3
   # full: the paper plus gap bridging and lighting robustness; paper: as published; depth_only / color_only: the baselines [one of full, paper, depth_only, color_only]
@@ -116,6 +116,8 @@ detect:
   guard_px: 8
   # full mode: bridge breaks in the Canny edge along the fitted edge line
   bridge_gaps: true
+  # full mode: edge pixels farther than this from their edge's robust line are dropped (growth that ran off along a bag joint or a leaf); 0 = keep all [px; range 0.0..100.0]
+  edge_band_px: 6.0
   # edge line fit: inlier distance and re-seeding band [px; range 0.5..20.0]
   bridge_tolerance_px: 2.5
   # stages 1-6 run on the image reduced by this factor [one of 1, 2]

@@ -102,8 +102,8 @@ class DetectConfig:
                                    unit="m", min=0.005, max=1.0)
     palette_colors: int = opt(8, "octree colour quantisation palette size (paper: 8)", min=2, max=64)
     median_ksize: int = opt(5, "median filter aperture before Canny (odd)", unit="px", min=1, max=15)
-    canny_low: float = opt(40.0, "Canny hysteresis low threshold", min=0.0, max=1000.0)
-    canny_high: float = opt(110.0, "Canny hysteresis high threshold", min=0.0, max=2000.0)
+    canny_low: float = opt(15.0, "Canny hysteresis low threshold", min=0.0, max=1000.0)
+    canny_high: float = opt(45.0, "Canny hysteresis high threshold", min=0.0, max=2000.0)
     column_tolerance: int = opt(3, "corresponding-edge search half-width around a root-edge pixel (paper's x)",
                                 unit="px", min=0, max=50)
     mode: Literal["full", "paper", "depth_only", "color_only"] = opt(
@@ -142,6 +142,9 @@ class DetectConfig:
     guard_px: int = opt(8, "full mode: growth stays within this of the dominant region's side boundary "
                            "(reduced image; 0 = off)", unit="px", min=0, max=50)
     bridge_gaps: bool = opt(True, "full mode: bridge breaks in the Canny edge along the fitted edge line")
+    edge_band_px: float = opt(6.0, "full mode: edge pixels farther than this from their edge's robust line are "
+                                   "dropped (growth that ran off along a bag joint or a leaf); 0 = keep all",
+                              unit="px", min=0.0, max=100.0)
     bridge_tolerance_px: float = opt(2.5, "edge line fit: inlier distance and re-seeding band", unit="px",
                                      min=0.5, max=20.0)
     work_scale: Literal[1, 2] = opt(2, "stages 1-6 run on the image reduced by this factor")

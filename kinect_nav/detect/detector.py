@@ -48,7 +48,7 @@ from kinect_nav.detect.growth import directional_growth
 from kinect_nav.detect.octree import NO_COLOR, color_codes, octree_quantize
 from kinect_nav.detect.points import valid_points
 from kinect_nav.detect.regions import (candidate_binary_map, dominant_binary_map, dominant_set,
-                                      largest_component)
+                                      fill_holes, largest_component)
 from kinect_nav.geometry import Intrinsics, Mount, horizon_row
 from kinect_nav.recordings.calibration import Calibration
 
@@ -251,6 +251,9 @@ class Detector:
         # 5: dominant-colour-binary map
         keep = "largest" if mode == "paper" else cfg.dominant_region
         region_b = dominant_binary_map(pidx, dom, region_a, keep, exclude=veto)
+        if mode != "paper":
+            region_a = fill_holes(region_a)
+            region_b = fill_holes(region_b)
         if mode != "paper" and cfg.region_close_px > 0:
             k = 2 * cfg.region_close_px + 1
             region_b = cv2.morphologyEx(region_b.view(np.uint8), cv2.MORPH_CLOSE,
@@ -320,6 +323,9 @@ class Detector:
             if mode != "paper" and cfg.bridge_gaps and gr.size:
                 gr, gc, line = bridge_gaps(allowed, gr, gc, side_name, 0, canny.shape[0] - 1,
                                            cfg.bridge_tolerance_px)
+                if line is not None and cfg.edge_band_px > 0:
+                    near = np.abs(gc - line.col(gr)) <= cfg.edge_band_px
+                    gr, gc = gr[near], gc[near]
                 if line is not None:
                     line = dataclasses.replace(line, b=line.b - line.a * r0, row_min=line.row_min + r0,
                                                row_max=line.row_max + r0)

@@ -93,3 +93,20 @@ def dominant_set(palette_means: np.ndarray, candidate_counts: np.ndarray, domina
         if float(np.hypot(*(palette_means[i, :2] - ref))) <= chroma_dist:
             out.append(i)
     return out
+
+
+def fill_holes(mask: np.ndarray) -> np.ndarray:
+    """The region with its holes filled (background not connected to the image border).
+
+    Beyond the paper: a stain, a drain or a dropped leaf on the path leaves a
+    hole in the dominant-colour region, and every hole has left and right
+    boundaries of its own, which are not corridor edges.
+    """
+    m = np.asarray(mask, bool)
+    h, w = m.shape
+    pad = np.zeros((h + 2, w + 2), np.uint8)
+    pad[1:-1, 1:-1] = m
+    ff = pad.copy()
+    flood_mask = np.zeros((h + 4, w + 4), np.uint8)
+    cv2.floodFill(ff, flood_mask, (0, 0), 2, flags=4)
+    return (ff[1:-1, 1:-1] != 2)

@@ -184,11 +184,12 @@ def have_synth() -> bool:
 # --------------------------------------------------------------------------- a small corridor drive
 
 def simple_drive(out: Path, frames: int = 40, fps: float = 15.0, corrupt: tuple = (),
-                 lost: tuple = ()) -> Path:
+                 lost: tuple = (), gap_after: Optional[int] = None, gap_s: float = 0.0) -> Path:
     """A TUM recording of the detector's analytic corridor scene, the robot weaving gently.
 
     ``corrupt``: frame indices whose colour PNG is overwritten with garbage (bad frames);
-    ``lost``: frame indices where an obstacle fills the corridor (typically not detected).
+    ``lost``: frame indices where an obstacle fills the corridor;
+    ``gap_after``/``gap_s``: the frames after that index are recorded ``gap_s`` later (a stalled camera).
     Deterministic, about 0.1 s per frame to render.
     """
     import math
@@ -203,7 +204,8 @@ def simple_drive(out: Path, frames: int = 40, fps: float = 15.0, corrupt: tuple 
         scene = SimpleScene(heading_rad=0.1 * math.sin(i / 8.0), offset_m=0.1 * math.cos(i / 10.0), seed=i,
                             obstacle_y_m=1.3 if i in lost else None)
         rgb, depth, _ = render(scene, TUM_DEFAULT_INTRINSICS, mount)
-        writer.write(rgb, depth, 1000.0 + i / fps)
+        stamp = 1000.0 + i / fps + (gap_s if gap_after is not None and i > gap_after else 0.0)
+        writer.write(rgb, depth, stamp)
     if hasattr(writer, "close"):
         writer.close()
     if corrupt:

@@ -104,6 +104,28 @@ def test_daemon_e2e_corrupt_frames_are_survived(tmp_path):
     assert any(r["type"] == "DRIVE" for r in cmds)  # the good frames between still drive
 
 
+def test_daemon_e2e_stalled_camera_sends_sensor_fault_and_recovers(tmp_path):
+    """Frames stop for 3 s (longer than capture.timeout_s): STOP(sensor fault), reopen, DRIVEs again."""
+    rec = simple_drive(tmp_path / "stall", frames=16, fps=15.0, gap_after=7, gap_s=3.0)
+    ctl = MockController(tmp_path / "ctl.jsonl")
+    d = Daemon(tmp_path, bench_sets(rec, ctl.path, True, True, "capture.timeout_s=0.5",
+                                    "capture.reopen_initial_s=0.2", "capture.reopen_max_s=0.4"), config=BENCH)
+    try:
+        def fault_then_drive():
+            cmds = ctl.commands()
+            i = next((k for k, r in enumerate(cmds) if r["type"] == "STOP" and r["reason"] == 2), None)
+            return i is not None and any(r["type"] == "DRIVE" for r in cmds[i:])
+        wait_for(fault_then_drive, 60, "STOP(sensor fault) then DRIVEs again")
+        assert d.proc.poll() is None
+    finally:
+        rc = d.terminate()
+        ctl.stop()
+    assert rc == 0
+    assert "camera failing" in d.stderr()
+    # the controller was told at once and never left to its failsafe
+    assert not any(r.get("type") == "STATE" and r.get("to") == 2 for r in ctl.records())
+
+
 @pytest.mark.parametrize("args, key", [
     (["--set", "daemon.min_confidence=2"], "daemon.min_confidence"),
     (["--set", "capture.bakend=files"], "capture.bakend"),

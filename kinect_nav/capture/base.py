@@ -158,10 +158,25 @@ class LatestSlot:
         self._on_drop = on_drop
         self.keep_all = keep_all
         self.max_queue = max_queue
+        self.block_when_full = False  # keep_all: wait for room instead of dropping the oldest
+        self._aborted = False
+
+    def has_room(self) -> bool:
+        with self._cond:
+            return len(self._items) < (self.max_queue if self.keep_all else 1) or not self.keep_all
+
+    def abort(self) -> None:
+        """Wake producers blocked in put (closing)."""
+        with self._cond:
+            self._aborted = True
+            self._cond.notify_all()
 
     def put(self, item) -> None:
         with self._cond:
             limit = self.max_queue if self.keep_all else 1
+            if self.keep_all and self.block_when_full:
+                while len(self._items) >= limit and not self._aborted:
+                    self._cond.wait(0.1)
             while len(self._items) >= limit:
                 self._items.pop(0)
                 self._on_drop(1)
@@ -178,6 +193,7 @@ class LatestSlot:
         with self._cond:
             self._items.clear()
             self._end = None
+            self._aborted = False
 
     def pending(self) -> int:
         with self._cond:

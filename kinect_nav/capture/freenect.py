@@ -16,13 +16,18 @@ the recorded timing, and ends with ``freenect_process_events`` < 0 (0.5.3 does
 not loop): that is :class:`EndOfStream` under fakenect and :class:`DeviceLost`
 with a real device.
 
-Pairing (the same rule as the recording readers, so that a fakenect recording
-played through here gives the frames the ``files`` backend reads from it): a
-colour image is paired with the depth image NEAREST in arrival time within
-20 ms (ties: the earlier).  A colour frame is therefore held until a nearer
-depth can no longer come: at most ``min(20 ms, age of the newest depth)``; with
-depth delivered just before colour (as fakenect plays what FakenectWriter
-writes, d- then r- with the same TIME) it is released at once.
+Pairing follows the recording readers' rule (a colour image with the depth
+image nearest in time within 20 ms, ties to the earlier), so that a fakenect
+recording played through here gives exactly the frames the ``files`` backend
+reads from it:
+
+* under fakenect (:class:`PlaybackPairer`), the pairs are computed from the
+  recorded TIMEs in INDEX.txt (the k-th colour callback is the k-th ``r-``
+  line) and a colour frame whose partner plays later waits for it: exact and
+  independent of the machine's load;
+* with a real Kinect (:class:`Pairer`), by arrival time: a colour frame is held
+  until a nearer depth can no longer come, at most ``min(20 ms, age of the
+  newest depth)``; depth delivered just before colour releases it at once.
 
 Timestamps: libfreenect's callbacks get only the sensor's 32-bit stamp, not
 fakenect's TIME.  With a real Kinect, ``Frame.timestamp`` is the wall clock
@@ -180,13 +185,17 @@ class _Colour:
 class Pairer:
     """Nearest-in-time pairing of colour and depth images within 20 ms (thread-safe).
 
-    ``colour()``/``depth()`` are called by the event thread in arrival order;
-    ``flush_due()`` by the consumer; ``emit(colour)`` receives each finished pair.
+    ``colour()``/``depth()``/``flush()`` are called by the event thread in arrival
+    order and may block in ``emit`` (back-pressure); ``flush_due()`` is called by
+    the consumer and never blocks: it releases a due colour frame only when the
+    emission lock is free and ``has_room()`` says the queue can take it.
     """
 
-    def __init__(self, emit, tolerance_s: float = PAIR_TOLERANCE_S):
-        self.lock = threading.Lock()
+    def __init__(self, emit, tolerance_s: float = PAIR_TOLERANCE_S, has_room=None):
+        self.lock = threading.Lock()       # the pairing state
+        self.emit_lock = threading.Lock()  # one emitter at a time: frames leave in order
         self.emit = emit
+        self.has_room = has_room or (lambda: True)
         self.tol = tolerance_s
         self._pending: Optional[_Colour] = None
         self._last_depth: Optional[tuple[float, float, np.ndarray]] = None
@@ -194,13 +203,12 @@ class Pairer:
     def _partner_gap(self, c: _Colour) -> float:
         return c.t_mono - c.depth[0] if c.depth is not None else float("inf")
 
-    def _release(self) -> None:
+    def _take(self) -> Optional[_Colour]:
         c = self._pending
         self._pending = None
-        if c is not None:
-            if c.depth is not None and self._partner_gap(c) > self.tol:
-                c.depth = None
-            self.emit(c)
+        if c is not None and c.depth is not None and self._partner_gap(c) > self.tol:
+            c.depth = None
+        return c
 
     def deadline(self) -> Optional[float]:
         """Monotonic time after which the pending colour frame can be released."""
@@ -211,36 +219,136 @@ class Pairer:
             return c.t_mono + min(self.tol, self._partner_gap(c))
 
     def colour(self, c: _Colour) -> None:
-        with self.lock:
-            self._release()
-            c.depth = self._last_depth
-            self._pending = c
+        with self.emit_lock:
+            with self.lock:
+                out = self._take()
+                c.depth = self._last_depth
+                self._pending = c
+            if out is not None:
+                self.emit(out)
 
     def depth(self, t_mono: float, t_wall: float, raw: np.ndarray) -> None:
-        with self.lock:
-            d = (t_mono, t_wall, raw)
-            c = self._pending
-            if c is not None:
-                after = t_mono - c.t_mono
-                if after <= self.tol and after < self._partner_gap(c):
-                    c.depth = d
-                self._release()
-            self._last_depth = d
+        with self.emit_lock:
+            out = None
+            with self.lock:
+                d = (t_mono, t_wall, raw)
+                c = self._pending
+                if c is not None:
+                    after = t_mono - c.t_mono
+                    if after <= self.tol and after < self._partner_gap(c):
+                        c.depth = d
+                    out = self._take()
+                self._last_depth = d
+            if out is not None:
+                self.emit(out)
 
     def flush_due(self, now: float) -> None:
-        with self.lock:
-            c = self._pending
-            if c is not None and now >= c.t_mono + min(self.tol, self._partner_gap(c)):
-                self._release()
+        if not self.emit_lock.acquire(blocking=False):
+            return  # the event thread is emitting (maybe waiting for room): let it
+        try:
+            if not self.has_room():
+                return
+            with self.lock:
+                c = self._pending
+                out = None
+                if c is not None and now >= c.t_mono + min(self.tol, self._partner_gap(c)):
+                    out = self._take()
+            if out is not None:
+                self.emit(out)
+        finally:
+            self.emit_lock.release()
 
     def flush(self) -> None:
-        with self.lock:
-            self._release()
+        with self.emit_lock:
+            with self.lock:
+                out = self._take()
+            if out is not None:
+                self.emit(out)
 
     def reset(self) -> None:
         with self.lock:
             self._pending = None
             self._last_depth = None
+
+
+class PlaybackPairer:
+    """Pairing under fakenect, exactly as the recording readers pair the same files.
+
+    fakenect plays INDEX.txt line by line, so the k-th colour callback is the k-th
+    ``r-`` line and the j-th depth callback the j-th ``d-`` line.  The pairs are
+    computed up front from the recorded TIMEs with the readers' rule (nearest depth
+    within 20 ms, ties to the earlier); a colour frame whose partner plays later
+    waits for it.  Deterministic, whatever the machine's load.
+    """
+
+    def __init__(self, emit, rgb_times: list[float], depth_times: list[float],
+                 tolerance_s: float = PAIR_TOLERANCE_S):
+        from kinect_nav.recordings.reader import nearest
+
+        self.lock = threading.Lock()
+        self.emit = emit
+        order = sorted(range(len(depth_times)), key=lambda j: depth_times[j])
+        sorted_t = [depth_times[j] for j in order]
+        self.partner: list[Optional[int]] = []
+        for t in rgb_times:
+            if not sorted_t:
+                self.partner.append(None)
+                continue
+            i = nearest(sorted_t, t)
+            self.partner.append(order[i] if abs(sorted_t[i] - t) <= tolerance_s else None)
+        self._depths: dict[int, tuple[float, float, np.ndarray]] = {}
+        self._depth_count = 0
+        self._waiting: list[_Colour] = []
+
+    def _ready(self) -> list[_Colour]:
+        out = []
+        while self._waiting:
+            c = self._waiting[0]
+            j = self.partner[c.index] if c.index < len(self.partner) else None
+            if j is not None and j >= self._depth_count:
+                break  # its depth has not played yet
+            c.depth = self._depths.get(j) if j is not None else None
+            out.append(self._waiting.pop(0))
+        # keep only depths a later colour frame can still ask for
+        need = [self.partner[c.index] for c in self._waiting if c.index < len(self.partner)]
+        low = min([j for j in need if j is not None] + [self._depth_count - 4])
+        for j in [j for j in self._depths if j < low]:
+            del self._depths[j]
+        return out
+
+    def colour(self, c: _Colour) -> None:
+        with self.lock:
+            self._waiting.append(c)
+            out = self._ready()
+        for x in out:
+            self.emit(x)
+
+    def depth(self, t_mono: float, t_wall: float, raw: np.ndarray) -> None:
+        with self.lock:
+            self._depths[self._depth_count] = (t_mono, t_wall, raw)
+            self._depth_count += 1
+            out = self._ready()
+        for x in out:
+            self.emit(x)
+
+    def deadline(self) -> Optional[float]:
+        return None
+
+    def flush_due(self, now: float) -> None:
+        pass
+
+    def flush(self) -> None:
+        with self.lock:
+            out, self._waiting = self._waiting, []
+        for c in out:  # the partner never played (playback ended or was stopped)
+            c.depth = None
+            self.emit(c)
+
+    def reset(self) -> None:
+        with self.lock:
+            self._waiting = []
+            self._depths = {}
+            self._depth_count = 0
 
 
 class FreenectSource(CaptureSource):
@@ -256,7 +364,7 @@ class FreenectSource(CaptureSource):
                 from exc
         self.keep_all = keep_all
         self._slot = LatestSlot(self._count_dropped, keep_all=keep_all, max_queue=90)
-        self._pairer = Pairer(self._slot.put)
+        self._pairer = Pairer(self._slot.put, has_room=self._slot.has_room)
         self._lib: Optional[ctypes.CDLL] = None
         self._ctx = ctypes.c_void_p()
         self._dev = ctypes.c_void_p()
@@ -280,6 +388,9 @@ class FreenectSource(CaptureSource):
         lib = load_library()
         self._lib = lib
         self._fakenect = is_fakenect(lib)
+        # keep_all over fakenect: a full queue holds the playback back instead of dropping
+        # (fakenect just plays later); with a real Kinect the USB thread must never wait
+        self._slot.block_when_full = self.keep_all and self._fakenect
         if self._fakenect and not os.environ.get("FAKENECT_PATH"):
             # fakenect's freenect_init would exit() the process
             raise BackendUnavailable("freenect capture: the fakenect library is loaded (LD_LIBRARY_PATH) "
@@ -316,6 +427,10 @@ class FreenectSource(CaptureSource):
             self._colour_count = 0
             self._depth_count = 0
             self._played = played_times() if self._fakenect else None
+            if self._played is not None:
+                self._pairer = PlaybackPairer(self._slot.put, *self._played)
+            else:
+                self._pairer = Pairer(self._slot.put, has_room=self._slot.has_room)
             self._accel = None
             if lib.freenect_start_depth(self._dev) < 0 or lib.freenect_start_video(self._dev) < 0:
                 raise BackendUnavailable(f"freenect capture: cannot start the streams; {UDEV_HINT}")
@@ -340,6 +455,7 @@ class FreenectSource(CaptureSource):
 
     def _close(self) -> None:
         self._stop.set()
+        self._slot.abort()  # wake an event thread waiting for room
         if self._thread is not None:
             self._thread.join(timeout=5.0)
             if self._thread.is_alive():

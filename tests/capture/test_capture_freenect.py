@@ -215,3 +215,29 @@ def test_pairer_prefers_a_nearer_later_depth_and_drops_far_ones():
     assert len(out) == 3
     p.flush_due(1.2201)
     assert out[3].depth is None and [c.index for c in out] == [0, 1, 2, 3]
+
+
+def test_playback_pairer_follows_the_readers_rule_whatever_the_arrival_times():
+    from kinect_nav.capture.freenect import PlaybackPairer
+
+    out = []
+    # recorded TIMEs: r0 with d0 (same), r1 with d1 8 ms LATER, r2 none within 20 ms, r3 with d2 (tie: earlier)
+    rgb = [1.000, 1.100, 1.200, 1.300]
+    dep = [1.000, 1.108, 1.290, 1.310]
+    p = PlaybackPairer(out.append, rgb, dep)
+    assert p.partner == [0, 1, None, 2]
+    # playback order d0 r0 r1 d1 r2 d2 r3 d3, with arbitrary (load-distorted) arrival times
+    p.depth(5.0, 0, _d("a"))
+    p.colour(_c(9.0, 0))
+    assert out[-1].depth[2][0, 0] == ord("a")
+    p.colour(_c(9.1, 1))
+    assert len(out) == 1                       # waits for d1, which plays after it
+    p.depth(9.9, 0, _d("b"))
+    assert out[-1].index == 1 and out[-1].depth[2][0, 0] == ord("b")
+    p.colour(_c(10.0, 2))
+    assert out[-1].index == 2 and out[-1].depth is None
+    p.depth(10.5, 0, _d("c"))
+    p.colour(_c(10.6, 3))
+    assert out[-1].index == 3 and out[-1].depth[2][0, 0] == ord("c")
+    p.flush()
+    assert [c.index for c in out] == [0, 1, 2, 3]

@@ -210,7 +210,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
         ok = (Z >= 0) & (Z < scene.lookup(scene.body_height[side], Y)) & scene.lookup(scene.body_present[side], Y)
         best.offer_idx(idx[ok], lam[ok], c_body)
         idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.row_depth))
-        ok = (Z >= 0) & (Z < np.maximum(scene.lookup(scene.canopy_height[side], Y) * 1.05, 1.5))
+        ok = (Z >= 0) & (Z < np.maximum(scene.lookup(scene.canopy_height[side], Y) * 1.05, 0.3))
         ok &= (Y > p.row_start) & (Y < p.row_end)
         best.offer_idx(idx[ok], lam[ok], c_back)
         for yh in (p.row_start + 0.15, p.row_end - 0.15):
@@ -323,6 +323,8 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
                 k = np.nonzero(use_cover)[0]
                 col[k] = scene.cover_tex.sample(X[k], Y[k], footprint[m][k])
             col[wet_any] *= 0.55
+            # large-scale variation (wear, dirt, damp) so the tiled texture does not repeat visibly
+            col *= (1.0 + 0.12 * _noise(scene, X + 31.0, Y * 0.5, 0.06))[:, None]
             # ambient occlusion near the rows (the rows hide part of the sky)
             dist_edge = np.maximum(hw - np.abs(X), 0)
             ao[m] = np.where(corridor, 1.0 - 0.45 * np.exp(-dist_edge / 0.18), 0.5)
@@ -395,6 +397,10 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
         if want_rgb:
             base = np.array([0.72, 0.72, 0.68] if white else [0.045, 0.045, 0.05], np.float32)
             v = 1.0 + 0.06 * _noise(scene, PY[m], PZ[m] + PX[m], 0.01)
+            # soil stains toward the bottom of the bag, rounded top edge
+            zf = np.clip(PZ[m] / max(scene.base_height, 1e-3), 0, 1)
+            v = v * (0.7 + 0.3 * zf) if face else v * (0.85 + 0.15 * np.clip(
+                (np.abs(PX[m]) - scene.half_width) / max(scene.base_depth, 1e-3) * 3, 0, 1))
             alb[m] = base[None, :] * v[:, None]
             normal[m] = np.array([-side, 0, 0.0], np.float32) if face else np.array([0, 0, 1.0], np.float32)
             ao[m] = 0.8
@@ -423,6 +429,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
                 nrm = np.zeros(3, np.float32)
                 nrm[ax] = -np.sign(D[ax][m[0]]) if D[ax][m[0]] != 0 else 1
                 normal[m] = nrm
+                ao[m] = 0.35 if nrm[2] < 0 else (0.8 if ax != 2 else 1.0)   # undersides get little light
                 Pm = (PX[m], PY[m], PZ[m])
                 v = 1.0 + 0.05 * _noise(scene, Pm[(ax + 1) % 3], Pm[(ax + 2) % 3], 0.01)
                 alb[m] = np.asarray(balb, np.float32)[None, :] * v[:, None]
@@ -445,14 +452,8 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             normal[m] = pol.normal[pid]
             ao[m] = pol.shade[pid]
     ir = _IR_BY_CLASS[cls].copy()
-    if want_rgb:
-        lum = alb.mean(axis=1)
-        nz = lum > 0
-        ir[nz] = np.clip(lum[nz] * 1.6, 0.03, 1.0)
-        if m.size:
-            ir[m] = np.where(pol.kind[poly_id[m]] == 0, 0.7, ir[m])   # leaves are bright in near-IR
-    elif m.size:
-        ir[m] = np.where(pol.kind[poly_id[m]] == 0, 0.7, 0.5)
+    if m.size:
+        ir[m] = np.where(pol.kind[poly_id[m]] == 0, 0.7, 0.5)   # leaves are bright in near-IR
     if not white:
         for code in (_BAGF_L, _BAGF_R, _BAGT_L, _BAGT_R):
             ir[sel(code)] = 0.06
@@ -461,7 +462,9 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
 
     sunlit = np.zeros(n, np.float32)
     if float(light.sun.max()) > 0:
-        li = np.nonzero(hit & (cls != S.WALL) & (surf != _POLY))[0]
+        # direct sun on the floor, bags, rails and boxes (the foliage textures get their own)
+        li = np.nonzero((surf == _FLOOR) | ((surf >= _BAGF_L) & (surf <= _BAGT_R))
+                        | ((surf >= _RAIL0) & (surf < _POLY)))[0]
         Pli = np.stack([PX[li], PY[li], PZ[li]], axis=1)
         vis = sun_visibility(scene, Pli, light)
         if want_rgb:
@@ -499,21 +502,31 @@ def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics
     if pol.verts.shape[0] == 0:
         return none
     V = pol.verts
-    # quick cull on the centroid distance before the full projection
-    cen = V.mean(axis=1)
-    rel = cen - o[None, :]
-    zc = rel @ M[:, 2]
-    keep = np.nonzero((zc > 0.05) & (zc < 40.0))[0]
+    # quick frustum cull on the centroids (with a margin for the polygon's size)
+    cen = pol.__dict__.get("_centre")
+    if cen is None:
+        cen = V.mean(axis=1)
+        pol.__dict__["_centre"] = cen
+        pol.__dict__["_radius"] = np.sqrt(((V - cen[:, None, :]) ** 2).sum(axis=2)).max(axis=1)
+    rad = pol.__dict__["_radius"]
+    cc = (cen - o[None, :]) @ M
+    zc = cc[:, 2]
+    mx = np.float32(max(intr.cx, W - intr.cx) / intr.fx)
+    my = np.float32(max(intr.cy, H - intr.cy) / intr.fy)
+    keep = np.nonzero((zc > 0.05) & (zc < 40.0) & (np.abs(cc[:, 0]) < mx * zc + rad * 1.5)
+                      & (np.abs(cc[:, 1]) < my * zc + rad * 1.5))[0]
     if keep.size == 0:
         return none
-    Pc = (V[keep] - o[None, None, :]) @ M          # camera coordinates (k, K, 3)
+    K = V.shape[1]
+    Pc = ((V[keep].reshape(-1, 3) - o[None, :]) @ M).reshape(keep.size, K, 3)   # camera coordinates
     zz = Pc[..., 2]
     ok = zz.min(axis=1) > 0.05
     with np.errstate(divide="ignore", invalid="ignore"):
-        u = Pc[..., 0] / zz * intr.fx + intr.cx
-        v = Pc[..., 1] / zz * intr.fy + intr.cy
-    ok &= (u.max(axis=1) >= 0) & (u.min(axis=1) < W) & (v.max(axis=1) >= 0) & (v.min(axis=1) < H)
-    ok &= (u.max(axis=1) - u.min(axis=1) < W) & (v.max(axis=1) - v.min(axis=1) < H)
+        iz = 1.0 / zz
+        u = Pc[..., 0] * iz * np.float32(intr.fx) + np.float32(intr.cx)
+        v = Pc[..., 1] * iz * np.float32(intr.fy) + np.float32(intr.cy)
+    umax, umin, vmax, vmin = u.max(axis=1), u.min(axis=1), v.max(axis=1), v.min(axis=1)
+    ok &= (umax >= 0) & (umin < W) & (vmax >= 0) & (vmin < H) & (umax - umin < W) & (vmax - vmin < H)
     sel = np.nonzero(ok)[0]
     if sel.size == 0:
         return none
@@ -537,9 +550,12 @@ def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics
     j = idf[pix] - 1
     # plane of each polygon in camera coordinates: n . p = d
     nrm_c = pol.normal[keep] @ M                    # (k, 3)
-    dpl = np.einsum("ij,ij->i", nrm_c, Pc[:, 0, :])
-    rays = intr.rays().reshape(-1, 3)[pix]
-    denom = np.einsum("ij,ij->i", rays, nrm_c[j])
+    dpl = (nrm_c * Pc[:, 0, :]).sum(axis=1)
+    rays = intr.rays()
+    rxp = rays[..., 0].reshape(-1)[pix]
+    ryp = rays[..., 1].reshape(-1)[pix]
+    nj = nrm_c[j]
+    denom = rxp * nj[:, 0] + ryp * nj[:, 1] + nj[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         lz = dpl[j] / denom
     zmin, zmax = zz.min(axis=1), zz.max(axis=1)
@@ -548,7 +564,6 @@ def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics
     lam[pix] = lz
     out_id[pix] = keep[j]
     # leaf-local coordinates from the projected outline (vertex 0 = tip, K/4 = side)
-    K = u.shape[1]
     cu, cv = u.mean(axis=1), v.mean(axis=1)
     e1 = np.stack([u[:, 0] - cu, v[:, 0] - cv], axis=1)
     e2 = np.stack([u[:, K // 4] - cu, v[:, K // 4] - cv], axis=1)

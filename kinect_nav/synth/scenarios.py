@@ -153,7 +153,7 @@ SCENARIOS: list[Scenario] = [
              dataclasses.replace(_P, floor="soil", cover="black"), mount=Mount(0.7, 12.0, -8.0),
              poses=jitter_path()),
     Scenario("distractors_weeds", "distractors",
-             "floor-height weeds and low plants of other colours, dead leaves, a hose and crate lids in the corridor",
+             "floor-height weeds and low plants of other colours, dead leaves and a garden hose in the corridor",
              dataclasses.replace(_P, weeds=28, debris=8), poses=jitter_path()),
     Scenario("colour_side_path", "corridor_colour_elsewhere",
              "a side path of the same concrete leaves through a gap in the left row; headland floor at the end",

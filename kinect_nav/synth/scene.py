@@ -50,6 +50,7 @@ CLASS_NAMES = {SKY: "sky", FLOOR_CORRIDOR: "floor_corridor", FLOOR_SIDE: "floor_
                BENCH_FLOOR: "bench_floor", STRUCTURE: "structure"}
 #: classes whose boundary with the corridor floor is a corridor edge (the row side)
 ROW_SIDE_CLASSES = (PLANT, BASE, RAIL, BENCH_FLOOR, STRUCTURE)
+BENCH_TOP = 0.78
 
 
 @dataclass(frozen=True)
@@ -182,8 +183,9 @@ def _orient(centre, midrib, across_dir, half_len, outline):
 
 
 def _leaves_for_row(rng: np.random.Generator, p: SceneParams, side: int, kind: str, hrange: tuple,
-                    gaps: list[tuple[float, float]], y_lo: float, y_hi: float, cam_y: float, row_depth: float):
-    """Leaves, stems, twine and fruit of one row (side +1 = left, -1 = right)."""
+                    gaps: list[tuple[float, float]], y_lo: float, y_hi: float, cam_y: float, row_depth: float,
+                    z0: float = 0.0):
+    """Leaves, stems, twine and fruit of one row (side +1 = left, -1 = right), standing at height z0."""
     k = _KINDS[kind]
     hw = p.corridor_width / 2.0
     spacing = 0.45 if kind != "young" else 0.3
@@ -225,7 +227,7 @@ def _leaves_for_row(rng: np.random.Generator, p: SceneParams, side: int, kind: s
         lim = side * (hw - reach[idx % max(1, reach.size)] * (0.6 + 0.8 * (z / np.maximum(H, 1e-3)) * (1 - z / (H + 0.5))))
         inner = (cx - lim) * side < 0
         cx = np.where(inner, lim + (cx - lim) * 0.15, cx)
-        cz = z
+        cz = z + z0
         size = rng.uniform(k["size"][0], k["size"][1], m) * lod[idx] ** 0.85
         droop = np.radians(rng.uniform(10, 55, m))
         mid = np.stack([np.cos(az) * np.cos(droop), np.sin(az) * np.cos(droop), -np.sin(droop)], axis=1)
@@ -255,7 +257,7 @@ def _leaves_for_row(rng: np.random.Generator, p: SceneParams, side: int, kind: s
         leaf_shade.append(shade)
         leaf_round.append(np.full(m, 1.0 if kind == "cucumber" else 0.0))
         # stems (vertical quads) and twine to the wire above
-        stems.append((px, py, heights, frac))
+        stems.append((px, py, heights + z0, frac, z0))
         if k["fruit"] and frac == 1.0:
             nf = int(n_pl * 1.5)
             j = rng.integers(0, n_pl, nf)
@@ -268,7 +270,7 @@ def _leaves_for_row(rng: np.random.Generator, p: SceneParams, side: int, kind: s
                                      np.array([[0.08, 0.15, 0.03]])))
             if kind == "pepper":
                 fcol = np.where(ripe[:, None] < 0.5, np.array([[0.3, 0.02, 0.01]]), np.array([[0.35, 0.2, 0.0]]))
-            fruit.append((fx, fy, fz, rng.uniform(0.025, 0.04, nf), fcol))
+            fruit.append((fx, fy, fz + z0, rng.uniform(0.025, 0.04, nf), fcol))
     return (leaf_c, leaf_m, leaf_a, leaf_len, leaf_aspect, leaf_col, leaf_shade, leaf_round), stems, fruit
 
 
@@ -281,16 +283,16 @@ def _reach_profile(rng: np.random.Generator, n: int, mean: float) -> np.ndarray:
     return np.convolve(np.pad(raw, 1, mode="edge"), k, mode="valid")
 
 
-def _stem_polys(stems, side: int, base_h: float):
+def _stem_polys(stems, side: int, base_h: float, twine: bool = True):
     """Vertical thin quads for stems and (above the plants) white twine."""
     out_v, out_c, out_k = [], [], []
-    for px, py, heights, frac in stems:
+    for px, py, heights, frac, zb in stems:
         n = px.size
         w = 0.007
-        z0 = np.full(n, base_h)
+        z0 = np.full(n, max(base_h, zb))
         for (za, zb, col, width) in ((z0, heights, (0.05, 0.07, 0.02), w), (heights, np.full(n, 3.2),
                                                                               (0.55, 0.55, 0.5), 0.0015)):
-            if frac < 1 and width < w:
+            if width < w and (frac < 1 or not twine):
                 continue
             v = np.zeros((n, _K, 3), np.float32)
             # a quad repeated to K vertices: (x-w, z0) (x+w, z0) (x+w, z1) (x-w, z1)
@@ -368,8 +370,11 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0) -> Scene:
         canopy = np.clip(h_mean + 0.5 * (hr[1] - hr[0]) * prof, 0.2, 3.0)
         canopy_height[side] = np.where(in_row, canopy, 0.0).astype(np.float32)
         body_height[side] = np.where(in_row, np.maximum(0.0, canopy * 0.8 - 0.05), 0.0).astype(np.float32)
+        z0 = BENCH_TOP if p.bench_side == side else 0.0
+        if z0:
+            canopy_height[side] = np.where(in_row, canopy + z0, 0.0).astype(np.float32)
         (lc, lm, la, ll, lasp, lcol, lsh, lround), stems, fruit = _leaves_for_row(
-            rng, p, side, kind, hr, gaps, y_lo, y_hi, cam_y, row_depth)
+            rng, p, side, kind, hr, gaps, y_lo, y_hi, cam_y, row_depth, z0)
         for c, m, a, L, asp, col, sh, rd in zip(lc, lm, la, ll, lasp, lcol, lsh, lround):
             outline = _leaf_outline(asp.astype(np.float32), float(rd[0]) if rd.size else 0.0)
             v = _orient(c, m, a, L, outline)
@@ -378,7 +383,7 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0) -> Scene:
             nrm[nrm[:, 2] < 0] *= -1
             polys_parts.append(dict(v=v, col=col, n=nrm, cls=PLANT, kind=0, shade=sh,
                                     gloss=np.full(col.shape[0], 0.15, np.float32)))
-        stems_all.append((stems, side))
+        stems_all.append((stems, side, kind))
         fruit_all.extend(fruit)
     # big overhanging leaves at the corridor edges
     if p.big_leaves:
@@ -401,8 +406,8 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0) -> Scene:
         col = np.array([0.06, 0.13, 0.025])[None, :] * rng.uniform(0.8, 1.3, (nb, 1))
         polys_parts.append(dict(v=v, col=col, n=nrm, cls=PLANT, kind=0, shade=np.full(nb, 0.9),
                                 gloss=np.full(nb, 0.15, np.float32)))
-    for stems, side in stems_all:
-        sv, sc, sk = _stem_polys(stems, side, base_h)
+    for stems, side, kind in stems_all:
+        sv, sc, sk = _stem_polys(stems, side, base_h, twine=kind in ("tomato", "cucumber"))
         for v, c, k in zip(sv, sc, sk):
             nrm = np.tile(np.array([0, -1.0, 0], np.float32), (v.shape[0], 1))
             polys_parts.append(dict(v=v, col=c, n=nrm, cls=PLANT, kind=1, shade=np.full(v.shape[0], 0.7),
@@ -416,8 +421,9 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0) -> Scene:
         nw = p.weeds
         wy = rng.uniform(max(y_lo, cam_y + 0.9), min(y_hi, cam_y + 4.5), nw)
         wx = rng.uniform(-hw + 0.05, hw - 0.05, nw)
-        palette = np.array([[0.20, 0.22, 0.02], [0.16, 0.04, 0.10], [0.22, 0.15, 0.07], [0.05, 0.2, 0.04],
-                            [0.3, 0.28, 0.05]])
+        # yellow-green weeds, reddish amaranth, dry brown, dark clover green, pale grass
+        palette = np.array([[0.17, 0.20, 0.03], [0.13, 0.05, 0.05], [0.20, 0.14, 0.07], [0.04, 0.12, 0.03],
+                            [0.24, 0.24, 0.09]])
         per = rng.integers(5, 14, nw)
         idx = np.repeat(np.arange(nw), per)
         m = idx.size
@@ -437,14 +443,36 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0) -> Scene:
                                 gloss=np.zeros(m, np.float32)))
     if p.debris:
         nd = p.debris
+        # dead leaves lying flat
         dyy = rng.uniform(cam_y + 1.0, cam_y + 5.0, nd)
-        dxx = rng.uniform(-hw + 0.1, hw - 0.1, nd)
-        r = rng.uniform(0.04, 0.12, nd)
-        v, nrm = _disc_polys(dxx, dyy, np.full(nd, 0.006), r, np.tile(np.array([0, 0, 1.0]), (nd, 1)))
-        pal = np.array([[0.5, 0.15, 0.02], [0.05, 0.1, 0.4], [0.22, 0.14, 0.06], [0.6, 0.6, 0.1]])
-        col = pal[rng.integers(0, len(pal), nd)]
-        polys_parts.append(dict(v=v, col=col, n=nrm, cls=WEED, kind=3, shade=np.ones(nd),
-                                gloss=np.full(nd, 0.3, np.float32)))
+        dxx = rng.uniform(-hw + 0.05, hw - 0.05, nd)
+        az = rng.uniform(0, 2 * np.pi, nd)
+        L = rng.uniform(0.03, 0.07, nd)
+        mid = np.stack([np.cos(az), np.sin(az), np.zeros(nd)], axis=1)
+        acr = np.stack([-np.sin(az), np.cos(az), np.zeros(nd)], axis=1)
+        centre = np.stack([dxx, dyy, np.full(nd, 0.004)], axis=1)
+        v = _orient(centre, mid, acr, L, _leaf_outline(np.full(nd, 0.5, np.float32), 0.0))
+        col = np.array([0.2, 0.13, 0.05])[None, :] * rng.uniform(0.6, 1.3, (nd, 1))
+        polys_parts.append(dict(v=v, col=col, n=np.tile(np.array([0, 0, 1.0]), (nd, 1)), cls=WEED, kind=3,
+                                shade=np.ones(nd), gloss=np.zeros(nd, np.float32)))
+        # a garden hose snaking along the corridor (flat quads, 2.5 cm wide)
+        t = np.linspace(0, 1, 120)
+        hy = cam_y + 0.8 + 5.0 * t
+        hx = (hw - 0.15) * np.sin(2 * np.pi * (0.6 * t + rng.uniform(0, 1))) * rng.uniform(0.4, 0.9)
+        d = np.stack([np.gradient(hx), np.gradient(hy)], axis=1)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        nx, ny = -d[:, 1] * 0.0125, d[:, 0] * 0.0125
+        q = np.zeros((t.size - 1, _K, 3), np.float32)
+        corners = [(0, 1), (1, 1), (1, -1), (0, -1)]
+        for i in range(_K):
+            a, sg = corners[min(i * 4 // _K, 3)]
+            q[:, i, 0] = hx[a:a + t.size - 1] + sg * nx[a:a + t.size - 1]
+            q[:, i, 1] = hy[a:a + t.size - 1] + sg * ny[a:a + t.size - 1]
+            q[:, i, 2] = 0.02
+        hose_col = np.array([0.45, 0.12, 0.02]) if rng.random() < 0.5 else np.array([0.05, 0.16, 0.05])
+        polys_parts.append(dict(v=q, col=np.tile(hose_col, (q.shape[0], 1)), n=np.tile(np.array([0, 0, 1.0]),
+                                (q.shape[0], 1)), cls=WEED, kind=3, shade=np.ones(q.shape[0]),
+                                gloss=np.full(q.shape[0], 0.4, np.float32)))
     polys = _concat_polys(polys_parts)
     rails = []
     if p.rails:
@@ -455,8 +483,20 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0) -> Scene:
     boxes = []
     if p.obstacle == "cart":
         y = p.obstacle_y
-        boxes.append((np.array([-0.33, y, 0.15]), np.array([0.33, y + 1.2, 0.9]), np.array([0.35, 0.36, 0.38]), OBSTACLE))
-        boxes.append((np.array([-0.3, y, 0.0]), np.array([0.3, y + 1.1, 0.15]), np.array([0.08, 0.08, 0.09]), OBSTACLE))
+        steel = np.array([0.42, 0.43, 0.45])
+        boxes.append((np.array([-0.34, y, 0.18]), np.array([0.34, y + 1.2, 0.24]), steel, OBSTACLE))   # platform
+        for xs in (-0.34, 0.31):
+            for ys in (y, y + 1.17):
+                boxes.append((np.array([xs, ys, 0.24]), np.array([xs + 0.03, ys + 0.03, 1.0]), steel, OBSTACLE))
+            boxes.append((np.array([xs, y, 0.97]), np.array([xs + 0.03, y + 1.2, 1.0]), steel, OBSTACLE))
+        boxes.append((np.array([-0.3, y + 0.05, 0.24]), np.array([0.3, y + 0.45, 0.55]), np.array([0.05, 0.2, 0.08]),
+                      OBSTACLE))   # green harvest crates
+        boxes.append((np.array([-0.3, y + 0.05, 0.55]), np.array([0.3, y + 0.45, 0.86]), np.array([0.05, 0.18, 0.07]),
+                      OBSTACLE))
+        boxes.append((np.array([-0.3, y + 0.5, 0.24]), np.array([0.3, y + 0.9, 0.5]), np.array([0.03, 0.03, 0.035]),
+                      OBSTACLE))   # black crate
+        boxes.append((np.array([-0.3, y + 0.1, 0.0]), np.array([0.3, y + 0.25, 0.18]), np.array([0.03, 0.03, 0.03]),
+                      OBSTACLE))   # wheels / axle
     elif p.obstacle == "box":
         y = p.obstacle_y
         boxes.append((np.array([-0.4, y, 0.0]), np.array([0.4, y + 0.6, 1.75]), np.array([0.45, 0.33, 0.2]), OBSTACLE))
@@ -468,11 +508,12 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0) -> Scene:
     if p.bench_side:
         s = p.bench_side
         x0, x1 = sorted((s * hw, s * (hw + row_depth)))
-        boxes.append((np.array([x0, y_lo, 0.72]), np.array([x1, y_hi, 0.78]), np.array([0.5, 0.5, 0.52]), STRUCTURE))
-        for yl in np.arange(y_lo + 0.5, y_hi, 2.0):
-            xl = s * (hw + 0.03)
-            boxes.append((np.array([min(xl, xl + s * 0.04), yl, 0.0]), np.array([max(xl, xl + s * 0.04), yl + 0.04, 0.72]),
-                          np.array([0.4, 0.4, 0.42]), STRUCTURE))
+        metal = np.array([0.2, 0.21, 0.22])
+        boxes.append((np.array([x0, y_lo, BENCH_TOP - 0.05]), np.array([x1, y_hi, BENCH_TOP]), metal, STRUCTURE))
+        for yl in np.arange(y_lo + 0.5, y_hi, 1.8):
+            xl = s * (hw + 0.04)
+            boxes.append((np.array([min(xl, xl + s * 0.04), yl, 0.0]),
+                          np.array([max(xl, xl + s * 0.04), yl + 0.04, BENCH_TOP - 0.05]), metal * 1.3, STRUCTURE))
     wet = []
     for _ in range(p.wet_patches):
         wet.append((rng.uniform(-hw, hw), rng.uniform(cam_y + 1.0, cam_y + 6.0), rng.uniform(0.1, 0.35),

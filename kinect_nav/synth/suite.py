@@ -74,7 +74,7 @@ class FrameRenderer:
         self.calibration = calibration_for(layout, scenario.mount, color_intrinsics)
         self._rng = np.random.default_rng(ss + [2])
         # per-recording colour offsets (white balance, exposure bias) and slowly varying per frame
-        self._wb0 = np.exp(self._rng.normal(0, scenario.wb_jitter * 2, 3))
+        self._wb0 = np.exp(self._rng.normal(0, scenario.wb_jitter, 3))
         self._gain = None
 
     def frame(self, i: int) -> dict:
@@ -182,6 +182,11 @@ def _write_json(path: Path, obj) -> None:
     path.write_text(json.dumps(obj, indent=2, sort_keys=False) + "\n", encoding="utf-8")
 
 
+def _single_threaded() -> None:
+    """One OpenCV thread per process: the suite runs one process per core."""
+    cv2.setNumThreads(1)
+
+
 def _suite_job(args):
     outdir, name, frames, seed, layout = args
     return generate(Path(outdir) / name, name, frames, seed, layout)
@@ -206,7 +211,7 @@ def generate_suite(outdir: str | Path, seed: int = 0, frames: Optional[int] = No
         for k in order:
             results[k] = _suite_job(jobs[k])
     else:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_single_threaded) as ex:
             futs = {k: ex.submit(_suite_job, jobs[k]) for k in order}
             for k, f in futs.items():
                 results[k] = f.result()

@@ -104,7 +104,7 @@ def concrete(rng: np.random.Generator, size: int = 512, texel_m: float = 0.01) -
     mott = tileable_noise(rng, size, 4, 5, 0.55)
     grain = rng.normal(0.0, 1.0, (size, size)).astype(np.float32)
     grain = cv2.GaussianBlur(grain, (0, 0), 0.7)
-    var = 1.0 + 0.16 * mott + 0.06 * grain
+    var = 1.0 + 0.22 * mott + 0.09 * grain
     # stains: darker blotches
     st = tileable_noise(rng, size, 3, 3, 0.5)
     var *= np.where(st > 0.35, 0.82, 1.0) * (1.0 - 0.15 * np.clip(st - 0.2, 0, 1))

@@ -149,6 +149,8 @@ steering:
   gate_offset_m: 0.25
   # left and right edges differing more than this in direction are not a corridor [deg; range 0.5..90.0]
   max_direction_diff_deg: 12.0
+  # largest share of the area between the two edges whose depth stands above the floor (an obstacle, a wall, a row head: no corridor) [range 0.0..1.0]
+  max_corridor_blocked: 0.15
   # an estimate below this confidence is reported as not detected [range 0.0..1.0]
   min_confidence: 0.15
   # alpha-beta filter: position gain (1 = no smoothing) [range 0.01..1.0]

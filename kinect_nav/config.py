@@ -171,6 +171,9 @@ class SteeringConfig:
                                min=0.001, max=10.0)
     max_direction_diff_deg: float = opt(12.0, "left and right edges differing more than this in direction "
                                               "are not a corridor", unit="deg", min=0.5, max=90.0)
+    max_corridor_blocked: float = opt(0.15, "largest share of the area between the two edges whose depth stands "
+                                            "above the floor (an obstacle, a wall, a row head: no corridor)",
+                                      min=0.0, max=1.0)
     min_confidence: float = opt(0.15, "an estimate below this confidence is reported as not detected",
                                 min=0.0, max=1.0)
     filter_alpha: float = opt(0.7, "alpha-beta filter: position gain (1 = no smoothing)", min=0.01, max=1.0)

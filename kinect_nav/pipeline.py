@@ -131,6 +131,9 @@ class Pipeline:
             det = self.detector.detect(color, depth, debug=debug)
             t1 = time.perf_counter()
             est = self.steering.update(det, timestamp=ts)
+            extras = est.extras()
+            if det.blocked is not None:
+                extras["blocked"] = round(float(det.blocked), 3)
             stage_ms = dict(det.stage_ms)
             stage_ms["steering"] = (time.perf_counter() - t1) * 1e3
             dbg = None
@@ -142,7 +145,7 @@ class Pipeline:
                 est.heading_rad if est.detected else None,
                 est.offset_m if est.detected else None,
                 float(est.confidence), det.left_seen, det.right_seen,
-                (time.perf_counter() - t0) * 1e3, det.edges, stage_ms, dbg, None, est.extras(),
+                (time.perf_counter() - t0) * 1e3, det.edges, stage_ms, dbg, None, extras,
             )
         except Exception as exc:  # a bug or a truly odd frame must not stop the robot's loop
             log.exception("frame %s: detector failed", index)

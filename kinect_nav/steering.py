@@ -186,6 +186,11 @@ class Steering:
         elif f_len == 0.0:
             est.detected = False
             est.reason = "edges too short"
+        elif det.blocked is not None and det.blocked > cfg.max_corridor_blocked:
+            est.detected = False
+            est.reason = "corridor blocked"
+        if det.blocked is not None:
+            est.confidence *= 1.0 - _ramp(det.blocked, 0.5 * cfg.max_corridor_blocked, cfg.max_corridor_blocked)
         return est
 
     # ------------------------------------------------------------------ filter
@@ -211,11 +216,11 @@ class Steering:
                         self._init(z, timestamp)
                         est.confidence *= 0.5
                     else:
-                        # keep the prediction; the measurement is not trusted
+                        # an outlier: the filter keeps its state; the frame reports its own
+                        # measurement (a sudden real change must not be masked by a stale
+                        # prediction) at a confidence that says it disagrees with the track
                         self._x, self._t = xp, timestamp
-                        self._since_good += 1
-                        est.heading_rad, est.offset_m = float(xp[0]), float(xp[1])
-                        est.confidence *= 0.3
+                        est.confidence *= 0.5
                         est.outlier = True
                         return self._final(est)
                 else:

@@ -126,8 +126,36 @@ def line_band_seeds(line: ImageLine, allowed: np.ndarray, tolerance: float, row_
     return rr[hit], cc[hit]
 
 
+def innermost_line(rows: np.ndarray, cols: np.ndarray, side: str, threshold: float = 2.0,
+                   min_pixels: int = 30, band: float = 6.0) -> ImageLine | None:
+    """The robust line of an edge, preferring the innermost of several parallel candidates.
+
+    Through a gap in a row, the floor beside the corridor and the next row's
+    grow-bags are visible: their boundary is a second line, parallel to the
+    true edge and farther out, and sometimes longer.  The corridor edge is the
+    inner one: after each fit, if enough pixels lie inward of the line (beyond
+    ``band``) to make a line of their own, that line is taken instead.
+    """
+    r = np.asarray(rows)
+    c = np.asarray(cols)
+    line = fit_line(r, c, threshold=threshold)
+    for _ in range(2):
+        if line is None:
+            return None
+        off = c - line.col(r)
+        inner = off > band if side == "left" else off < -band
+        if int(inner.sum()) < min_pixels:
+            return line
+        cand = fit_line(r[inner], c[inner], threshold=threshold)
+        if cand is None or cand.n_inliers < min_pixels or cand.n_inliers < 0.5 * int(inner.sum()):
+            return line
+        line = cand
+        r, c = r[inner], c[inner]
+    return line
+
+
 def bridge_gaps(allowed: np.ndarray, rows: np.ndarray, cols: np.ndarray, side: str, row_lo: int, row_hi: int,
-                tolerance: float = 2.0, regrow: bool = False
+                tolerance: float = 2.0, regrow: bool = False, min_pixels: int = 30, band: float = 6.0
                 ) -> tuple[np.ndarray, np.ndarray, ImageLine | None]:
     """Fit the grown edge robustly, collect the allowed pixels along the fitted line: the bridged edge.
 
@@ -135,7 +163,7 @@ def bridge_gaps(allowed: np.ndarray, rows: np.ndarray, cols: np.ndarray, side: s
     (kept only near the line); without it (default, cheaper) the band itself is
     the continuation, which on a straight edge is the same set.
     """
-    line = fit_line(rows, cols, threshold=tolerance)
+    line = innermost_line(rows, cols, side, threshold=tolerance, min_pixels=min_pixels, band=band)
     if line is None or line.n_inliers < 8:
         return rows, cols, line
     sr, sc = line_band_seeds(line, allowed, tolerance, row_lo, row_hi)

@@ -78,6 +78,7 @@ class Detection:
     n_candidates: int
     stage_ms: dict = field(default_factory=dict)
     debug: Optional[dict] = None
+    blocked: Optional[float] = None        # share of the corridor between the edges that stands above the floor
 
     @property
     def left_seen(self) -> bool:
@@ -225,7 +226,7 @@ class Detector:
                 fr, fc = self._upsample_pixels(ri, ci, s)
                 sides.append((fr + r0, fc, ri.size, None))
             lap("growth")
-            return self._finish(edges, sides, hz, n_cand, stage, dbg, lap)
+            return self._finish(edges, sides, hz, n_cand, stage, dbg, lap, valid & ~cand, r0, s)
 
         # 3: dominant colour by octree quantisation of the candidates' colours
         space = "rgb" if mode == "paper" else cfg.color_space
@@ -322,7 +323,8 @@ class Detector:
             line = None
             if mode != "paper" and cfg.bridge_gaps and gr.size:
                 gr, gc, line = bridge_gaps(allowed, gr, gc, side_name, 0, canny.shape[0] - 1,
-                                           cfg.bridge_tolerance_px)
+                                           cfg.bridge_tolerance_px, min_pixels=cfg.min_edge_pixels,
+                                           band=max(cfg.edge_band_px, 2 * cfg.bridge_tolerance_px))
                 if line is not None and cfg.edge_band_px > 0:
                     near = np.abs(gc - line.col(gr)) <= cfg.edge_band_px
                     gr, gc = gr[near], gc[near]
@@ -331,7 +333,7 @@ class Detector:
                                                row_max=line.row_max + r0)
             sides.append((gr + r0, gc, n_root, line))
         lap("bridge")
-        return self._finish(edges, sides, hz, n_cand, stage, dbg, lap)
+        return self._finish(edges, sides, hz, n_cand, stage, dbg, lap, veto, r0, s)
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -343,7 +345,27 @@ class Detector:
         cols = np.repeat(ci * s + (s - 1) // 2, s)
         return rows.astype(np.intp), cols.astype(np.intp)
 
-    def _finish(self, edges, sides, hz, n_cand, stage, dbg, lap) -> Detection:
+    @staticmethod
+    def corridor_blocked(off_floor: np.ndarray, left: ImageLine, right: ImageLine, r0: int, s: int
+                         ) -> Optional[float]:
+        """Share of sample points between the two edge lines (10-90 % across, over the rows both
+        edges cover) whose valid depth stands above the floor: high when an obstacle, a wall or
+        a row head stands between the "edges" (far floor without depth does not count)."""
+        lo = max(left.row_min, right.row_min, r0)
+        hi = min(left.row_max, right.row_max)
+        if hi - lo < 8:
+            return None
+        rows = np.linspace(lo, hi, 16)
+        cl, cr = left.col(rows), right.col(rows)
+        fr = np.linspace(0.1, 0.9, 9)
+        cols = cl[:, None] + (cr - cl)[:, None] * fr[None, :]
+        rr = np.repeat(rows, fr.size)
+        ri = np.clip(((rr - r0) / s).astype(np.intp), 0, off_floor.shape[0] - 1)
+        ci = np.clip((cols.ravel() / s).astype(np.intp), 0, off_floor.shape[1] - 1)
+        ok = (cr > cl)[:, None].repeat(fr.size, axis=1).ravel()
+        return float(np.mean(off_floor[ri, ci] | ~ok))
+
+    def _finish(self, edges, sides, hz, n_cand, stage, dbg, lap, off_floor=None, r0=0, s=1) -> Detection:
         cfg = self.cfg
         out = []
         w = edges.shape[1]
@@ -363,7 +385,10 @@ class Detector:
                                          or line.n_inliers < cfg.min_inlier_ratio * line.n):
                     line = None
             out.append(EdgeSide(rows, cols, line, n_root))
+        blocked = None
+        if off_floor is not None and out[0].line is not None and out[1].line is not None:
+            blocked = self.corridor_blocked(off_floor, out[0].line, out[1].line, r0, s)
         lap("fit")
         if dbg is not None:
             dbg["edges"] = edges
-        return Detection(edges, out[0], out[1], hz, n_cand, stage, dbg)
+        return Detection(edges, out[0], out[1], hz, n_cand, stage, dbg, blocked)

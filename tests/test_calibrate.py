@@ -240,3 +240,30 @@ def test_real_tum_frame_floor(real_data, tmp_path):
     desk = frames[0].depth[205:235, 40:620] > 0
     desk_top = np.median(z[205:235, 40:620][desk]) + fit.mount.height_m
     assert 0.65 <= desk_top <= 0.80
+
+
+# --------------------------------------------------------------------------- kinect-nav synth's tilt/roll scenarios
+
+
+def _synth(outdir: Path, scenario: str, layout: str, frames: int = 3) -> Path:
+    import importlib.util
+
+    if importlib.util.find_spec("kinect_nav.cli.synth") is None:
+        pytest.skip("kinect-nav synth is not available")
+    assert main(["synth", str(outdir), "--scenario", scenario, "--frames", str(frames), "--layout", layout]) == 0
+    return outdir
+
+
+@pytest.mark.parametrize("scenario,layout", [("tilt_down_10", "tum"), ("tilt_down_20", "fakenect"),
+                                             ("roll_left", "fakenect"), ("roll_right", "tum")])
+def test_known_mount_from_synth_scenarios(tmp_path, scenario, layout, capsys):
+    import json
+
+    rec_dir = _synth(tmp_path / scenario, scenario, layout)
+    truth = json.loads((rec_dir / "truth.jsonl").read_text().splitlines()[0])["mount"]
+    rec = open_recording(rec_dir)
+    fit = fit_floor(list(rec), rec.calibration.color)
+    assert fit.mount.height_m == pytest.approx(truth["height_m"], abs=0.01)
+    assert fit.mount.tilt_down_deg == pytest.approx(truth["tilt_down_deg"], abs=0.5)
+    assert fit.mount.roll_deg == pytest.approx(truth["roll_deg"], abs=0.5)
+    assert fit.inlier_share > 0.3

@@ -100,7 +100,10 @@ def assert_same(got: dict, expected: list) -> None:
         assert bool(got["has_depth"][k]) == (f.depth is not None), f"depth pairing of frame {f.index} differs"
         if f.depth is not None:
             assert np.array_equal(got["depth"][k], f.depth), f"registered depth of frame {f.index} differs"
-        assert np.allclose(got["accel"][k], f.accel)
+        if f.accel is None:
+            assert np.all(np.isnan(got["accel"][k]))
+        else:
+            assert np.allclose(got["accel"][k], f.accel)
 
 
 @needs_fakenect
@@ -241,3 +244,18 @@ def test_playback_pairer_follows_the_readers_rule_whatever_the_arrival_times():
     assert out[-1].index == 3 and out[-1].depth[2][0, 0] == ord("c")
     p.flush()
     assert [c.index for c in out] == [0, 1, 2, 3]
+
+
+@needs_fakenect
+def test_fakenect_playback_of_a_synth_recording_equals_files_backend(tmp_path):
+    import importlib.util
+
+    from kinect_nav.cli import main
+
+    if importlib.util.find_spec("kinect_nav.cli.synth") is None:
+        pytest.skip("kinect-nav synth is not available")
+    rec = tmp_path / "synth"
+    assert main(["synth", str(rec), "--scenario", "roll_right", "--frames", "5", "--layout", "fakenect"]) == 0
+    expected = files_frames(rec)
+    assert len(expected) == 5 and all(f.depth is not None for f in expected)
+    assert_same(play(rec, tmp_path), expected)

@@ -172,13 +172,13 @@ class Steering:
         ddir = math.degrees(abs(hl - hr))
         f_dir = 1.0 - _ramp(ddir, 0.3 * cfg.max_direction_diff_deg, cfg.max_direction_diff_deg)
         wmin, wmax = cfg.corridor_width_min_m, cfg.corridor_width_max_m
-        margin = 0.15 * (wmax - wmin)
-        f_w = min(_ramp(width, wmin - margin, wmin), 1.0 - _ramp(width, wmax, wmax + margin))
+        margin = 0.1 * (wmax - wmin)  # confidence falls over the last 10 % inside the plausible range
+        f_w = min(_ramp(width, wmin, wmin + margin), 1.0 - _ramp(width, wmax - margin, wmax))
         f_fit = min(_ramp(L.inlier_ratio, 0.3, 0.7), _ramp(R.inlier_ratio, 0.3, 0.7))
         conf = f_len * f_dir * f_w * max(f_fit, 0.2)
         est = Estimate(True, heading, offset, conf, width, raw_heading_rad=heading, raw_offset_m=offset,
                        left=L, right=R)
-        if width <= 0 or ddir > cfg.max_direction_diff_deg or not (wmin - margin <= width <= wmax + margin):
+        if width <= 0 or ddir > cfg.max_direction_diff_deg or not (wmin <= width <= wmax):
             est.detected = False
             est.reason = ("edges cross" if width <= 0 else
                           "edge directions disagree" if ddir > cfg.max_direction_diff_deg else
@@ -248,7 +248,7 @@ class Steering:
             r = np.array([heading, offset]) - xp
             gate = np.array([math.radians(cfg.gate_heading_deg), cfg.gate_offset_m])
             if np.all(np.abs(r) <= gate):
-                frac = 1.0 - self._since_good / (cfg.hold_frames + 1.0)
+                frac = 1.0 - 0.5 * (self._since_good - 1) / max(cfg.hold_frames, 1)  # 1 .. 0.5
                 self._x = xp + 0.5 * r
                 self._t = timestamp
                 conf = 0.5 * frac * _ramp(line.length, 0.3 * cfg.min_edge_length_m, cfg.min_edge_length_m)

@@ -17,6 +17,8 @@ The reducible octree (Gervautz & Purgathofer), in its insert-then-reduce form:
    partial merge, so each level is one sorted array: merging its k least
    populated nodes removes sum(children - 1) leaves, and the k needed is one
    ``searchsorted`` on the cumulative sum;
+   The root itself is never merged: with ``palette_colors`` < 8 the palette can
+   keep up to 8 level-1 colours (never with the default 8);
 3. the palette is the remaining leaves; a lookup table of 8**depth entries maps
    every colour code to its leaf (the contiguous ranges above), so the whole
    image is mapped with one indexing operation.
@@ -122,7 +124,7 @@ def reduce_counts(counts_leaf: np.ndarray, depth: int, max_leaves: int):
     counts = counts_leaf[prefixes].astype(np.int64)
     levels = np.full(prefixes.size, depth, np.int64)
     level = depth
-    while prefixes.size > max_leaves and level > 0:
+    while prefixes.size > max_leaves and level > 1:  # the root is never a leaf
         # all leaves are at `level`; their parents are the nodes of level - 1
         parents, first = np.unique(prefixes >> 3, return_index=True)
         inverse = np.searchsorted(parents, prefixes >> 3)
@@ -253,7 +255,7 @@ class ReferenceOctree:
         while len(self.leaves()) > max_leaves:
             internal = self._internal()
             deepest = max(n.level for n in internal)
-            if deepest == 0:
+            if deepest == 0:  # only the root's children are left: the root is never merged
                 break
             cands = [n for n in internal if n.level == deepest]
             victim = min(cands, key=lambda n: (n.count, n.code))

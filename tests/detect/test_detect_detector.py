@@ -1,0 +1,84 @@
+"""The whole detector on analytic scenes with known edges."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from kinect_nav.config import load_config
+from kinect_nav.detect import Detector
+from kinect_nav.detect.simple_scene import SimpleScene, render
+from kinect_nav.evaluate import edge_match_counts
+from kinect_nav.geometry import Mount
+from kinect_nav.recordings import default_calibration
+
+
+def _run(scene, mount=Mount(), sets=()):
+    cfg = load_config(None, list(sets))
+    cal = default_calibration("tum").with_mount(mount)
+    rgb, depth, truth = render(scene, cal.color, mount)
+    det = Detector(cfg.detect, cal).detect(rgb, depth, debug=True)
+    tp, n_p, tt, n_t = edge_match_counts(det.edges, truth)
+    return det, tp / max(n_p, 1), tt / max(n_t, 1)
+
+
+@pytest.mark.parametrize("scene,mount", [
+    (SimpleScene(), Mount()),
+    (SimpleScene(heading_rad=0.12, offset_m=0.1), Mount()),
+    (SimpleScene(heading_rad=0.05), Mount(0.7, 12.0, 5.0)),
+])
+def test_edges_match_truth(scene, mount):
+    det, p, r = _run(scene, mount)
+    assert det.edges.shape == (480, 640) and det.edges.dtype == np.uint8
+    assert set(np.unique(det.edges)) <= {0, 1, 2}
+    assert p > 0.75 and r > 0.9
+    assert det.left_seen and det.right_seen
+    # left pixels are left of right pixels in every row that has both
+    for row in range(300, 480, 30):
+        lc, rc = np.flatnonzero(det.edges[row] == 1), np.flatnonzero(det.edges[row] == 2)
+        if lc.size and rc.size:
+            assert lc.max() < rc.min()
+
+
+def test_debug_maps_present():
+    det, _, _ = _run(SimpleScene())
+    for k in ("candidates", "candidate_map", "dominant_map", "root_edges", "canny", "edges", "palette_index"):
+        assert k in det.debug
+    assert set(det.stage_ms) >= {"points", "candidates", "quantise", "canny", "growth"}
+
+
+def test_gap_bridging_beats_the_paper_growth_on_a_broken_edge():
+    scene = SimpleScene(gap_rows=(330, 380))
+    _, _, r_full = _run(scene)
+    _, _, r_nobridge = _run(scene, sets=["detect.bridge_gaps=false"])
+    assert r_full > r_nobridge + 0.03
+
+
+def test_chroma_beats_rgb_under_a_hard_shadow():
+    scene = SimpleScene(heading_rad=-0.1, offset_m=-0.12, shadow=True, shadow_factor=0.3)
+    det_c, p_c, r_c = _run(scene)
+    det_r, p_r, r_r = _run(scene, sets=["detect.color_space=rgb", "detect.dominant_merge_share=0"])
+    assert det_c.right_seen and r_c > 0.9
+    assert r_c > r_r
+
+
+def test_no_floor_no_edges():
+    cfg = load_config(None)
+    cal = default_calibration("tum")
+    rgb = np.full((480, 640, 3), 90, np.uint8)
+    depth = np.full((480, 640), 0.8, np.float32)      # a wall 0.8 m ahead
+    det = Detector(cfg.detect, cal).detect(rgb, depth)
+    assert not det.left_seen and not det.right_seen and not det.edges.any()
+
+
+@pytest.mark.parametrize("mode", ["paper", "depth_only", "color_only"])
+def test_other_modes_run(mode):
+    det, p, r = _run(SimpleScene(), sets=[f"detect.mode={mode}"])
+    assert det.edges.shape == (480, 640)
+    if mode == "color_only":
+        assert r > 0.8
+
+
+def test_work_scale_one():
+    det, p, r = _run(SimpleScene(), sets=["detect.work_scale=1"])
+    assert r > 0.9

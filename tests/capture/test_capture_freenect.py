@@ -259,3 +259,39 @@ def test_fakenect_playback_of_a_synth_recording_equals_files_backend(tmp_path):
     expected = files_frames(rec)
     assert len(expected) == 5 and all(f.depth is not None for f in expected)
     assert_same(play(rec, tmp_path), expected)
+
+
+LOST = r"""
+import sys
+import kinect_nav.capture.freenect as fm
+from kinect_nav.recordings import default_calibration
+from kinect_nav.errors import DeviceLost
+fm.is_fakenect = lambda lib: False  # the library's end of data, seen as a real Kinect's USB failure
+src = fm.FreenectSource(default_calibration("fakenect"), keep_all=True)
+n = 0
+src.open()
+try:
+    while True:
+        src.read(10.0); n += 1
+except DeviceLost as e:
+    print("LOST", n, e)
+src.close()
+src.open()                      # reopen after DeviceLost
+try:
+    src.read(10.0)
+except DeviceLost:
+    print("LOST AGAIN")         # fakenect 0.5.3 cannot rewind: the reopened device ends at once
+src.close()
+print("REOPENS", src.stats().reopens)
+"""
+
+
+@needs_fakenect
+def test_device_lost_is_raised_and_the_source_reopens(tmp_path):
+    rec = tmp_path / "rec"
+    write_fakenect(rec, [10.0 + i / 30 for i in range(3)])
+    r = subprocess.run([sys.executable, "-c", LOST], env=fakenect_env(str(rec)), capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "LOST 3 freenect capture: Kinect 0 lost" in r.stdout
+    assert "LOST AGAIN" in r.stdout and "REOPENS 1" in r.stdout

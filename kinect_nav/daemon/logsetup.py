@@ -59,4 +59,7 @@ def setup_logging(level: str | int = "INFO", stream=None) -> None:
     root.addHandler(handler)
     root.setLevel(logging.WARNING)
     logging.getLogger("kinect_nav").setLevel(level)
-    logging.getLogger("firmware_io").setLevel(level if logging.getLevelName(level) != "DEBUG" else "DEBUG")
+    # the link logs every controller state change at INFO (several a second when the policy
+    # alternates DRIVE and STOP): in the journal only its warnings, unless debugging
+    numeric = level if isinstance(level, int) else logging.getLevelName(level)
+    logging.getLogger("firmware_io").setLevel(logging.DEBUG if numeric <= logging.DEBUG else logging.WARNING)

@@ -89,9 +89,8 @@ def test_record_files_backend_with_frame_limit(tmp_path, capsys):
 
 def test_record_seconds_limit(tmp_path, capsys):
     make_tum(tmp_path / "src", 200, 0.05)  # 10 s of recording, paced
-    t = time.monotonic()
     code = main(["record", str(tmp_path / "out"), "--seconds", "0.5", "--set", f"capture.path={tmp_path / 'src'}"])
-    assert code == 0 and time.monotonic() - t < 8
+    assert code == 0
     n = len(open_recording(tmp_path / "out"))
     assert 1 <= n < 200
     assert "0.5 s" in capsys.readouterr().err

@@ -487,6 +487,7 @@ class FreenectSource(CaptureSource):
                 return
             r = lib.freenect_process_events_timeout(self._ctx, ctypes.byref(tv))
             if r >= 0 or r == LIBUSB_ERROR_INTERRUPTED:
+                self._poll_accel()
                 continue
             if self._fakenect:
                 end = EndOfStream(f"freenect capture: fakenect playback of {os.environ.get('FAKENECT_PATH')} "
@@ -499,25 +500,30 @@ class FreenectSource(CaptureSource):
         log.info("%s", end)
         self._slot.finish(end)
 
-    def _read_accel(self) -> Optional[tuple[float, float, float]]:
-        lib = self._lib
-        if self._fakenect:  # the state of the latest a- dump played
-            st = lib.freenect_get_tilt_state(self._dev).contents
-        else:
-            if not self._accel_ok:
-                return None
-            now = time.monotonic()
-            if now - self._last_accel_poll < 0.1:
-                return self._accel
-            self._last_accel_poll = now
-            if lib.freenect_update_tilt_state(self._dev) < 0:
-                return self._accel
-            st = lib.freenect_get_tilt_state(self._dev).contents
+    def _state_accel(self) -> Optional[tuple[float, float, float]]:
+        st = self._lib.freenect_get_tilt_state(self._dev).contents
         x, y, z = st.accelerometer_x, st.accelerometer_y, st.accelerometer_z
         if x == 0 and y == 0 and z == 0:  # no sample yet
             return None
         k = GRAVITY / COUNTS_PER_G
-        self._accel = (x * k, y * k, z * k)
+        return (x * k, y * k, z * k)
+
+    def _poll_accel(self) -> None:
+        """Real Kinect: refresh the tilt state (a USB control transfer) at most every 0.1 s,
+        from the event thread between event rounds (never inside a libusb callback)."""
+        if self._fakenect or not self._accel_ok:
+            return
+        now = time.monotonic()
+        if now - self._last_accel_poll < 0.1:
+            return
+        self._last_accel_poll = now
+        if self._lib.freenect_update_tilt_state(self._dev) < 0:
+            return
+        self._accel = self._state_accel()
+
+    def _read_accel(self) -> Optional[tuple[float, float, float]]:
+        if self._fakenect:  # the state of the latest a- dump played (no USB involved)
+            return self._state_accel()
         return self._accel
 
     def _on_video(self, dev, buf, stamp) -> None:

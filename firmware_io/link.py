@@ -26,9 +26,9 @@ Behaviour:
 * ``drive()``/``stop()`` only put the message in a mailbox and return.  The
   mailbox has one DRIVE slot (a newer DRIVE replaces one not yet sent; counted
   as ``superseded``) and one STOP slot (a STOP discards a pending DRIVE; a
-  pending STOP is sent before a DRIVE queued after it).  A command still unsent
+  pending STOP is sent before a DRIVE queued after it).  A DRIVE still unsent
   after the controller's failsafe window (0.3 s, e.g. while reconnecting) is
-  discarded as ``stale``.
+  discarded as ``stale``; a STOP is delivered however late.
 * Every packet gets the next seq (0..255, wrapping) and must be ACKed within
   ``ack_timeout_s`` (50 ms), else it counts as ``missed``; an ACK arriving later
   is counted as ``late_acks`` and does not undo the miss.  ACK results 1
@@ -62,8 +62,9 @@ from firmware_io.errors import EncodeError, LinkError, PortUnavailable
 
 log = logging.getLogger(__name__)
 
-#: A command not sent within this long is no longer the host's intent (the
-#: controller's failsafe window): it is discarded rather than sent late.
+#: A DRIVE not sent within this long is no longer the host's intent (the
+#: controller's failsafe window): it is discarded rather than sent late.  A
+#: STOP is always delivered, however late: stopping is always safe.
 COMMAND_MAX_AGE_S = 0.3
 
 
@@ -520,7 +521,7 @@ class MotorLink:
                 continue
             setattr(self, slot, None)
             msg, queued_at = item
-            if now - queued_at > COMMAND_MAX_AGE_S and not (self._closing and slot == "_stop_slot"):
+            if slot == "_drive_slot" and now - queued_at > COMMAND_MAX_AGE_S:
                 self._c["stale"] += 1
                 log.debug("discarding %s queued %.0f ms ago", msg.NAME, (now - queued_at) * 1000)
                 continue

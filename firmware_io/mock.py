@@ -340,15 +340,19 @@ class MockController:
                 self._logf.write(json.dumps(rec, separators=(",", ":")) + "\n")
                 self._logf.flush()
 
-    def _set_state(self, new: int, cause: str) -> None:
-        """Caller holds the lock."""
+    def _set_state(self, new: int, cause: str, emit: bool = True) -> Optional[dict]:
+        """Change state (caller holds the lock); ``emit=False``: return the log record instead."""
         old = self._state
         if new == old:
-            return
+            return None
         self._state = new
-        self._record({"t": round(self._now(), 6), "type": "STATE", "from": old, "to": new,
-                      "from_name": P.STATE_NAMES[old], "to_name": P.STATE_NAMES[new], "cause": cause})
+        rec = {"t": round(self._now(), 6), "type": "STATE", "from": old, "to": new,
+               "from_name": P.STATE_NAMES[old], "to_name": P.STATE_NAMES[new], "cause": cause}
         log.info("state %s -> %s (%s)", P.STATE_NAMES[old], P.STATE_NAMES[new], cause)
+        if emit:
+            self._record(rec)
+            return None
+        return rec
 
     def _send(self, message: P.Message) -> None:
         # Only the write lock here: the rx thread calls this holding the state lock.
@@ -406,15 +410,19 @@ class MockController:
                 return
             self._last_keepalive = self._rx_time
             self._last_drive = m
+            # act first, then acknowledge; the log keeps time order (packet, then state)
+            state_rec = self._set_state(P.STATE_DRIVING, "drive", emit=False)
             self._ack(pkt.seq, P.ACK_ACCEPTED, rec)
-            self._set_state(P.STATE_DRIVING, "drive")
+            if state_rec:
+                self._record(state_rec)
         elif isinstance(m, P.Ping):
             self._last_keepalive = self._rx_time
             self._ack(pkt.seq, P.ACK_ACCEPTED, rec)
         elif isinstance(m, P.Stop):
+            state_rec = None if self._estop else self._set_state(P.STATE_IDLE, f"stop({m.reason})", emit=False)
             self._ack(pkt.seq, P.ACK_ACCEPTED, rec)
-            if not self._estop:
-                self._set_state(P.STATE_IDLE, f"stop({m.reason})")
+            if state_rec:
+                self._record(state_rec)
         self._cond.notify_all()
 
     def _feed(self, data: bytes) -> None:

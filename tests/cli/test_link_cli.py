@@ -159,29 +159,51 @@ def test_killed_host_trips_the_failsafe(mock):
 
 
 def test_unplug_and_replug_behind_a_symlink(tmp_path):
+    """The controller is killed and a new one appears behind the re-pointed symlink."""
     link = tmp_path / "motor-controller"
-    a = Mock(tmp_path, "a", "--disconnect-after", "1.0", link=link)
+    a = Mock(tmp_path, "a", link=link)
     b = None
+    proc = subprocess.Popen(_cli("link-test", "--port", str(link), "--seconds", "60", "--json",
+                                 "--set", "serial.reconnect_initial_s=0.1", "--set", "serial.reconnect_max_s=0.2"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        proc = subprocess.Popen(_cli("link-test", "--port", str(link), "--seconds", "4", "--json",
-                                     "--set", "serial.reconnect_initial_s=0.1", "--set", "serial.reconnect_max_s=0.2"),
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        assert a.proc.wait(timeout=10) == 0  # it unplugs itself after 1 s and exits
-        assert not os.path.lexists(link)
+        assert _wait(lambda: len([r for r in a.records() if r["type"] == "DRIVE"]) >= 5, 20)
+        os.kill(a.proc.pid, signal.SIGKILL)  # gone at once: the symlink dangles, as after an unplug
+        a.proc.wait(10)
         time.sleep(0.3)
         b = Mock(tmp_path, "b", link=link)  # a new pty; the link re-pointed
+        assert _wait(lambda: len([r for r in b.records() if r["type"] == "DRIVE"]) >= 5, 20)
+        proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=30)
         assert proc.returncode == 0, err
         st = json.loads(out)
         assert st["reconnects"] == 1 and st["links_lost"] == 1 and st["serial_errors"] == 1
-        assert [r for r in a.records() if r["type"] == "DRIVE"]
-        assert [r for r in b.records() if r["type"] == "DRIVE"]
         assert _wait(lambda: b.host_packets()[-1]["type"] == "STOP", 5)
         assert b.host_packets()[-1]["reason"] == 3
     finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
         a.stop()
         if b is not None:
             b.stop()
+
+
+def test_mock_disconnect_after_is_seen_as_an_unplug(tmp_path):
+    a = Mock(tmp_path, "a", "--disconnect-after", "3", link=tmp_path / "mc")
+    try:
+        proc = subprocess.run(_cli("link-test", "--port", a.path, "--seconds", "4", "--json",
+                                   "--set", "serial.reconnect_initial_s=0.1"),
+                              capture_output=True, text=True, timeout=60)
+        assert a.proc.wait(timeout=10) == 0
+    finally:
+        a.stop()
+    if "cannot open" in proc.stderr:  # pragma: no cover - the machine was too slow to start link-test
+        pytest.skip("link-test started after the simulated unplug")
+    assert proc.returncode == 0, proc.stderr
+    st = json.loads(proc.stdout)
+    assert st["links_lost"] == 1 and st["serial_errors"] == 1 and st["reconnects"] == 0
+    assert "lost" in proc.stderr
 
 
 def test_faults_are_counted(tmp_path):

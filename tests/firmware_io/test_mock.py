@@ -28,6 +28,8 @@ def test_every_valid_host_packet_is_acked_with_its_seq_within_20ms(mock, host):
         seq = host.send(msg)
         ack = host.wait_ack(seq)
         assert ack == P.Ack(seq, P.ACK_ACCEPTED), msg
+    # (the log record of a packet is written just after its ACK)
+    assert wait_until(lambda: len([r for r in records(mock) if r["type"] in ("DRIVE", "STOP", "PING")]) == 6)
     recs = [r for r in records(mock) if r["type"] in ("DRIVE", "STOP", "PING")]
     assert [r["type"] for r in recs] == ["PING", "DRIVE", "PING", "STOP", "DRIVE", "STOP"]
     # the mock's own measurement from receipt to ACK written
@@ -44,6 +46,7 @@ def test_drive_fields_are_logged_exactly(mock, host):
     d = P.Drive(-32768, 32767, 65535, 255, False, True)
     seq = host.send(d)
     assert host.wait_ack(seq)
+    assert wait_until(lambda: records(mock, "DRIVE"))
     rec = records(mock, "DRIVE")[-1]
     assert rec["seq"] == seq
     assert {k: rec[k] for k in ("heading_mrad", "offset_mm", "speed_limit_mm_s", "confidence",
@@ -126,6 +129,7 @@ def test_unknown_type_is_acked_with_result_2(mock, host):
     host.send_raw(P.encode_packet(P.Status(1), 100))
     assert host.wait_ack(100) == P.Ack(100, P.ACK_UNKNOWN_TYPE)
     assert mock.state == P.STATE_IDLE
+    assert wait_until(lambda: len(records(mock, "UNKNOWN")) == 2)
     unk = records(mock, "UNKNOWN")
     assert [(r["msg_type"], r["seq"], r["ack"]) for r in unk] == [(0x42, 99, 2), (0x81, 100, 2)]
 
@@ -142,6 +146,7 @@ def test_unknown_type_is_acked_with_result_2(mock, host):
 def test_bad_packets_are_counted_and_never_acked(mock, host, raw, reason):
     host.wait_ack(host.send(P.Drive(0, 0, 100, 10)))
     host.send_raw(raw)
+    assert wait_until(lambda: mock.snapshot()["bad_by_reason"][reason] == 1)
     host.pump(0.1)
     assert not [a for a in host.acks() if a.acked_seq == 7]
     assert mock.snapshot()["bad_by_reason"][reason] == 1
@@ -168,6 +173,7 @@ def test_estop_rejects_drive(mock, host):
     assert mock.state == P.STATE_IDLE
     assert host.wait_ack(host.send(P.Drive(0, 0, 100, 10))).result == P.ACK_ACCEPTED
     assert mock.state == P.STATE_DRIVING
+    assert wait_until(lambda: mock.snapshot()["acked"] == 5)
     assert mock.snapshot()["rejected"] == 1
 
 
@@ -266,7 +272,9 @@ def test_disconnect_after_closes_the_pty():
 def test_log_file_is_json_lines_flushed_per_line(mock, host, tmp_path):
     host.wait_ack(host.send(P.Drive(5, 6, 7, 8, True, True)))
     host.wait_ack(host.send(P.Stop(2)))
-    lines = (tmp_path / "mock.jsonl").read_text().splitlines()  # read while the mock still runs
+    log = tmp_path / "mock.jsonl"
+    assert wait_until(lambda: len(log.read_text().splitlines()) == 4)
+    lines = log.read_text().splitlines()  # read while the mock still runs
     recs = [json.loads(x) for x in lines]
     assert [r["type"] for r in recs] == ["DRIVE", "STATE", "STOP", "STATE"]
     assert recs[0] | {"t": 0, "ack_ms": 0} == {"t": 0, "type": "DRIVE", "seq": 0, "heading_mrad": 5,

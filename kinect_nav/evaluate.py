@@ -117,9 +117,9 @@ def edge_match_counts(pred: np.ndarray, truth: np.ndarray, tol: float = EDGE_TOL
         n_t += ntruth
         if npred == 0 or ntruth == 0:
             continue
-        dt_truth = cv2.distanceTransform((~tm).astype(np.uint8), cv2.DIST_L2, 3)
+        dt_truth = cv2.distanceTransform((~tm).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
         tp_p += int((dt_truth[pm] <= tol).sum())
-        dt_pred = cv2.distanceTransform((~pm).astype(np.uint8), cv2.DIST_L2, 3)
+        dt_pred = cv2.distanceTransform((~pm).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
         tp_t += int((dt_pred[tm] <= tol).sum())
     return tp_p, n_p, tp_t, n_t
 

@@ -1,0 +1,83 @@
+"""``kinect-nav replay`` output, exactly per shared/specs/replay-output.md."""
+
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from kinect_nav.cli import main
+from kinect_nav.detect.simple_scene import SimpleScene, render
+from kinect_nav.recordings import TumWriter, default_calibration
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    d = tmp_path_factory.mktemp("rec")
+    cal = default_calibration("tum")
+    with TumWriter(d, cal, accelerometer=False) as w:
+        for i, h in enumerate([0.0, 0.05, 0.1, -0.05]):
+            rgb, depth, _ = render(SimpleScene(heading_rad=h, seed=i))
+            w.write(rgb, depth, 100.0 + i / 30)
+    # corrupt the third colour image: the frame is reported, skipped, never fatal
+    names = sorted((d / "rgb").iterdir())
+    names[2].write_bytes(b"not a png")
+    return d
+
+
+def _run(recording, tmp_path, *extra):
+    out = tmp_path / "out.jsonl"
+    rc = main(["replay", str(recording), "--jsonl", str(out), *extra])
+    return rc, [json.loads(l) for l in out.read_text().splitlines()]
+
+
+def test_one_line_per_colour_frame_with_spec_keys(recording, tmp_path, capsys):
+    rc, rows = _run(recording, tmp_path)
+    assert rc == 0
+    assert [r["frame"] for r in rows] == [0, 1, 2, 3]
+    for r in rows:
+        assert type(r["frame"]) is int and type(r["timestamp"]) is float and type(r["detected"]) is bool
+        assert r["heading_rad"] is None or type(r["heading_rad"]) is float
+        assert r["offset_m"] is None or type(r["offset_m"]) is float
+        assert type(r["confidence"]) is float and 0.0 <= r["confidence"] <= 1.0
+        assert type(r["ms"]) is float and r["ms"] >= 0
+        if not r["detected"]:
+            assert r["heading_rad"] is None and r["offset_m"] is None
+    assert rows[0]["timestamp"] == pytest.approx(100.0)
+    bad = rows[2]
+    assert bad["detected"] is False and bad["confidence"] == 0.0 and bad["error"]
+    good = [r for i, r in enumerate(rows) if i != 2]
+    assert all(r["detected"] for r in good)
+    assert rows[3]["heading_rad"] < 0 < rows[2 - 1]["heading_rad"]
+    err = capsys.readouterr().err
+    summary = [l for l in err.splitlines() if l.startswith("replay:")]
+    assert summary and "4 frames" in summary[-1] and "bad frames 1" in summary[-1] and "p99" in summary[-1]
+
+
+def test_edges_and_debug_dirs(recording, tmp_path):
+    edges, dbg = tmp_path / "edges", tmp_path / "dbg"
+    rc, rows = _run(recording, tmp_path, "--edges-dir", str(edges), "--debug-dir", str(dbg))
+    assert rc == 0
+    pngs = sorted(p.name for p in edges.iterdir())
+    assert pngs == [f"{i:06d}.png" for i in range(4)]
+    for i in range(4):
+        img = cv2.imread(str(edges / f"{i:06d}.png"), cv2.IMREAD_UNCHANGED)
+        assert img.shape == (480, 640) and img.dtype == np.uint8
+        assert set(np.unique(img)) <= {0, 1, 2}
+        if i == 2:
+            assert not img.any()
+        else:
+            assert (img == 1).sum() > 50 and (img == 2).sum() > 50
+    assert sorted(p.name for p in dbg.iterdir()) == pngs
+    m = cv2.imread(str(dbg / "000000.png"))
+    assert m.shape[0] >= 480 and m.shape[1] >= 640
+
+
+def test_errors_are_one_line(tmp_path, capsys):
+    rc = main(["replay", str(tmp_path / "missing"), "--jsonl", str(tmp_path / "o.jsonl")])
+    assert rc != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "missing" in err[0]
+    rc = main(["replay", str(tmp_path), "--jsonl", str(tmp_path / "o.jsonl"), "--set", "detect.mode=nope"])
+    assert rc == 2

@@ -1,0 +1,80 @@
+"""The shared per-frame API used by replay and the daemon."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from kinect_nav.config import load_config
+from kinect_nav.detect.simple_scene import SimpleScene, render
+from kinect_nav.pipeline import Pipeline, Result
+from kinect_nav.recordings import Frame, default_calibration
+
+CAL = default_calibration("tum")
+SPEC_KEYS = {"frame": int, "timestamp": float, "detected": bool, "confidence": float, "ms": float}
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return render(SimpleScene(heading_rad=0.08, offset_m=0.05))
+
+
+def test_detects_and_serialises(scene):
+    rgb, depth, _ = scene
+    r = Pipeline(load_config(None), CAL).process(Frame(7, 12.5, rgb, depth))
+    assert isinstance(r, Result) and r.error is None
+    assert r.detected and r.left_seen and r.right_seen
+    assert r.heading_rad == pytest.approx(0.08, abs=0.01) and r.offset_m == pytest.approx(0.05, abs=0.02)
+    assert 0 < r.confidence <= 1 and r.ms > 0
+    assert r.edges.shape == (480, 640) and r.edges.dtype == np.uint8
+    j = r.to_json()
+    for k, t in SPEC_KEYS.items():
+        assert isinstance(j[k], t), k
+    assert j["frame"] == 7 and j["timestamp"] == 12.5
+    assert isinstance(j["heading_rad"], float) and isinstance(j["offset_m"], float)
+    assert j["left_seen"] is True and "error" not in j
+    json.dumps(j, allow_nan=False)
+    assert set(r.stage_ms) >= {"canny", "growth", "steering"}
+
+
+@pytest.mark.parametrize("frame", [
+    Frame.bad(3, 1.0, "truncated PNG"),
+    Frame(3, 1.0, np.zeros((480, 640, 3), np.uint8), None),
+    Frame(3, 1.0, np.zeros((480, 640, 3), np.uint8), np.zeros((240, 320), np.float32)),
+    Frame(3, 1.0, np.zeros((480, 640), np.uint8), np.zeros((480, 640), np.float32)),
+    Frame(3, 1.0, np.zeros((4, 4, 3), np.uint8), np.zeros((4, 4), np.float32)),
+    Frame(3, float("nan"), np.zeros((480, 640, 3), np.float64), np.zeros((480, 640), np.float32)),
+])
+def test_bad_frames_never_raise(frame):
+    r = Pipeline(load_config(None), CAL).process(frame)
+    assert not r.detected and r.confidence == 0.0 and r.error
+    j = r.to_json()
+    assert j["error"] and j["heading_rad"] is None and j["offset_m"] is None and j["frame"] == 3
+    json.dumps(j, allow_nan=False)
+
+
+def test_negative_frames(scene):
+    p = Pipeline(load_config(None), CAL)
+    rgb, depth, _ = render(SimpleScene(obstacle_y_m=1.15))          # a box filling the corridor
+    assert not p.process(Frame(0, 0.0, rgb, depth)).detected
+    wall = np.full((480, 640, 3), 120, np.uint8)
+    assert not p.process(Frame(1, 0.03, wall, np.full((480, 640), 0.9, np.float32))).detected
+    assert not p.process(Frame(2, 0.06, wall, np.zeros((480, 640), np.float32))).detected  # no depth at all
+
+
+def test_debug_maps_and_reset(scene):
+    rgb, depth, _ = scene
+    p = Pipeline(load_config(None), CAL)
+    r = p.process(Frame(0, 0.0, rgb, depth), debug=True)
+    assert {"candidates", "dominant_map", "canny", "estimate"} <= set(r.debug)
+    assert p.process(Frame(1, 0.03, rgb, depth)).debug is None
+    p.reset()
+    assert p.steering._x is None
+
+
+def test_same_frames_same_results(scene):
+    rgb, depth, _ = scene
+    a = Pipeline(load_config(None), CAL).process(Frame(0, 0.0, rgb, depth))
+    b = Pipeline(load_config(None), CAL).process(Frame(0, 0.0, rgb, depth))
+    assert a.heading_rad == b.heading_rad and a.offset_m == b.offset_m and np.array_equal(a.edges, b.edges)

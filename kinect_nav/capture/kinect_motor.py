@@ -12,8 +12,9 @@ Control transfers (as libfreenect's tilt.c does them):
 
 Accelerometer axes.  The KXSD9 reports specific force (at rest: +1 g pointing
 UP).  libfreenect passes the raw axes on unchanged (freenect_get_mks_accel
-only scales them); a level Kinect at rest reads about (0, +819, 0) counts, i.e.
-the accelerometer's +y is the sensor's up.  The Microsoft SDK documents the
+only scales them); a level Kinect at rest reads about (0, +819, 0) counts (as
+libfreenect users report; no Kinect on the build machine), i.e. the
+accelerometer's +y is the sensor's up.  The Microsoft SDK documents the
 same device's frame as right-handed with +z along the viewing direction and
 reports the level sensor as (0, -1 g, 0) (it returns gravity, the negated
 specific force), which makes +x the sensor's LEFT.  So in the camera frame

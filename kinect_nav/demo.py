@@ -258,7 +258,7 @@ def write_debug_video(drive: Path, out_dir: Path, config: Path, max_frames: int 
         writer.release()
     best = next((x for x in (later_detected, first_detected, last) if x is not None), None)
     if best is not None:
-        cv2.imwrite(str(out_dir / "demo_frame.png"), best)
+        cv2.imwrite(str(out_dir / "demo_frame.png"), best, [cv2.IMWRITE_PNG_COMPRESSION, 9])
     return video_path if writer is not None else None
 
 

@@ -144,15 +144,15 @@ def _run(args: argparse.Namespace) -> int:
     else:
         def ms(v):
             return "n/a" if v is None else f"{v:.2f} ms"
-        print(f"sent          {st.sent} (DRIVE {st.sent_drive}, PING {st.sent_ping}, STOP {st.sent_stop})")
-        print(f"acknowledged  {st.acknowledged} (rejected {st.rejected}, unknown type {st.unknown_type})")
-        print(f"missed        {st.missed} (late ACKs {st.late_acks})")
-        print(f"round trip    p50 {ms(st.rtt_p50_ms)}, p99 {ms(st.rtt_p99_ms)}, max {ms(st.rtt_max_ms)} "
+        print(f"sent:          {st.sent} (DRIVE {st.sent_drive}, PING {st.sent_ping}, STOP {st.sent_stop})")
+        print(f"acknowledged:  {st.acknowledged} (rejected {st.rejected}, unknown type {st.unknown_type})")
+        print(f"missed:        {st.missed} (late ACKs {st.late_acks})")
+        print(f"round trip:    p50 {ms(st.rtt_p50_ms)}, p99 {ms(st.rtt_p99_ms)}, max {ms(st.rtt_max_ms)} "
               f"({st.rtt_samples} samples)")
-        print(f"reconnects    {st.reconnects} (links lost {st.links_lost})")
-        print(f"CRC errors    {st.crc_errors} (decode errors {st.decode_errors}: "
+        print(f"reconnects:    {st.reconnects} (links lost {st.links_lost})")
+        print(f"CRC errors:    {st.crc_errors} (decode errors {st.decode_errors}: "
               + (", ".join(f"{k} {v}" for k, v in st.drops.items() if v) or "none") + ")")
-        print(f"STATUS        {st.status_received} received"
+        print(f"STATUS:        {st.status_received} received"
               + ("" if link.status is None else f", last state {link.status.status.state_name}"))
     if st.acknowledged == 0 and st.late_acks == 0:
         print("kinect-nav: error: the controller never acknowledged a packet", file=sys.stderr)

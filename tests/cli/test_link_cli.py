@@ -100,8 +100,19 @@ def test_link_test_text_statistics(mock):
                           capture_output=True, text=True, timeout=30)
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
-    for word in ("sent", "acknowledged", "missed", "round trip", "p50", "p99", "reconnects", "CRC errors"):
-        assert word in out, out
+    import re
+
+    values = {}
+    for line in out.splitlines():
+        key, _, rest = line.partition(":")
+        values[key] = rest
+    assert set(values) >= {"sent", "acknowledged", "missed", "round trip", "reconnects", "CRC errors"}, out
+    sent = int(values["sent"].split()[0])
+    assert sent >= 10 and int(values["acknowledged"].split()[0]) >= sent - 2
+    assert int(values["missed"].split()[0]) <= 2
+    assert int(values["reconnects"].split()[0]) == 0 and int(values["CRC errors"].split()[0]) == 0
+    p50, p99 = (float(x) for x in re.findall(r"p(?:50|99) ([0-9.]+) ms", values["round trip"]))
+    assert 0 < p50 <= p99
     drives = [r for r in mock.records() if r["type"] == "DRIVE"]
     assert drives and all(r["left_seen"] and not r["right_seen"] for r in drives)
 

@@ -209,9 +209,9 @@ def test_injected_tx_corruption_reaches_the_host_as_crc_errors():
         h = RawHost(m.path)
         try:
             h.send(P.Ping(0))
-            h.pump(0.35)
-            assert h.received == []
-            assert h.decoder.drops["crc"] >= 3  # STATUS x3 and the ACK
+            assert wait_until(lambda: h.pump(0.02) is not None and h.decoder.drops["crc"] >= 3, 5.0)
+            assert wait_until(lambda: m.snapshot()["corrupted_tx_by_type"].get("ACK") == 1, 2.0)
+            assert h.received == []  # nothing valid arrives
             sent_before = m.snapshot()["corrupted_tx"]
             h.pump(0.03)  # what was sent by now has arrived
             # (the STATUS sent at start, before the host opened the port, is flushed by the open)

@@ -124,6 +124,7 @@ class Daemon:
         self._next_status = time.monotonic() + config.daemon.status_interval_s
         self._progress = False
         self._bad_logged = 0
+        self._last_index: Optional[int] = None
 
     # ------------------------------------------------------------------ control (signal-safe)
     def request_stop(self, reason: str = "requested") -> None:
@@ -185,6 +186,14 @@ class Daemon:
         arrival = getattr(frame, "arrival", 0.0) or t_read
         result = None
         bad = not getattr(frame, "ok", True)
+        index = getattr(frame, "index", None)
+        if isinstance(index, int):
+            if self._last_index is not None and index < self._last_index and self.pipeline is not None:
+                # a looping recording started again: a new drive, as replay would start it
+                log.info("the recording starts again at frame %d: detector and policy reset", index)
+                self.pipeline.reset()
+                self.policy.reset()
+            self._last_index = index
         try:
             # bad frames go through the detector too (it reports them as not detected and
             # bridges them in its temporal filter), exactly as `kinect-nav replay` does
@@ -255,6 +264,7 @@ class Daemon:
         self._camera_ok = True
         self._reopen_delay = self.config.capture.reopen_initial_s
         self.policy.reset()
+        self._last_index = None
         return True
 
     def _reopen_failed(self, exc) -> bool:

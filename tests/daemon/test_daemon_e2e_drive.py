@@ -42,18 +42,24 @@ def _have_replay() -> bool:
 
 
 def test_daemon_e2e_drives_match_replay(tmp_path, drive):
-    """Every frame processed (capture.realtime false): the DRIVE/STOP sequence is replay's, to the mrad/mm."""
+    """Every frame processed (capture.realtime false): the DRIVE/STOP sequence is replay's, to the mrad/mm.
+
+    The recording loops: each pass starts afresh (detector filter and policy reset), as replay does.
+    """
     if not _have_replay():
         pytest.skip("kinect-nav replay is not available yet")
     lines = replay(drive, tmp_path / "replay.jsonl", config=BENCH)
     assert len(lines) == 40
     expected = expected_commands(lines)
     assert any(c[0] == "DRIVE" for c in expected) and any(c[0] == "STOP" for c in expected)
-
+    passes = 2
     ctl = MockController(tmp_path / "ctl.jsonl")
     try:
-        d = Daemon(tmp_path, bench_sets(drive, ctl.path, False, False, *PATIENT_LINK), config=BENCH)
-        rc = d.wait(120)  # a non-looping recording ends the run by itself
+        d = Daemon(tmp_path, bench_sets(drive, ctl.path, False, True, *PATIENT_LINK), config=BENCH)
+        try:
+            wait_for(lambda: len(ctl.commands()) >= passes * len(expected) + 10, 120, "two passes of commands")
+        finally:
+            rc = d.terminate()
         assert rc == 0, d.stderr()
         wait_for(lambda: any(r.get("type") == "STOP" and r.get("reason") == 3 for r in ctl.records()), 10,
                  "STOP(shutdown)")
@@ -61,13 +67,15 @@ def test_daemon_e2e_drives_match_replay(tmp_path, drive):
         ctl.stop()
     got = received_commands(ctl.records())
     assert got[-1] == ("STOP", 3), got[-5:]
-    got = got[:-1]
+    want = expected * passes
     # the link keeps only the newest unsent command: with a link that keeps up nothing is lost, but allow
-    # (and count) a superseded one on a loaded machine; what arrives must be replay's, in order
-    it = iter(expected)
-    assert all(any(g == e for e in it) for g in got), f"not replay's sequence:\n{got}\n{expected}"
-    assert len(got) >= 0.95 * len(expected), f"only {len(got)} of {len(expected)} commands arrived"
-    assert sum(1 for c in got if c[0] == "DRIVE") >= 0.9 * sum(1 for c in expected if c[0] == "DRIVE")
+    # a superseded one on a loaded machine; what arrives must be replay's, in order
+    head = got[: len(want)]
+    it = iter(want)
+    matched = sum(1 for g in head if any(g == e for e in it))
+    assert matched >= 0.95 * len(want), f"only {matched} of {len(want)} match replay:\n{head}\n{want}"
+    assert head[: len(expected) // 2] == want[: len(expected) // 2]  # the start, exactly
+    assert "the recording starts again at frame 0" in d.stderr()
 
 
 def test_daemon_e2e_rate_and_sigterm(tmp_path, drive):

@@ -56,7 +56,7 @@ class Render:
     ir: np.ndarray         # (H, W) float32 IR reflectivity 0..1
     gloss: np.ndarray      # (H, W) float32 specularity 0..1
     sunlit: np.ndarray     # (H, W) float32 direct sun on the surface 0..1
-    world: np.ndarray      # (H, W, 3) float32 world point of the hit (undefined where z = inf)
+    world: tuple           # (X, Y, Z) (H, W) float32 world point of the hit (undefined where z = inf)
 
 
 def _noise(scene: S.Scene, a: np.ndarray, b: np.ndarray, scale: float) -> np.ndarray:
@@ -476,17 +476,24 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             sunlit[m] = _poly_sun(scene, light)[poly_id[m]]
     rgb = None
     if want_rgb:
-        sky_term = (0.55 + 0.45 * np.clip(normal[:, 2], 0, 1))
-        irr = (ao * sky_term)[:, None] * light.ambient[None, :] + sunlit[:, None] * light.sun[None, :]
-        rgb = alb * irr + emit          # walls/sky have albedo 0 and only "emit" (seen through glass)
-        # aerial perspective: a little haze with distance (greenhouse air, condensation)
-        dist = np.where(hit, lam, 80.0)
-        haze = (1 - np.exp(-dist / 70.0)).astype(np.float32)[:, None]
-        rgb = rgb * (1 - haze) + haze * np.array([0.7, 0.72, 0.72], np.float32) * light.ambient.mean()
-        rgb = rgb.reshape(H, W, 3).astype(np.float32)
+        # per channel on contiguous planes (faster than (N, 3) broadcasting)
+        k_amb = ao * (0.55 + 0.45 * np.clip(normal[:, 2], 0, 1))
+        dist = np.where(hit, lam, np.float32(80.0))
+        keep = np.exp(dist * np.float32(-1.0 / 70.0)).astype(np.float32)   # distance haze
+        haze_c = np.array([0.7, 0.72, 0.72], np.float32) * np.float32(light.ambient.mean())
+        a_ch = cv2.split(alb.reshape(H, W, 3))
+        e_ch = cv2.split(emit.reshape(H, W, 3))
+        k_amb = k_amb.reshape(H, W)
+        sl = sunlit.reshape(H, W)
+        kp = keep.reshape(H, W)
+        planes = []
+        for c in range(3):
+            irr = k_amb * np.float32(light.ambient[c]) + sl * np.float32(light.sun[c])
+            planes.append((a_ch[c] * irr + e_ch[c] - haze_c[c]) * kp + haze_c[c])
+        rgb = cv2.merge(planes)
     z = lam.reshape(H, W)
     return Render(z=z, cls=cls.reshape(H, W), rgb=rgb, ir=ir.reshape(H, W), gloss=gloss.reshape(H, W),
-                  sunlit=sunlit.reshape(H, W), world=np.stack([PX, PY, PZ], axis=1).reshape(H, W, 3))
+                  sunlit=sunlit.reshape(H, W), world=(PX.reshape(H, W), PY.reshape(H, W), PZ.reshape(H, W)))
 
 
 def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics):

@@ -97,17 +97,26 @@ def sweep_path(kind: str, start=0.0) -> PoseFn:
 
 
 def drive_path(speed=0.4, start=0.0) -> PoseFn:
-    """A continuous drive at 30 fps with slow weaving: smooth heading and offset."""
+    """A continuous drive at 30 fps with slow weaving: the yaw oscillates smoothly (two slow
+    sinusoids, up to ~9 deg, plus a weak pull back toward the centre line as a steering
+    controller would give) and the position follows from it kinematically
+    (dx/dt = v sin(yaw), dy/dt = v cos(yaw), X to the left), so heading and offset change
+    smoothly and consistently frame to frame."""
     def fn(n: int, mount: Mount, rng: np.random.Generator) -> list:
         ph1, ph2 = rng.uniform(0, 2 * np.pi, 2)
-        w1, w2 = rng.uniform(0.25, 0.4), rng.uniform(0.12, 0.2)   # rad/s
+        f1, f2 = rng.uniform(0.10, 0.16), rng.uniform(0.03, 0.05)      # Hz
+        a1, a2 = math.radians(7.0), math.radians(2.5)
+        x0 = float(rng.uniform(-0.05, 0.05))
+        dt = 1.0 / 30.0
         out = []
+        x, y = x0, start
         for i in range(n):
-            t = i / 30.0
-            # offset follows the integral of the heading's lateral motion, kept bounded
-            hd = math.radians(7.0) * math.sin(w1 * 2 * np.pi * t / 2 + ph1)
-            off = 0.12 * math.sin(w2 * 2 * np.pi * t + ph2)
-            out.append(Pose.from_truth(hd, off, start + speed * t, mount))
+            t = i * dt
+            yaw = a1 * math.sin(2 * np.pi * f1 * t + ph1) + a2 * math.sin(2 * np.pi * f2 * t + ph2) - 0.8 * x
+            out.append(Pose(x, y, yaw, mount))
+            # the sensor's forward axis in the greenhouse frame is (sin yaw, cos yaw)
+            x += speed * math.sin(yaw) * dt
+            y += speed * math.cos(yaw) * dt
         return out
     return fn
 
@@ -192,7 +201,7 @@ SCENARIOS: list[Scenario] = [
              poses=jitter_path(), depth=DepthModel(dark_drop=0.9, specular_drop=0.9, max_range_m=4.6),
              suite_layout="fakenect"),
     Scenario("drive", "drive",
-             "a continuous drive at 30 fps with slow weaving (smooth heading and offset), 0.4 m/s",
+             "a continuous 0.4 m/s drive at 30 fps, weaving slowly: heading and offset change smoothly",
              dataclasses.replace(_P, row_end=30.0), poses=drive_path(), frames=150, suite_frames=120,
              exposure_jitter=0.02, wb_jitter=0.005),
     Scenario("neg_end_wall", "negative", "end of the row: the end wall with its door 1.5-2 m ahead",

@@ -132,21 +132,35 @@ def auto_exposure(rgb: np.ndarray, target: float) -> float:
     return target / max(m, 1e-4)
 
 
+_VIGNETTE: dict = {}
+#: linear 0..1 (in 4096 steps) to 8-bit sRGB-like values
+_GAMMA_LUT = np.clip(np.rint(255.0 * np.where(np.linspace(0, 1, 4096) <= 0.0031308,
+                                               12.92 * np.linspace(0, 1, 4096),
+                                               1.055 * np.power(np.linspace(0, 1, 4096), 1 / 2.4) - 0.055)),
+                     0, 255).astype(np.uint8)
+
+
+def _vignette(h: int, w: int, strength: float) -> np.ndarray:
+    key = (h, w, strength)
+    if key not in _VIGNETTE:
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        r2 = ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
+        _VIGNETTE[key] = np.repeat((1.0 - strength * r2 ** 1.5)[..., None], 3, axis=2).astype(np.float32)
+    return _VIGNETTE[key]
+
+
 def colour_image(rgb_lin: np.ndarray, model: ColourModel, gain: float, rng: np.random.Generator) -> np.ndarray:
-    """Linear radiance (H, W, 3) to an 8-bit RGB image."""
+    """Linear radiance (H, W, 3) to an 8-bit RGB image: gain and white balance, vignetting,
+    lens blur, shot + read noise, clipping (over-exposure) and an sRGB-like transfer curve."""
     H, W = rgb_lin.shape[:2]
-    x = rgb_lin * np.float32(gain * model.exposure) * np.asarray(model.wb, np.float32)[None, None, :]
-    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
-    r2 = ((xx - W / 2) ** 2 + (yy - H / 2) ** 2) / ((W / 2) ** 2 + (H / 2) ** 2)
-    x *= (1.0 - model.vignette * r2 ** 1.5)[..., None]
+    x = rgb_lin * (np.float32(gain * model.exposure) * np.asarray(model.wb, np.float32))[None, None, :]
+    x *= _vignette(H, W, float(model.vignette))
     if model.blur_sigma > 0:
         x = cv2.GaussianBlur(x, (0, 0), model.blur_sigma)
-    sd = np.sqrt(model.read_noise ** 2 + model.shot_noise ** 2 * np.clip(x, 0, None))
-    x = x + rng.standard_normal(x.shape, dtype=np.float32) * sd
-    x = np.clip(x, 0.0, 1.0)
-    # sRGB-like transfer with a gentle shoulder
-    y = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-    return np.clip(np.rint(y * 255.0), 0, 255).astype(np.uint8)
+    sd = np.sqrt(np.float32(model.read_noise ** 2) + np.float32(model.shot_noise ** 2) * np.maximum(x, 0))
+    x += rng.standard_normal(x.shape, dtype=np.float32) * sd
+    idx = np.clip(x * 4095.0 + 0.5, 0, 4095).astype(np.int16)
+    return _GAMMA_LUT[idx]
 
 
 def floor_mask(cls: np.ndarray) -> np.ndarray:

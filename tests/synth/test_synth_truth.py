@@ -179,3 +179,16 @@ def test_offset_moves_the_rendered_corridor():
         u_ref, _v, _z = world_to_pixel(np.array([[off, Y[0], -m.height_m]]), INTR, m)
         assert centres[off] == pytest.approx(u_ref[0], abs=6.0)
     assert centres[0.15] < INTR.cx < centres[-0.15]
+
+
+def test_drive_is_smooth_and_weaves():
+    sc = get_scenario("drive")
+    poses = sc.poses(150, sc.mount, np.random.default_rng(0))
+    h = np.array([p.truth()[0] for p in poses])
+    o = np.array([p.truth()[1] for p in poses])
+    y = np.array([p.y for p in poses])
+    assert np.all(np.diff(y) > 0.01)                        # always moving forward (0.4 m/s at 30 fps)
+    assert np.abs(np.diff(h)).max() < np.radians(0.5)       # smooth frame to frame
+    assert np.abs(np.diff(o)).max() < 0.01
+    assert np.ptp(h) > np.radians(3) and np.ptp(o) > 0.02  # but it does weave
+    assert np.abs(h).max() < np.radians(15) and np.abs(o).max() < 0.2

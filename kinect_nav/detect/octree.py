@@ -35,10 +35,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 NO_COLOR = 255
 _SPREAD_CACHE: dict = {}
+_LUT16_CACHE: dict = {}
 _COARSE = 3  # level at which unseen colours look for their nearest palette colour
 
 
@@ -58,11 +60,20 @@ def _spread_table(depth: int) -> np.ndarray:
 
 
 def color_codes(channels: np.ndarray, depth: int = 5) -> np.ndarray:
-    """Bit-interleaved octree codes of (..., 3) uint8 colours, int32 in [0, 8**depth)."""
+    """Bit-interleaved octree codes of (..., 3) uint8 colours in [0, 8**depth) (uint16 or int32)."""
     if not 1 <= depth <= 8:
         raise ValueError(f"octree depth must be 1..8, got {depth}")
     sp = _spread_table(depth)
     c = np.asarray(channels)
+    if depth <= 5 and c.dtype == np.uint8 and c.ndim == 3 and c.shape[2] == 3:
+        # one OpenCV pass: per-channel table of pre-shifted bits, then the sum of the three
+        # (disjoint bits, so sum == or); 15-bit codes fit uint16
+        lut = _LUT16_CACHE.get(depth)
+        if lut is None:
+            lut = np.zeros((1, 256, 3), np.uint16)
+            lut[0, :, 0], lut[0, :, 1], lut[0, :, 2] = sp << 2, sp << 1, sp
+            _LUT16_CACHE[depth] = lut
+        return cv2.transform(cv2.LUT(np.ascontiguousarray(c), lut), np.ones((1, 3), np.float32))
     code = np.take(sp, c[..., 0]) << 2
     code |= np.take(sp, c[..., 1]) << 1
     code |= np.take(sp, c[..., 2])

@@ -210,6 +210,8 @@ class MotorLink:
         self._decoder = P.StreamDecoder(accept=P.CONTROLLER_TYPES)
         self._status: Optional[StatusReport] = None
         self._rtts: deque[float] = deque(maxlen=int(rtt_window))
+        self._rtt_version = 0
+        self._rtt_cache: Optional[tuple] = None
         self._c = dict(sent=0, sent_drive=0, sent_stop=0, sent_ping=0, acknowledged=0, rejected=0,
                        unknown_type=0, missed=0, late_acks=0, consecutive_missed=0, superseded=0, stale=0,
                        status_received=0, reconnects=0, links_lost=0, serial_errors=0)
@@ -308,17 +310,26 @@ class MotorLink:
         """A consistent, frozen snapshot of the counters."""
         with self._lock:
             c = dict(self._c)
-            rtts = list(self._rtts)
             drops = dict(self._decoder.drops)
             connected = self._serial is not None and self._lost_reason is None
-        rtts.sort()  # outside the lock: drive() never waits for this
+            version = self._rtt_version
+            cached = self._rtt_cache
+            rtts = list(self._rtts) if cached is None or cached[0] != version else None
+        if rtts is not None:  # new samples since the last call: sort outside the lock
+            rtts.sort()
+            cached = (version, len(rtts),
+                      None if not rtts else percentile(rtts, 50) * 1000.0,
+                      None if not rtts else percentile(rtts, 99) * 1000.0,
+                      None if not rtts else rtts[-1] * 1000.0)
+            with self._lock:
+                if self._rtt_version == version:
+                    self._rtt_cache = cached
+        _, n, p50, p99, mx = cached
         return LinkStats(
             connected=connected, **c,
             crc_errors=drops.get("crc", 0), decode_errors=sum(drops.values()),
-            drops=MappingProxyType(drops), rtt_samples=len(rtts),
-            rtt_p50_ms=None if not rtts else percentile(rtts, 50) * 1000.0,
-            rtt_p99_ms=None if not rtts else percentile(rtts, 99) * 1000.0,
-            rtt_max_ms=None if not rtts else rtts[-1] * 1000.0,
+            drops=MappingProxyType(drops), rtt_samples=n,
+            rtt_p50_ms=p50, rtt_p99_ms=p99, rtt_max_ms=mx,
         )
 
     def close(self, send_stop: bool = True, timeout: float = 2.0) -> None:
@@ -473,6 +484,7 @@ class MotorLink:
             self._c["consecutive_missed"] = 0
             self._acked_since_open = True
             self._rtts.append(rtt)
+            self._rtt_version += 1
             if m.result == P.ACK_REJECTED:
                 self._c["rejected"] += 1
             elif m.result == P.ACK_UNKNOWN_TYPE:

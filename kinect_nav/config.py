@@ -145,6 +145,8 @@ class DetectConfig:
     edge_band_px: float = opt(6.0, "full mode: edge pixels farther than this from their edge's robust line are "
                                    "dropped (growth that ran off along a bag joint or a leaf); 0 = keep all",
                               unit="px", min=0.0, max=100.0)
+    boundary_fill: bool = opt(True, "full mode: rows without a Canny edge pixel take the dominant-colour region's "
+                                    "boundary pixel near the edge line")
     bridge_tolerance_px: float = opt(2.5, "edge line fit: inlier distance and re-seeding band", unit="px",
                                      min=0.5, max=20.0)
     work_scale: Literal[1, 2] = opt(2, "stages 1-6 run on the image reduced by this factor")

@@ -311,6 +311,9 @@ class Detector:
                 if g.shape != (hh, ww):
                     g = cv2.copyMakeBorder(g, 0, hh - g.shape[0], 0, ww - g.shape[1], cv2.BORDER_REPLICATE)
                 allowed_maps.append(cv2.bitwise_and(canny, canny, mask=g))
+        side_b = None
+        if mode == "full" and cfg.boundary_fill:
+            side_b = split_by_centre(*side_boundaries(region_b), centre)
         lap("guard")
         # 9: directional growth
         grown = []
@@ -328,6 +331,9 @@ class Detector:
                 if line is not None and cfg.edge_band_px > 0:
                     near = np.abs(gc - line.col(gr)) <= cfg.edge_band_px
                     gr, gc = gr[near], gc[near]
+                if line is not None and side_b is not None:
+                    gr, gc = self._boundary_fill(gr, gc, side_b[0 if side_name == "left" else 1], line, s,
+                                                 side_name, max(cfg.edge_band_px, 2 * cfg.bridge_tolerance_px))
                 if line is not None:
                     line = dataclasses.replace(line, b=line.b - line.a * r0, row_min=line.row_min + r0,
                                                row_max=line.row_max + r0)
@@ -336,6 +342,23 @@ class Detector:
         return self._finish(edges, sides, hz, n_cand, stage, dbg, lap, veto, r0, s)
 
     # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _boundary_fill(gr, gc, boundary, line, s, side, band):
+        """Beyond the paper: rows where the Canny edge is missing (low contrast, a ragged leaf
+        outline) take the dominant-colour region's own boundary pixel, when it lies near the
+        edge's line: the first floor pixel from the row side (ROI coordinates)."""
+        ri, ci = np.nonzero(boundary)
+        if ri.size == 0:
+            return gr, gc
+        rows = (ri[:, None] * s + np.arange(s)[None, :]).ravel()
+        cols = np.repeat(ci * s + (s - 1 if side == "right" else 0), s)
+        near = np.abs(cols - line.col(rows)) <= band
+        rows, cols = rows[near], cols[near]
+        have = np.zeros(int(max(rows.max(initial=0), gr.max(initial=0))) + 1, bool)
+        have[gr] = True
+        new = ~have[rows]
+        return np.concatenate([gr, rows[new]]), np.concatenate([gc, cols[new]])
+
     @staticmethod
     def _upsample_pixels(ri: np.ndarray, ci: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
         """Reduced-image pixels to the full-resolution rows they cover, at the boundary column."""

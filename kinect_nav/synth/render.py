@@ -53,7 +53,7 @@ class Render:
     z: np.ndarray          # (H, W) float32 camera z-depth, inf = nothing (sky / out of range)
     cls: np.ndarray        # (H, W) uint8 class codes (scene.*)
     rgb: np.ndarray | None  # (H, W, 3) float32 linear radiance
-    ir: np.ndarray         # (H, W) float32 IR reflectivity 0..1
+    ir: np.ndarray         # (H, W) float32 IR reflectivity 0..1 (0 = glass: no depth reading)
     gloss: np.ndarray      # (H, W) float32 specularity 0..1
     sunlit: np.ndarray     # (H, W) float32 direct sun on the surface 0..1
     world: tuple           # (X, Y, Z) (H, W) float32 world point of the hit (undefined where z = inf)
@@ -207,18 +207,27 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
     for side, c_body, c_back, c_bf, c_bt, c_head in ((1, _BODY_L, _BACK_L, _BAGF_L, _BAGT_L, _HEAD_L),
                                                      (-1, _BODY_R, _BACK_R, _BAGF_R, _BAGT_R, _HEAD_R)):
         idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.body_inset))
-        ok = (Z >= 0) & (Z < scene.lookup(scene.body_height[side], Y)) & scene.lookup(scene.body_present[side], Y)
+        ragged = np.float32(0.15) * _noise(scene, Y * 3.0, np.zeros_like(Y), 0.02)
+        ok = (Z >= 0) & (Z < scene.lookup(scene.body_height[side], Y) + ragged)
+        ok &= scene.lookup(scene.body_present[side], Y)
+        ends = np.float32(0.1) * _noise(scene, Z * 3.0 + 5.0, np.zeros_like(Z), 0.02)
+        ok &= (Y > p.row_start + 0.45 - ends) & (Y < p.row_end - 0.45 + ends)   # ragged row heads
         best.offer_idx(idx[ok], lam[ok], c_body)
         idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.row_depth))
         ok = (Z >= 0) & (Z < np.maximum(scene.lookup(scene.canopy_height[side], Y) * 1.05, 0.3))
-        ok &= (Y > p.row_start) & (Y < p.row_end)
+        ends = np.float32(0.1) * _noise(scene, Z * 3.0 + 9.0, np.zeros_like(Z), 0.02)
+        ok &= (Y > p.row_start + 0.45 - ends) & (Y < p.row_end - 0.45 + ends)
+        if p.side_path is not None and p.side_path[0] == side:
+            ok &= ~((Y > p.side_path[1]) & (Y < p.side_path[2]))     # the cross path goes on through
         best.offer_idx(idx[ok], lam[ok], c_back)
-        for yh in (p.row_start + 0.15, p.row_end - 0.15):
+        for yh in (p.row_start + 0.45, p.row_end - 0.45):
             idx, lam, (X, Y, Z) = plane_cands(1, yh)
             X = X * side
-            ok = (X > scene.half_width + scene.body_inset) & (X < scene.half_width + scene.row_depth)
+            rz = np.float32(0.08) * _noise(scene, Z * 3.0 + 5.0, np.full_like(Z, yh), 0.02)
+            ok = (X > scene.half_width + scene.body_inset + 0.05 + rz) & (X < scene.half_width + scene.row_depth - rz)
             hb = float(scene.lookup(scene.body_height[side], np.array([yh], np.float32))[0])
-            ok &= (Z >= 0) & (Z < hb)
+            ragged = np.float32(0.2) * _noise(scene, X * 3.0 + 17.0, np.zeros_like(X), 0.02)
+            ok &= (Z >= 0) & (Z < hb + ragged)
             best.offer_idx(idx[ok], lam[ok], c_head)
         if scene.base_height > 0:
             idx, lam, (X, Y, Z) = plane_cands(0, side * scene.half_width)
@@ -276,6 +285,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
     PZ = o[2] + lam0 * Dz
     cls = np.full(n, S.SKY, np.uint8)
     gloss = np.zeros(n, np.float32)
+    glass = np.zeros(n, bool)          # seen through glass: the Kinect gets no reading there
     ir = None
     if want_rgb:
         alb = np.zeros((n, 3), np.float32)
@@ -336,9 +346,18 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             continue
         cls[m] = S.WALL
         gloss[m] = 0.0 if code == _ROOF else 0.6
+        X, Y, Z = PX[m], PY[m], PZ[m]
+        if code == _ROOF:
+            glass_m = m
+        else:
+            a_ = Y if code in (_WALL_L, _WALL_R) else X
+            solid = (Z < 0.55) | (np.mod(a_, 1.0) < 0.05) | (np.abs(Z - 2.5) < 0.04)
+            if code == _WALL_END and p.end_wall_door:
+                solid |= (np.abs(X) < 0.6) & (Z < 2.1)
+            glass_m = m[~solid]
+        glass[glass_m] = True
         if not want_rgb:
             continue
-        X, Y, Z = PX[m], PY[m], PZ[m]
         d = np.stack([Dx[m], Dy[m], Dz[m]], axis=1)
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         elev = np.arcsin(np.clip(d[:, 2], -1, 1))
@@ -375,8 +394,8 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             dz = Dz[m] / np.sqrt(Dx[m] ** 2 + Dy[m] ** 2 + Dz[m] ** 2)
             emit[m] = sky_colour(np.arcsin(np.clip(dz, 0, 1)), np.zeros(m.size), light.cloud)
     # row bodies, row heads and backdrop: dense foliage textures
-    for code, dark in ((_BODY_L, 0.45), (_BODY_R, 0.45), (_BACK_L, 0.6), (_BACK_R, 0.6), (_HEAD_L, 0.5),
-                       (_HEAD_R, 0.5)):
+    for code, dark in ((_BODY_L, 0.45), (_BODY_R, 0.45), (_BACK_L, 0.6), (_BACK_R, 0.6), (_HEAD_L, 1.3),
+                       (_HEAD_R, 1.3)):
         m = sel(code)
         if not m.size:
             continue
@@ -452,6 +471,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             normal[m] = pol.normal[pid]
             ao[m] = pol.shade[pid]
     ir = _IR_BY_CLASS[cls].copy()
+    ir[glass] = 0.0
     if m.size:
         ir[m] = np.where(pol.kind[poly_id[m]] == 0, 0.7, 0.5)   # leaves are bright in near-IR
     if not white:

@@ -71,7 +71,7 @@ def kinect_raw_depth(z: np.ndarray, cls: np.ndarray, ir: np.ndarray, gloss: np.n
                      projector_baseline_m: float = PROJECTOR_BASELINE_IR_M) -> np.ndarray:
     """Raw 11-bit disparity (uint16, 2047 = none) from exact z-depth (inf = nothing)."""
     H, W = z.shape
-    valid = np.isfinite(z) & (z > model.min_range_m)
+    valid = np.isfinite(z) & (z > model.min_range_m) & (ir > 0)     # ir 0: glass, seen through
     zf = np.where(valid, z, np.float32(1.0)).astype(np.float32)
     # ---- projector shadow and discontinuity band
     valid &= ~projector_shadow(np.where(valid, z, np.inf), intr, projector_baseline_m)

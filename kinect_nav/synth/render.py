@@ -168,6 +168,22 @@ def _poly_sun(scene: S.Scene, light: Lighting) -> np.ndarray:
     return cache[key]
 
 
+#: the rows' foliage body and head faces stop this far inside the row ends (the last plants cover them)
+ROW_END_INSET = 0.45
+
+
+def _inside_row_ends(scene: S.Scene, Y: np.ndarray, Z: np.ndarray, salt: float) -> np.ndarray:
+    """Y within the row (with ragged ends, by height): noise is only evaluated near the ends."""
+    p = scene.params
+    y0, y1 = p.row_start + ROW_END_INSET, p.row_end - ROW_END_INSET
+    ok = (Y > y0 - 0.1) & (Y < y1 + 0.1)
+    near = np.nonzero(ok & ((Y < y0 + 0.1) | (Y > y1 - 0.1)))[0]
+    if near.size:
+        e = np.float32(0.1) * _noise(scene, Z[near] * 3.0 + salt, np.zeros(near.size, np.float32), 0.02)
+        ok[near] = (Y[near] > y0 - e) & (Y[near] < y1 + e)
+    return ok
+
+
 def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: Intrinsics,
            light: Lighting, want_rgb: bool = True) -> Render:
     p = scene.params
@@ -202,33 +218,35 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             lam = (np.float32(value) - o[axis]) / D[axis]
         idx = np.nonzero((lam > 1e-3) & (lam < best.lam))[0]
         lam = lam[idx]
-        return idx, lam, tuple(o[k] + lam * D[k][idx] for k in range(3))
+        return idx, lam, tuple(o[k] + lam * D[k][idx] if k != axis else None for k in range(3))
 
     for side, c_body, c_back, c_bf, c_bt, c_head in ((1, _BODY_L, _BACK_L, _BAGF_L, _BAGT_L, _HEAD_L),
                                                      (-1, _BODY_R, _BACK_R, _BAGF_R, _BAGT_R, _HEAD_R)):
         idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.body_inset))
-        ragged = np.float32(0.15) * _noise(scene, Y * 3.0, np.zeros_like(Y), 0.02)
-        ok = (Z >= 0) & (Z < scene.lookup(scene.body_height[side], Y) + ragged)
-        ok &= scene.lookup(scene.body_present[side], Y)
-        ends = np.float32(0.1) * _noise(scene, Z * 3.0 + 5.0, np.zeros_like(Z), 0.02)
-        ok &= (Y > p.row_start + 0.45 - ends) & (Y < p.row_end - 0.45 + ends)   # ragged row heads
+        ok = (Z >= 0) & (Z < scene.lookup(scene.body_top[side], Y))     # body_top: ragged top outline
+        ok &= _inside_row_ends(scene, Y, Z, 5.0)
         best.offer_idx(idx[ok], lam[ok], c_body)
         idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.row_depth))
         ok = (Z >= 0) & (Z < np.maximum(scene.lookup(scene.canopy_height[side], Y) * 1.05, 0.3))
-        ends = np.float32(0.1) * _noise(scene, Z * 3.0 + 9.0, np.zeros_like(Z), 0.02)
-        ok &= (Y > p.row_start + 0.45 - ends) & (Y < p.row_end - 0.45 + ends)
+        ok &= _inside_row_ends(scene, Y, Z, 9.0)
         if p.side_path is not None and p.side_path[0] == side:
             ok &= ~((Y > p.side_path[1]) & (Y < p.side_path[2]))     # the cross path goes on through
         best.offer_idx(idx[ok], lam[ok], c_back)
-        for yh in (p.row_start + 0.45, p.row_end - 0.45):
+        for yh in (p.row_start + ROW_END_INSET, p.row_end - ROW_END_INSET):
             idx, lam, (X, Y, Z) = plane_cands(1, yh)
             X = X * side
-            rz = np.float32(0.08) * _noise(scene, Z * 3.0 + 5.0, np.full_like(Z, yh), 0.02)
-            ok = (X > scene.half_width + scene.body_inset + 0.05 + rz) & (X < scene.half_width + scene.row_depth - rz)
+            ok = (X > scene.half_width + scene.body_inset) & (X < scene.half_width + scene.row_depth) & (Z >= 0)
             hb = float(scene.lookup(scene.body_height[side], np.array([yh], np.float32))[0])
-            ragged = np.float32(0.2) * _noise(scene, X * 3.0 + 17.0, np.zeros_like(X), 0.02)
-            ok &= (Z >= 0) & (Z < hb + ragged)
-            best.offer_idx(idx[ok], lam[ok], c_head)
+            ok &= Z < hb + 0.2
+            k = np.nonzero(ok)[0]
+            if k.size:
+                # ragged sides and top of the row's head
+                rz = np.float32(0.08) * _noise(scene, Z[k] * 3.0 + 5.0, np.full(k.size, yh, np.float32), 0.02)
+                rt = np.float32(0.2) * _noise(scene, X[k] * 3.0 + 17.0, np.zeros(k.size, np.float32), 0.02)
+                good = (X[k] > scene.half_width + scene.body_inset + 0.05 + rz) & \
+                       (X[k] < scene.half_width + scene.row_depth - rz) & (Z[k] < hb + rt)
+                k = k[good]
+            best.offer_idx(idx[k], lam[k], c_head)
         if scene.base_height > 0:
             idx, lam, (X, Y, Z) = plane_cands(0, side * scene.half_width)
             ok = (Z >= 0) & (Z < scene.base_height) & scene.lookup(scene.bag_present[side], Y)
@@ -274,7 +292,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             best.offer(tn, _BOX0 + bi * 3 + ax, ok & (axis == ax))
 
     # ---- polygons
-    poly_id, poly_lam, poly_uv = _raster_polys(scene, o, M, intr)
+    poly_id, poly_lam, poly_uv = _raster_polys(scene, o, M, intr, local=want_rgb)
     best.offer(poly_lam, _POLY)
     surf = best.surf
     lam = best.lam
@@ -516,7 +534,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
                   sunlit=sunlit.reshape(H, W), world=(PX.reshape(H, W), PY.reshape(H, W), PZ.reshape(H, W)))
 
 
-def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics):
+def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics, local: bool = True):
     """Painter's-order ID buffer of the scene's polygons, with exact per-pixel depth.
 
     Returns (poly index per pixel (N,), lambda per pixel (N,) inf where none,
@@ -590,6 +608,8 @@ def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics
     lz = np.clip(lz, zmin[j], zmax[j])
     lam[pix] = lz
     out_id[pix] = keep[j]
+    if not local:
+        return out_id, lam, (local_a, local_c)
     # leaf-local coordinates from the projected outline (vertex 0 = tip, K/4 = side)
     cu, cv = u.mean(axis=1), v.mean(axis=1)
     e1 = np.stack([u[:, 0] - cu, v[:, 0] - cv], axis=1)

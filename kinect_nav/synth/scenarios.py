@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -202,7 +202,7 @@ SCENARIOS: list[Scenario] = [
              suite_layout="fakenect"),
     Scenario("drive", "drive",
              "a continuous 0.4 m/s drive at 30 fps, weaving slowly: heading and offset change smoothly",
-             dataclasses.replace(_P, row_end=30.0), poses=drive_path(), frames=150, suite_frames=120,
+             dataclasses.replace(_P, row_end=30.0), poses=drive_path(), frames=150, suite_frames=100,
              exposure_jitter=0.02, wb_jitter=0.005),
     Scenario("neg_end_wall", "negative", "end of the row: the end wall with its door 1.5-2 m ahead",
              dataclasses.replace(_P, row_end=8.0, headland=1.6), poses=fixed_path(0.0, 7.7, 0.0),

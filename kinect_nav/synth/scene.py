@@ -22,7 +22,6 @@ called per frame with a camera pose.
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -115,6 +114,7 @@ class Scene:
     bag_present: dict              # side -> bool (n,)
     body_present: dict             # side -> bool (n,)
     body_height: dict              # side -> float (n,)
+    body_top: dict                 # side -> float (n,): body_height with a ragged outline
     canopy_height: dict            # side -> float (n,) (for cast shadows)
     base_height: float
     base_depth: float
@@ -210,7 +210,7 @@ def _leaves_for_row(rng: np.random.Generator, p: SceneParams, side: int, kind: s
         py = ys + (rng.uniform(-0.1, 0.1, n_pl) if frac < 1 else 0)
         # level of detail: fewer, larger leaves far from where the camera will be
         dist = np.abs(py - cam_y)
-        lod = np.clip(dist / 4.5, 1.0, 4.0)
+        lod = np.clip(dist / 3.5, 1.0, 4.0)
         plant_tone = rng.uniform(0.75, 1.25, n_pl)
         plant_hue = rng.uniform(-0.15, 0.15, n_pl)
         counts = np.maximum(4, (k["density"] * heights * frac / lod ** 2)).astype(np.int64)
@@ -345,7 +345,7 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0) -> Scene:
     y_hi = p.row_end
     dy = 0.02
     ygrid = np.arange(y_lo - 10.0, p.row_end + p.headland + 10.0, dy)
-    bag_present, body_present, body_height, canopy_height = {}, {}, {}, {}
+    bag_present, body_present, body_height, canopy_height, body_top = {}, {}, {}, {}, {}
     polys_parts = []
     fruit_all = []
     stems_all = []
@@ -370,6 +370,8 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0) -> Scene:
         canopy = np.clip(h_mean + 0.5 * (hr[1] - hr[0]) * prof, 0.2, 3.0)
         canopy_height[side] = np.where(in_row, canopy, 0.0).astype(np.float32)
         body_height[side] = np.where(in_row, np.maximum(0.0, canopy * 0.8 - 0.05), 0.0).astype(np.float32)
+        ragged = 0.15 * tx.value_noise(rng, (1, ygrid.size), ygrid.size * dy / 0.06, 1)[0]
+        body_top[side] = np.where(in_row, np.maximum(0.0, body_height[side] + ragged), 0.0).astype(np.float32)
         z0 = BENCH_TOP if p.bench_side == side else 0.0
         if z0:
             canopy_height[side] = np.where(in_row, canopy + z0, 0.0).astype(np.float32)
@@ -520,13 +522,14 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0) -> Scene:
                     rng.uniform(0.2, 0.8)))
     sc = Scene(params=p, seed=seed, floor_tex=floor_tex, cover_tex=cover_tex, backdrop_tex=backdrop, polys=polys,
                y0=float(ygrid[0]), dy=dy, bag_present=bag_present, body_present=body_present,
-               body_height=body_height, canopy_height=canopy_height, base_height=base_h, base_depth=base_d,
+               body_height=body_height, body_top=body_top, canopy_height=canopy_height, base_height=base_h, base_depth=base_d,
                body_inset=body_inset, row_depth=row_depth, rails=rails, boxes=boxes, wet=wet, noise_tex=noise_tex)
     if p.bench_side:
         # the bench row: plants sit on the bench, no bags on the floor, floor visible beneath
         s = p.bench_side
         sc.bag_present[s] = np.zeros_like(sc.bag_present[s])
         sc.body_present[s] = np.zeros_like(sc.body_present[s])
+        sc.body_top[s] = np.zeros_like(sc.body_top[s])
     log.debug("scene %d: %d polygons", seed, polys.verts.shape[0])
     return sc
 
@@ -544,17 +547,3 @@ def _concat_polys(parts: list[dict]) -> Polys:
     shade = np.concatenate([np.asarray(d["shade"], np.float32) for d in parts])
     gloss = np.concatenate([np.asarray(d["gloss"], np.float32) for d in parts])
     return Polys(verts, np.clip(albedo, 0, 1), normal, cls, kind, shade, gloss)
-
-
-def bench_polys_offset(scene: Scene) -> float:  # pragma: no cover - reserved
-    return 0.0
-
-
-def corridor_direction() -> np.ndarray:
-    """The corridor's centre line direction in the world frame (pointing away)."""
-    return np.array([0.0, 1.0, 0.0])
-
-
-def rot_z(theta: float) -> np.ndarray:
-    c, s = math.cos(theta), math.sin(theta)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

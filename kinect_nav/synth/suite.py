@@ -92,10 +92,10 @@ class FrameRenderer:
             self._gain = target
         else:
             self._gain = 0.8 * self._gain + 0.2 * target
-        R_gain = self._gain * float(np.exp(rng.normal(0, sc.exposure_jitter)))
+        gain = self._gain * float(np.exp(rng.normal(0, sc.exposure_jitter)))
         wb = self._wb0 * np.exp(rng.normal(0, sc.wb_jitter, 3))
         cm = SN.ColourModel(**{**sc.colour.__dict__, "wb": tuple(float(w) for w in wb * np.asarray(sc.colour.wb))})
-        colour = SN.colour_image(rc.rgb, cm, R_gain, rng)
+        colour = SN.colour_image(rc.rgb, cm, gain, rng)
         labels = T.edge_labels(rc.cls)
         if not sc.positive:
             labels[:] = 0          # negative scenarios: no corridor to follow, empty truth map

@@ -9,8 +9,9 @@ plane is fitted automatically and robustly:
    regular sub-grid so each frame contributes at most ``points_per_frame``;
    points of all frames are pooled (the sensor is rigidly mounted, so the floor
    is the same plane in camera coordinates in every frame);
-2. RANSAC, vectorised: ``iterations`` random point triples at once, each plane
-   scored against a fixed random subset of the points.  Only planes that can
+2. RANSAC, vectorised: ``iterations`` random point triples at once (half of them
+   local: neighbours in the image, which all lie on the floor as often as one
+   point does), each plane scored against a fixed random subset of the points.  Only planes that can
    be a floor are kept: normal within 60 deg of the camera's up (-y) and the
    camera above the plane.  The inlier threshold grows with depth as the
    Kinect's depth step does (z^2 x 0.0031 m per disparity step):
@@ -43,6 +44,8 @@ log = logging.getLogger(__name__)
 #: Kinect v1 depth step per disparity unit is about DEPTH_STEP_K * z^2 metres
 DEPTH_STEP_K = 0.0031
 ACCEL_WARN_DEG = 2.0
+#: RANSAC: each point well below a candidate plane counts this many inliers against it
+BELOW_PENALTY = 2
 #: depth range of the points used (farther, the Kinect's depth step exceeds 8 cm)
 Z_MIN, Z_MAX = 0.4, 5.0
 
@@ -59,6 +62,7 @@ class FloorFit:
     frames: int
     threshold_m: float
     z_range: tuple[float, float] = (Z_MIN, Z_MAX)
+    band_scale: float = 1.0       # the refined inlier band, as a fraction of sigma_z
     accel_tilt_roll: Optional[tuple[float, float]] = None
     accel_disagreement_deg: Optional[float] = None
     warnings: list[str] = field(default_factory=list)
@@ -104,7 +108,15 @@ def _ransac(P: np.ndarray, threshold_m: float, iterations: int, rng: np.random.G
     m = len(P)
     Q = P[rng.choice(m, size=min(m, eval_points), replace=False)]
     thr_q = sigma_z(Q[:, 2], threshold_m)
+    # half the triples anywhere, half local (a point, one a few columns and one a few rows
+    # away in the same row-major sub-grid): local triples all lie on the floor with the
+    # probability of one point doing so, which matters when obstacles cover most of the image
     tri = rng.integers(0, m, size=(iterations, 3))
+    half = iterations // 2
+    k = iterations - half
+    sign = rng.choice([-1, 1], size=(2, k))
+    tri[half:, 1] = np.clip(tri[half:, 0] + sign[0] * rng.integers(3, 30, k), 0, m - 1)
+    tri[half:, 2] = np.clip(tri[half:, 0] + sign[1] * rng.integers(150, 1500, k), 0, m - 1)
     a, b, c = P[tri[:, 0]], P[tri[:, 1]], P[tri[:, 2]]
     n = np.cross(b - a, c - a)
     norm = np.linalg.norm(n, axis=1)
@@ -117,20 +129,59 @@ def _ransac(P: np.ndarray, threshold_m: float, iterations: int, rng: np.random.G
         raise CalibrationError("no floor-like plane among the candidate points "
                                "(is the floor visible in the lower part of the image?)")
     n, d = n[good], d[good]
-    score = (np.abs(Q @ n.T + d) < thr_q[:, None]).sum(axis=0)
+    # the floor is the LOWEST large plane: points well below a candidate (beyond the
+    # band) speak against it -- a cart's top or a bench has the floor beneath it
+    Q32, thr32 = Q.astype(np.float32), thr_q.astype(np.float32)[:, None]
+    score = np.empty(len(n), dtype=np.int64)
+    for s0 in range(0, len(n), 256):  # blocks of hypotheses: bounded memory
+        nb, db = n[s0:s0 + 256].astype(np.float32), d[s0:s0 + 256].astype(np.float32)
+        r, rz = _residuals(Q32, nb.T, db)
+        inl = np.abs(rz) < thr32
+        score[s0:s0 + 256] = inl.sum(axis=0) - BELOW_PENALTY * ((r < 0) & ~inl).sum(axis=0)
     k = int(np.argmax(score))
     return n[k], float(d[k]), int(score[k])
 
 
-def _refine(P: np.ndarray, n: np.ndarray, d: float, threshold_m: float, rounds: int = 3):
-    thr = sigma_z(P[:, 2], threshold_m)
-    w_all = 1.0 / (thr * thr)
+def _residuals(P: np.ndarray, n, d):
+    """Point-to-plane residual r = n.p + d and the residual ALONG THE RAY in depth units,
+    r_z = z - z_hit = r / (n . p/z): the Kinect's error is along the ray, so this is what
+    the depth-noise model bounds.  It also rules out the degenerate planes through the
+    camera centre (which contain whole image rows whatever their depths): for them
+    n . ray ~ 0 and r_z is huge."""
+    r = P @ n + d
+    dots = (P / P[:, 2:3]) @ n
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rz = r / dots
+    rz = np.where(np.isfinite(rz), rz, np.inf)
+    return r, rz
+
+
+def _refine(P: np.ndarray, n: np.ndarray, d: float, threshold_m: float, rounds: int = 4):
+    """Weighted LS rounds.  After the first, the band is narrowed to the noise actually
+    seen: residuals along the ray normalised by the depth model, u = r_z / sigma_z(z), have their scale
+    estimated from the points BELOW the plane only (clutter -- weeds, plant feet, rails --
+    lies above the floor, only noise lies below), and the band becomes |u| < 3 scale
+    (never wider than the initial threshold)."""
+    thr0 = sigma_z(P[:, 2], threshold_m)
+    rays = P / P[:, 2:3]
+    thr = thr0
+    factor = 1.0
     inl = None
-    for _ in range(rounds):
-        inl = np.abs(P @ n + d) < thr
+    for it in range(rounds):
+        r, rz = _residuals(P, n, d)
+        u = rz / thr0
+        if it > 0:
+            below = u[(r < 0) & (np.abs(u) < 1.0)]
+            if below.size >= 50:
+                scale = float(np.sqrt(np.mean(below * below)))
+                factor = min(1.0, max(3.0 * scale, 0.15))
+                thr = thr0 * factor
+        inl = np.abs(rz) < thr
         if inl.sum() < 3:
             break
-        X, w = P[inl], w_all[inl]
+        # weights: 1 / (the depth noise projected on the normal)^2, with this round's normal
+        proj = np.maximum(np.abs(rays[inl] @ n), 0.02)
+        X, w = P[inl], 1.0 / (thr0[inl] * proj) ** 2
         c = (X * w[:, None]).sum(0) / w.sum()
         Y = X - c
         C = (Y * w[:, None]).T @ Y
@@ -139,12 +190,12 @@ def _refine(P: np.ndarray, n: np.ndarray, d: float, threshold_m: float, rounds: 
         if n[1] > 0:
             n = -n
         d = float(-n @ c)
-    inl = np.abs(P @ n + d) < thr
-    return n, d, inl
+    inl = np.abs(_residuals(P, n, d)[1]) < thr
+    return n, d, inl, factor
 
 
 def fit_floor(frames: Iterable[Frame], intr: Intrinsics, *, lower_fraction: float = 0.5,
-              threshold_m: float = 0.015, iterations: int = 400, points_per_frame: int = 30000,
+              threshold_m: float = 0.015, iterations: int = 2000, points_per_frame: int = 30000,
               seed: int = 0) -> FloorFit:
     """Fit the floor plane over the frames (those with depth) and derive the mount."""
     clouds, accels, used = [], [], 0
@@ -167,14 +218,14 @@ def fit_floor(frames: Iterable[Frame], intr: Intrinsics, *, lower_fraction: floa
         raise CalibrationError(f"only {len(P)} depth points in the lower part of the image; need at least 100")
     rng = np.random.default_rng(seed)
     n, d, _ = _ransac(P, threshold_m, iterations, rng)
-    n, d, inl = _refine(P, n, d, threshold_m)
+    n, d, inl, band_scale = _refine(P, n, d, threshold_m)
     if inl.sum() < 50:
         raise CalibrationError(f"the floor plane has only {int(inl.sum())} inlier points")
     res = P[inl] @ n + d
     mount = mount_from_floor_plane(n, d)
     fit = FloorFit(normal=n, d=d, mount=mount, rms_mm=float(np.sqrt(np.mean(res * res)) * 1000.0),
                    inlier_share=float(inl.mean()), points=len(P), inliers=int(inl.sum()), frames=used,
-                   threshold_m=threshold_m)
+                   threshold_m=threshold_m, band_scale=band_scale)
     if fit.inlier_share < 0.2:
         fit.warnings.append(f"only {100 * fit.inlier_share:.0f} % of the lower image lies on the fitted floor: "
                             f"check that the floor is visible and uncluttered")
@@ -195,10 +246,14 @@ def fit_floor(frames: Iterable[Frame], intr: Intrinsics, *, lower_fraction: floa
 
 def inlier_mask(depth: np.ndarray, intr: Intrinsics, fit: FloorFit) -> np.ndarray:
     """(H, W) bool: pixels (whole image, within the fit's depth range) on the fitted floor."""
-    P = intr.rays() * np.asarray(depth, np.float32)[..., None]
-    z = P[..., 2]
-    dist = np.abs(P @ fit.normal.astype(np.float32) + np.float32(fit.d))
-    return (z > fit.z_range[0]) & (z < fit.z_range[1]) & (dist < sigma_z(z, fit.threshold_m))
+    rays = intr.rays()
+    z = np.asarray(depth, np.float32)
+    n = fit.normal.astype(np.float32)
+    dots = rays @ n
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rz = np.abs(z + np.float32(fit.d) / dots)  # z - z_hit, z_hit = -d / (n . ray)
+    ok = (z > fit.z_range[0]) & (z < fit.z_range[1]) & np.isfinite(rz)
+    return ok & (rz < sigma_z(z, fit.threshold_m) * fit.band_scale)
 
 
 def overlay(color_rgb: np.ndarray, mask: np.ndarray, lower_fraction: float = 0.5) -> np.ndarray:

@@ -118,6 +118,8 @@ detect:
   bridge_gaps: true
   # full mode: edge pixels farther than this from their edge's robust line are dropped (growth that ran off along a bag joint or a leaf); 0 = keep all [px; range 0.0..100.0]
   edge_band_px: 6.0
+  # full mode: the root-edge pixels themselves join the grown edge (where Canny misses a low-contrast edge)
+  root_pixels_as_edges: true
   # full mode: rows without a Canny edge pixel take the dominant-colour region's boundary pixel near the edge line
   boundary_fill: true
   # edge line fit: inlier distance and re-seeding band [px; range 0.5..20.0]

@@ -145,6 +145,8 @@ class DetectConfig:
     edge_band_px: float = opt(6.0, "full mode: edge pixels farther than this from their edge's robust line are "
                                    "dropped (growth that ran off along a bag joint or a leaf); 0 = keep all",
                               unit="px", min=0.0, max=100.0)
+    root_pixels_as_edges: bool = opt(True, "full mode: the root-edge pixels themselves join the grown edge "
+                                           "(where Canny misses a low-contrast edge)")
     boundary_fill: bool = opt(True, "full mode: rows without a Canny edge pixel take the dominant-colour region's "
                                     "boundary pixel near the edge line")
     bridge_tolerance_px: float = opt(2.5, "edge line fit: inlier distance and re-seeding band", unit="px",

@@ -296,7 +296,7 @@ class Detector:
                 px = corresponding_pixels_inward(fr, fc, canny, tol, cfg.inward_search_px, side_name)
             else:
                 px = corresponding_pixels(fr, fc, canny, tol)
-            roots.append((px, int(ri.size)))
+            roots.append((px, int(ri.size), (fr, fc + ((s - 1) if side_name == "right" else 0))))
         lap("corresponding")
         allowed_maps = [canny, canny]
         if guard_on:
@@ -322,8 +322,14 @@ class Detector:
         lap("growth")
         # 10: bridging breaks along the robust edge line (beyond the paper)
         sides = []
-        for (gr, gc), side_name, allowed, (_, n_root) in zip(grown, ("left", "right"), allowed_maps, roots):
+        for (gr, gc), side_name, allowed, (_, n_root, root_px) in zip(grown, ("left", "right"), allowed_maps,
+                                                                          roots):
             line = None
+            if mode == "full" and cfg.root_pixels_as_edges and root_px[0].size and gr.size < 3 * cfg.min_edge_pixels:
+                # where Canny misses a low-contrast edge (little grown), the root edge itself
+                # (the first floor pixel of the colour boundary) is an edge pixel
+                gr = np.concatenate([gr, root_px[0]])
+                gc = np.concatenate([gc, root_px[1]])
             if mode != "paper" and cfg.bridge_gaps and gr.size:
                 gr, gc, line = bridge_gaps(allowed, gr, gc, side_name, 0, canny.shape[0] - 1,
                                            cfg.bridge_tolerance_px, min_pixels=cfg.min_edge_pixels,
@@ -404,9 +410,13 @@ class Detector:
             else:
                 if line is None:
                     line = fit_line(rows, cols, threshold=cfg.bridge_tolerance_px)
-                if line is not None and (line.n_inliers < cfg.min_edge_pixels
-                                         or line.n_inliers < cfg.min_inlier_ratio * line.n):
-                    line = None
+                if line is not None:
+                    # support: pixels within the edge band (a ragged leaf outline is still an edge)
+                    band = max(cfg.edge_band_px, cfg.bridge_tolerance_px) if self.cfg.mode != "paper" \
+                        else cfg.bridge_tolerance_px
+                    support = int(np.count_nonzero(np.abs(cols - line.col(rows)) <= band))
+                    if support < cfg.min_edge_pixels or support < cfg.min_inlier_ratio * rows.size:
+                        line = None
             out.append(EdgeSide(rows, cols, line, n_root))
         blocked = None
         if off_floor is not None and out[0].line is not None and out[1].line is not None:

@@ -144,7 +144,7 @@ def reduce_counts(counts_leaf: np.ndarray, depth: int, max_leaves: int):
         order = np.lexsort((parents, pcount))  # least populated first, then smaller code
         gain = np.cumsum(nchild[order] - 1)
         excess = prefixes.size - max_leaves
-        if gain[-1] <= excess:
+        if gain[-1] < excess:
             # merge the whole level and go up
             prefixes, counts = parents, pcount
             levels = np.full(prefixes.size, level - 1, np.int64)

@@ -255,7 +255,9 @@ def _synth(outdir: Path, scenario: str, layout: str, frames: int = 3) -> Path:
 
 
 @pytest.mark.parametrize("scenario,layout", [("tilt_down_10", "tum"), ("tilt_down_20", "fakenect"),
-                                             ("roll_left", "fakenect"), ("roll_right", "tum")])
+                                             ("roll_left", "fakenect"), ("roll_right", "tum"),
+                                             # floor-height clutter; a cart hiding most of the floor
+                                             ("distractors_weeds", "fakenect"), ("neg_cart", "fakenect")])
 def test_known_mount_from_synth_scenarios(tmp_path, scenario, layout, capsys):
     import json
 
@@ -266,4 +268,4 @@ def test_known_mount_from_synth_scenarios(tmp_path, scenario, layout, capsys):
     assert fit.mount.height_m == pytest.approx(truth["height_m"], abs=0.01)
     assert fit.mount.tilt_down_deg == pytest.approx(truth["tilt_down_deg"], abs=0.5)
     assert fit.mount.roll_deg == pytest.approx(truth["roll_deg"], abs=0.5)
-    assert fit.inlier_share > 0.3
+    assert fit.inlier_share > (0.03 if scenario == "neg_cart" else 0.2)

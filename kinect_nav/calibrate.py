@@ -1,27 +1,28 @@
 """Mount calibration from the floor: height, tilt and roll of the sensor.
 
 The paper calibrates the height by hand-picking floor points.  Here the floor
-plane is fitted automatically and robustly:
+plane is fitted automatically and robustly (docs/capture.md has the details):
 
 1. points: from each frame, the valid depth pixels of the lower part of the
    image (``lower_fraction``, default the bottom half), 0.4-5 m away, back-
    projected with the colour intrinsics (depth is registered to colour), on a
    regular sub-grid so each frame contributes at most ``points_per_frame``;
-   points of all frames are pooled (the sensor is rigidly mounted, so the floor
-   is the same plane in camera coordinates in every frame);
-2. RANSAC, vectorised: ``iterations`` random point triples at once (half of them
-   local: neighbours in the image, which all lie on the floor as often as one
-   point does), each plane scored against a fixed random subset of the points.  Only planes that can
-   be a floor are kept: normal within 60 deg of the camera's up (-y) and the
-   camera above the plane.  The inlier threshold grows with depth as the
-   Kinect's depth step does (z^2 x 0.0031 m per disparity step):
-   ``threshold_m + 1.5 * 0.0031 * z^2``;
-3. refinement: three rounds of weighted least squares (weighted covariance
-   eigenvector; weight 1/sigma(z)^2) over the inliers of the current plane;
-4. the mount: :func:`kinect_nav.geometry.mount_from_floor_plane`; the residual
+   the points of all frames are pooled (the sensor is rigidly mounted, so the
+   floor is the same plane in camera coordinates in every frame);
+2. residuals along the viewing ray, in depth units, against the Kinect's depth
+   noise model ``threshold_m + 1.5 * 0.0031 * z^2`` (0.0031 z^2 = one disparity
+   step); this also excludes planes through the camera centre;
+3. RANSAC, vectorised: ``iterations`` random point triples (half of them local:
+   neighbours in the image), scored on a random subset in blocks; only
+   floor-like planes (normal within 60 deg of the camera's up, camera above it),
+   and points well below a candidate count against it (the floor is the lowest
+   large plane);
+4. refinement: weighted least squares rounds over the inliers, the band narrowed
+   to the noise seen below the plane (clutter lies above the floor);
+5. the mount: :func:`kinect_nav.geometry.mount_from_floor_plane`; the residual
    is the RMS point-to-plane distance of the inliers (mm), the inlier share
    is inliers / candidate points;
-5. with accelerometer samples in the frames, the tilt and roll from gravity
+6. with accelerometer samples in the frames, the tilt and roll from gravity
    (:func:`kinect_nav.capture.kinect_motor.accel_to_tilt_roll`) are compared;
    a disagreement above 2 deg is a warning (a bad fit, or a sensor not at rest).
 """

@@ -427,6 +427,8 @@ class FreenectSource(CaptureSource):
             self._colour_count = 0
             self._depth_count = 0
             self._played = played_times() if self._fakenect else None
+            if self._fakenect:
+                check_playable(os.environ["FAKENECT_PATH"])
             if self._played is not None:
                 self._pairer = PlaybackPairer(self._slot.put, *self._played)
             else:
@@ -596,6 +598,32 @@ def played_times() -> tuple[list[float], list[float]]:
         if m and m.group(1) in "rd":
             (rgb if m.group(1) == "r" else depth).append(float(m.group(2)))
     return rgb, depth
+
+
+def check_playable(recording: str) -> list[str]:
+    """Warn about files fakenect cannot play: it exit()s the process on a missing file and
+    reads past the end of a truncated one.  Returns the problems (also logged)."""
+    problems = []
+    root = Path(recording)
+    try:
+        names = [s.strip() for s in (root / "INDEX.txt").read_text(errors="replace").splitlines() if s.strip()]
+    except OSError as exc:
+        return [f"INDEX.txt: {exc}"]
+    need = {"r": WIDTH * HEIGHT * 3, "d": WIDTH * HEIGHT * 2}
+    for n, name in enumerate(names, 1):
+        p = root / name
+        try:
+            size = p.stat().st_size
+        except OSError:
+            problems.append(f"INDEX.txt line {n}: {name} is missing (fakenect will end the process there)")
+            continue
+        if name[:1] in need and size < need[name[:1]]:
+            problems.append(f"INDEX.txt line {n}: {name} is truncated ({size} bytes)")
+    for msg in problems[:5]:
+        log.warning("fakenect playback of %s: %s", recording, msg)
+    if len(problems) > 5:
+        log.warning("fakenect playback of %s: %d more unplayable files", recording, len(problems) - 5)
+    return problems
 
 
 def fakenect_library_dir() -> Optional[str]:

@@ -295,3 +295,18 @@ def test_device_lost_is_raised_and_the_source_reopens(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     assert "LOST 3 freenect capture: Kinect 0 lost" in r.stdout
     assert "LOST AGAIN" in r.stdout and "REOPENS 1" in r.stdout
+
+
+def test_check_playable_reports_missing_and_truncated_files(tmp_path):
+    from kinect_nav.capture.freenect import check_playable
+
+    rec = tmp_path / "rec"
+    write_fakenect(rec, [1.0, 1.033, 1.066])
+    names = (rec / "INDEX.txt").read_text().split()
+    assert check_playable(str(rec)) == []
+    (rec / names[1]).unlink()
+    r = next(n for n in names if n.startswith("r-"))
+    (rec / r).write_bytes((rec / r).read_bytes()[:1000])
+    problems = check_playable(str(rec))
+    assert len(problems) == 2
+    assert any("missing" in p for p in problems) and any("truncated" in p for p in problems)

@@ -144,7 +144,7 @@ _RAIL0 = 20   # + rail index
 _BOX0 = 40    # + box index * 3 + axis
 _POLY = 100
 
-_IR_BY_CLASS = np.array([0.0, 0.5, 0.6, 0.5, 0.7, 0.6, 0.4, 0.3, 0.4, 0.6, 0.5, 0.4], np.float32)
+_IR_BY_CLASS = np.array([0.0, 0.5, 0.6, 0.5, 0.7, 0.6, 0.4, 0.3, 0.4, 0.6, 0.5, 0.4, 0.6], np.float32)
 
 
 def _poly_sun(scene: S.Scene, light: Lighting) -> np.ndarray:
@@ -327,6 +327,10 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
         corridor = in_rows & (np.abs(X) < hw)
         side_floor = in_rows & ~corridor
         c = np.where(corridor, S.FLOOR_CORRIDOR, np.where(side_floor, S.FLOOR_SIDE, S.FLOOR_END)).astype(np.uint8)
+        # under a row where its plants stand (not in a gap or a side path): the row's bed
+        bed = side_floor & (np.abs(X) < hw + scene.row_depth) & np.where(X > 0, scene.lookup(scene.body_present[1], Y),
+                                    scene.lookup(scene.body_present[-1], Y))
+        c[bed] = S.ROW_BED
         use_cover = side_floor.copy()
         if p.side_path is not None:
             sp_side, sy0, sy1 = p.side_path
@@ -430,7 +434,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
         if not m.size:
             continue
         cls[m] = S.BASE
-        gloss[m] = 0.25 if white else 0.5
+        gloss[m] = 0.05 if p.base == "ridge" else (0.25 if white else 0.5)
         if want_rgb:
             base = np.array([0.72, 0.72, 0.68] if white else [0.045, 0.045, 0.05], np.float32)
             v = 1.0 + 0.06 * _noise(scene, PY[m], PZ[m] + PX[m], 0.01)
@@ -438,7 +442,12 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             zf = np.clip(PZ[m] / max(scene.base_height, 1e-3), 0, 1)
             v = v * (0.7 + 0.3 * zf) if face else v * (0.85 + 0.15 * np.clip(
                 (np.abs(PX[m]) - scene.half_width) / max(scene.base_depth, 1e-3) * 3, 0, 1))
-            alb[m] = base[None, :] * v[:, None]
+            if p.base == "ridge":       # raised bed of the floor's soil, a little darker (moister)
+                a2 = PY[m] if face else PX[m]
+                b2 = PZ[m] * 3.0 if face else PY[m]
+                alb[m] = scene.floor_tex.sample(a2, b2, footprint[m]) * (0.75 * v)[:, None]
+            else:
+                alb[m] = base[None, :] * v[:, None]
             normal[m] = np.array([-side, 0, 0.0], np.float32) if face else np.array([0, 0, 1.0], np.float32)
             ao[m] = 0.8
     # rails
@@ -496,7 +505,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
         for code in (_BAGF_L, _BAGF_R, _BAGT_L, _BAGT_R):
             ir[sel(code)] = 0.06
     if p.cover == "black":
-        ir[cls == S.FLOOR_SIDE] = 0.06
+        ir[(cls == S.FLOOR_SIDE) | (cls == S.ROW_BED)] = 0.06
 
     sunlit = np.zeros(n, np.float32)
     if float(light.sun.max()) > 0:

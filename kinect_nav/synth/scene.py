@@ -34,7 +34,7 @@ log = logging.getLogger(__name__)
 # pixel classes (the renderer's per-pixel "what is seen")
 SKY = 0
 FLOOR_CORRIDOR = 1      # the corridor floor: |X| < width/2, row_start <= Y <= row_end
-FLOOR_SIDE = 2          # floor/ground cover beside the corridor (under rows, in gaps, side paths)
+FLOOR_SIDE = 2          # floor beside the corridor where there is no row: in a gap, a side path
 FLOOR_END = 3           # floor beyond the rows' end (headland) or before their start
 PLANT = 4               # leaves, stems, twine, fruit, the rows' foliage body
 BASE = 5                # grow-bags / pots
@@ -44,11 +44,12 @@ OBSTACLE = 8            # cart, boxes, person
 WEED = 9                # floor-height distractors in the corridor
 BENCH_FLOOR = 10        # floor under a bench (corridor-coloured, counts as the row side)
 STRUCTURE = 11          # bench legs, posts
+ROW_BED = 12            # floor / ground cover under a row where the row's plants stand (the row side)
 CLASS_NAMES = {SKY: "sky", FLOOR_CORRIDOR: "floor_corridor", FLOOR_SIDE: "floor_side", FLOOR_END: "floor_end",
                PLANT: "plant", BASE: "base", RAIL: "rail", WALL: "wall", OBSTACLE: "obstacle", WEED: "weed",
-               BENCH_FLOOR: "bench_floor", STRUCTURE: "structure"}
+               BENCH_FLOOR: "bench_floor", STRUCTURE: "structure", ROW_BED: "row_bed"}
 #: classes whose boundary with the corridor floor is a corridor edge (the row side)
-ROW_SIDE_CLASSES = (PLANT, BASE, RAIL, BENCH_FLOOR, STRUCTURE)
+ROW_SIDE_CLASSES = (PLANT, BASE, RAIL, BENCH_FLOOR, STRUCTURE, ROW_BED)
 BENCH_TOP = 0.78
 
 
@@ -67,7 +68,7 @@ class SceneParams:
     overhang: float = 0.06                # mean reach of leaves over the base line into the corridor (m)
     floor: str = "concrete"               # concrete | soil | gravel
     cover: str = "white"                  # ground cover under the rows: white | black | soil
-    base: str = "bags"                    # bags | pots | none
+    base: str = "bags"                    # bags | pots | ridge (raised soil bed) | none
     base_colour: str = "white"            # white | black
     rails: bool = False                   # heating pipe-rails along both rows
     gaps: tuple = ()                      # ((side, y0, y1), ...) side +1 left, -1 right: missing plants/bags
@@ -338,8 +339,8 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0) -> Scene:
     backdrop = tx.foliage_backdrop(rng)
     noise_tex = tx.tileable_noise(rng, 256, 6, 5)
     row_depth = 0.75
-    base_h = {"bags": 0.11, "pots": 0.22, "none": 0.0}[p.base]
-    base_d = {"bags": 0.2, "pots": 0.24, "none": 0.0}[p.base]
+    base_h = {"bags": 0.11, "pots": 0.22, "ridge": 0.12, "none": 0.0}[p.base]
+    base_d = {"bags": 0.2, "pots": 0.24, "ridge": 0.6, "none": 0.0}[p.base]
     body_inset = 0.12
     y_lo = p.row_start
     y_hi = p.row_end
@@ -358,6 +359,8 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0) -> Scene:
             in_row &= ~((ygrid >= g0) & (ygrid <= g1))
         if p.base == "bags":
             period, length = 1.0, 0.92
+        elif p.base == "ridge":           # a raised soil bed along the whole row
+            period, length = 1.0, 1.01
         else:
             period, length = 0.45, 0.26
         ph = rng.uniform(0, period)

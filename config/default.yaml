@@ -99,7 +99,7 @@ detect:
   # full mode: box blur (reduced image) before quantisation, against sensor noise; 1 = none [px; range 1..15]
   color_blur_px: 3
   # octree levels (bits per channel) of the colour codes [range 2..7]
-  octree_depth: 5
+  octree_depth: 4
   # a colour absent from the candidates maps to the nearest palette colour within this distance (quantisation units), else to none [range 0.0..500.0]
   unseen_color_max_dist: 40.0
   # full mode: a palette colour covering at least this share of the dominant colour's candidates and of similar chromaticity is floor too (shadows, gradients); 0 = off [range 0.0..1.0]

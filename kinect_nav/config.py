@@ -123,7 +123,7 @@ class DetectConfig:
                                 unit="px", min=0, max=100)
     color_blur_px: int = opt(3, "full mode: box blur (reduced image) before quantisation, against sensor noise; "
                                 "1 = none", unit="px", min=1, max=15)
-    octree_depth: int = opt(5, "octree levels (bits per channel) of the colour codes", min=2, max=7)
+    octree_depth: int = opt(4, "octree levels (bits per channel) of the colour codes", min=2, max=7)
     unseen_color_max_dist: float = opt(
         40.0, "a colour absent from the candidates maps to the nearest palette colour within this distance "
               "(quantisation units), else to none", min=0.0, max=500.0)

@@ -37,8 +37,8 @@ class ImageLine:
         return self.a * np.asarray(row, np.float64) + self.b
 
 
-def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterations: int = 48,
-             seed: int = 0, max_points: int = 400) -> ImageLine | None:
+def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterations: int = 40,
+             seed: int = 0, max_points: int = 256) -> ImageLine | None:
     """Robust (RANSAC + least squares) fit of col = a*row + b; None with fewer than 8 pixels."""
     r = np.asarray(rows, np.float64)
     c = np.asarray(cols, np.float64)

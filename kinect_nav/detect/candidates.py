@@ -66,7 +66,7 @@ def world_factors(intr: Intrinsics, mount: Mount) -> np.ndarray:
 
 
 def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsics, mount: Mount,
-                    max_points: int = 3000, max_tilt: float = 0.15, max_shift_m: float = 0.15):
+                    max_points: int = 1500, max_tilt: float = 0.15, max_shift_m: float = 0.15):
     """Robust least-squares floor Z = a X + b Y + c through the candidate points.
 
     The calibrated floor (Z = -height) is only as good as the mount
@@ -89,13 +89,18 @@ def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsic
         (F[2, flat] * d).astype(np.float64)
     keep = np.ones(flat.size, bool)
     sol = None
+    A = np.stack([X, Y, np.ones(flat.size)], axis=1)
     for thr in (None, 0.04, 0.02):
         if thr is not None and sol is not None:
-            keep = np.abs(Z - (sol[0] * X + sol[1] * Y + sol[2])) <= thr
+            keep = np.abs(Z - A @ sol) <= thr
         if keep.sum() < 30:
             break
-        A = np.stack([X[keep], Y[keep], np.ones(int(keep.sum()))], axis=1)
-        sol, *_ = np.linalg.lstsq(A, Z[keep], rcond=None)
+        Ak = A[keep]
+        try:  # normal equations of the 3-parameter fit: a 3x3 solve
+            sol = np.linalg.solve(Ak.T @ Ak, Ak.T @ Z[keep])
+        except np.linalg.LinAlgError:
+            sol = None
+            break
     if sol is None or abs(sol[0]) > max_tilt or abs(sol[1]) > max_tilt or abs(sol[2] - calib[2]) > max_shift_m:
         return calib
     return float(sol[0]), float(sol[1]), float(sol[2])

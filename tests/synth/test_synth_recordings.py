@@ -199,6 +199,8 @@ def test_truth_matches_the_pose_of_the_same_seed(recs):
 def test_deterministic_for_a_seed(recs, tmp_path):
     G.generate(tmp_path / "again", SCEN, frames=3, seed=11, layout="fakenect")
     assert _files(tmp_path / "again") == _files(recs["fakenect"])
+    G.generate(tmp_path / "again_tum", SCEN, frames=3, seed=11, layout="tum")
+    assert _files(tmp_path / "again_tum") == _files(recs["tum"])
     G.generate(tmp_path / "other", SCEN, frames=3, seed=12, layout="fakenect")
     other = _files(tmp_path / "other")
     assert other.keys() != _files(recs["fakenect"]).keys() or other != _files(recs["fakenect"])

@@ -145,6 +145,13 @@ def test_edge_labels_skip_border_and_far_end():
     cls[2, 2] = S.FLOOR_SIDE                  # a gap in the row: no left label
     cls[3, 4] = S.FLOOR_CORRIDOR              # a single pixel: nothing
     lab = T.edge_labels(cls)
+    # the row's bed (floor under the row, seen between bags) is the row side
+    bed = cls.copy()
+    bed[2, 2] = S.ROW_BED                     # instead of the gap's floor
+    bed[1, 6] = S.ROW_BED                     # instead of the headland
+    lb = T.edge_labels(bed)
+    assert lb[1].tolist() == [0, 0, 1, 0, 0, 2, 0, 0, 0, 0]
+    assert lb[2].tolist() == [0, 0, 0, 1, 0, 0, 0, 2, 0, 0]
     assert lab[0].tolist() == [0, 0, 0, 0, 2, 0, 0, 0, 0, 0]
     assert lab[1].tolist() == [0, 0, 1, 0, 0, 0, 0, 0, 0, 0]
     assert lab[2].tolist() == [0, 0, 0, 0, 0, 0, 0, 2, 0, 0]

@@ -72,7 +72,7 @@ def jitter_path(offset_sd=0.05, heading_sd_deg=3.0, step=0.35, start=0.0) -> Pos
         for i in range(n):
             off = float(np.clip(rng.normal(0, offset_sd), -0.3, 0.3))
             hd = math.radians(float(np.clip(rng.normal(0, heading_sd_deg), -20, 20)))
-            y = start + i * step + float(rng.uniform(-0.1, 0.1))
+            y = start + (i * step) % 12.0 + float(rng.uniform(-0.1, 0.1))   # wraps after 12 m
             out.append(Pose.from_truth(hd, off, y, mount))
         return out
     return fn
@@ -84,7 +84,7 @@ def sweep_path(kind: str, start=0.0) -> PoseFn:
         out = []
         t = np.linspace(0.0, 1.0, n) if n > 1 else np.array([0.5])
         for i in range(n):
-            y = start + 0.2 * i
+            y = start + (0.2 * i) % 12.0
             if kind == "offset":
                 off, hd = -0.25 + 0.5 * t[i], 0.0
             elif kind == "heading":

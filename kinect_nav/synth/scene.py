@@ -184,7 +184,7 @@ def _orient(centre, midrib, across_dir, half_len, outline):
 
 
 def _leaves_for_row(rng: np.random.Generator, p: SceneParams, side: int, kind: str, hrange: tuple,
-                    gaps: list[tuple[float, float]], y_lo: float, y_hi: float, cam_y: float, row_depth: float,
+                    gaps: list[tuple[float, float]], y_lo: float, y_hi: float, cam_range: tuple, row_depth: float,
                     z0: float = 0.0):
     """Leaves, stems, twine and fruit of one row (side +1 = left, -1 = right), standing at height z0."""
     k = _KINDS[kind]
@@ -210,7 +210,7 @@ def _leaves_for_row(rng: np.random.Generator, p: SceneParams, side: int, kind: s
         px = side * (line_x + rng.uniform(-0.03, 0.03, n_pl))
         py = ys + (rng.uniform(-0.1, 0.1, n_pl) if frac < 1 else 0)
         # level of detail: fewer, larger leaves far from where the camera will be
-        dist = np.abs(py - cam_y)
+        dist = np.clip(py - cam_range[1], 0, None) + np.clip(cam_range[0] - py, 0, None)
         lod = np.clip(dist / 3.5, 1.0, 4.0)
         plant_tone = rng.uniform(0.75, 1.25, n_pl)
         plant_hue = rng.uniform(-0.15, 0.15, n_pl)
@@ -326,8 +326,13 @@ def _disc_polys(cx, cy, cz, r, normal_hint):
     return v.astype(np.float32), nrm.astype(np.float32)
 
 
-def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0) -> Scene:
-    """Generate the scene's textures, tables and polygons (deterministic for a seed)."""
+def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0, cam_range: Optional[tuple] = None) -> Scene:
+    """Generate the scene's textures, tables and polygons (deterministic for a seed).
+
+    ``cam_y`` is where (along Y) the sensor mostly is (distractors are placed ahead of it),
+    ``cam_range`` the (min, max) Y it visits (plants get fewer, larger leaves far from it).
+    """
+    cam_range = (cam_y, cam_y) if cam_range is None else cam_range
     rng = np.random.default_rng(seed)
     p = params
     hw = p.corridor_width / 2
@@ -379,7 +384,7 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0) -> Scene:
         if z0:
             canopy_height[side] = np.where(in_row, canopy + z0, 0.0).astype(np.float32)
         (lc, lm, la, ll, lasp, lcol, lsh, lround), stems, fruit = _leaves_for_row(
-            rng, p, side, kind, hr, gaps, y_lo, y_hi, cam_y, row_depth, z0)
+            rng, p, side, kind, hr, gaps, y_lo, y_hi, cam_range, row_depth, z0)
         for c, m, a, L, asp, col, sh, rd in zip(lc, lm, la, ll, lasp, lcol, lsh, lround):
             outline = _leaf_outline(asp.astype(np.float32), float(rd[0]) if rd.size else 0.0)
             v = _orient(c, m, a, L, outline)

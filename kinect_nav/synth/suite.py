@@ -13,6 +13,7 @@ arguments give byte-identical files.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import os
@@ -68,9 +69,16 @@ class FrameRenderer:
         pose_rng = np.random.default_rng(ss + [1])
         self.poses = scenario.poses(frames, scenario.mount, pose_rng)
         cam_y = float(np.mean([p.y for p in self.poses])) if self.poses else 0.0
-        self.scene = build_scene(scenario.scene, seed=int(np.random.default_rng(ss + [0]).integers(2 ** 31)),
-                                 cam_y=cam_y)
-        self.light = R.lighting_for(scenario.scene)
+        params = scenario.scene
+        far = max(p.y for p in self.poses)
+        if scenario.positive and far > params.row_end - 6.0:
+            # a long drive: the rows go on (a long greenhouse) so the sensor never reaches the end wall
+            params = dataclasses.replace(params, row_end=float(np.ceil(far + 8.0)))
+        self.params = params
+        ys = [p.y for p in self.poses]
+        self.scene = build_scene(params, seed=int(np.random.default_rng(ss + [0]).integers(2 ** 31)), cam_y=cam_y,
+                                 cam_range=(min(ys), max(ys)))
+        self.light = R.lighting_for(params)
         self.calibration = calibration_for(layout, scenario.mount, color_intrinsics)
         self._rng = np.random.default_rng(ss + [2])
         # per-recording colour offsets (white balance, exposure bias) and slowly varying per frame
@@ -124,7 +132,7 @@ class FrameRenderer:
             "mount": {"height_m": sc.mount.height_m, "tilt_down_deg": sc.mount.tilt_down_deg,
                       "roll_deg": sc.mount.roll_deg},
             "sensor_xy_m": [round(pose.x, 6), round(pose.y, 6)],
-            "distance_to_row_end_m": round(sc.scene.row_end - pose.y, 3),
+            "distance_to_row_end_m": round(self.params.row_end - pose.y, 3),
             "edge_pixels": [int((labels == 1).sum()), int((labels == 2).sum())],
             "floor_rows": int((rc.cls == 1).any(axis=1).sum()),
             "floor_pixels": int((rc.cls == 1).sum()),
@@ -159,7 +167,7 @@ def generate(outdir: str | Path, name: str, frames: Optional[int] = None, seed: 
         _write_json(out / "scenario.json", {
             "name": sc.name, "family": sc.family, "description": sc.description, "seed": int(seed),
             "layout": layout, "frames": frames, "fps": FPS, "positive": sc.positive,
-            "parameters": sc.parameters(),
+            "parameters": {**sc.parameters(), "scene": SC._jsonable(dataclasses.asdict(fr.params))},
         })
         with writer, open(out / "truth.jsonl", "w", encoding="utf-8") as tf:
             for i in range(frames):

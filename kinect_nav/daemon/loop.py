@@ -52,7 +52,7 @@ from kinect_nav.daemon.policy import (
 )
 from kinect_nav.daemon.sdnotify import Notifier
 from kinect_nav.daemon.stats import LoopStats
-from kinect_nav.errors import CaptureError, EndOfStream, KinectNavError, RecordingError
+from kinect_nav.errors import CaptureError, ConfigError, EndOfStream, KinectNavError, RecordingError
 
 log = logging.getLogger(__name__)
 status_log = logging.getLogger("kinect_nav.daemon.status")
@@ -152,10 +152,12 @@ class Daemon:
         log.info("starting: capture %s %s, motor link %s", self.config.capture.backend,
                  self.config.capture.path or self.config.capture.device or "", self.config.serial.port)
         self._start_link()
-        self._try_open_camera(first=True)
-        self.notifier.ready(status=self._readiness_text())
-        log.info("ready: %s", self._readiness_text())
         try:
+            # a source that cannot be built (ConfigError) or a recording that cannot be read
+            # (RecordingError) ends the start here, after STOP(shutdown) in the finally
+            self._try_open_camera(first=True)
+            self.notifier.ready(status=self._readiness_text())
+            log.info("ready: %s", self._readiness_text())
             while not self._stop_requested.is_set():
                 if self._reload_requested.is_set():
                     self._reload_requested.clear()
@@ -252,11 +254,16 @@ class Daemon:
                 self._calibration = calibration
             else:
                 self.pipeline.reset()
-        except RecordingError as exc:
+        except (RecordingError, ConfigError) as exc:
             if first:
-                raise  # a recording that cannot be read is a mistake in the configuration
+                raise  # a recording that cannot be read, a missing calibration: a configuration mistake
             return self._reopen_failed(exc)
-        except (CaptureError, OSError) as exc:
+        except CaptureError as exc:  # BackendUnavailable, DeviceLost, CaptureTimeout, ...
+            if first and self.config.capture.backend == "files":
+                # a recording does not appear later: refuse to start (one line, exit 1)
+                raise RecordingError(str(exc)) from exc
+            return self._reopen_failed(exc)
+        except (KinectNavError, OSError) as exc:
             return self._reopen_failed(exc)
         if not self._camera_ok and not first:
             log.warning("camera reopened")

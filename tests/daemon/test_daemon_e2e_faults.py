@@ -146,3 +146,18 @@ def test_daemon_e2e_malformed_config_file(tmp_path):
     proc = subprocess.run(kinect_nav("run", "--config", str(bad)), capture_output=True, text=True,
                           env=ENV_BASE, timeout=60)
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def test_daemon_e2e_missing_recording_refuses_to_start(tmp_path):
+    ctl = MockController(tmp_path / "ctl.jsonl")
+    try:
+        proc = subprocess.run(kinect_nav("run", "--config", str(BENCH), "--set", f"serial.port={ctl.path}",
+                                         "--set", f"capture.path={tmp_path / 'nothing-here'}"),
+                              capture_output=True, text=True, env=ENV_BASE, timeout=60)
+        wait_for(lambda: any(r.get("type") == "STOP" and r.get("reason") == 3 for r in ctl.records()), 10,
+                 "STOP(shutdown)")
+    finally:
+        ctl.stop()
+    assert proc.returncode == 1
+    assert proc.stderr.strip().splitlines()[-1].startswith("kinect-nav: error:")
+    assert "nothing-here" in proc.stderr and "Traceback" not in proc.stderr

@@ -125,7 +125,8 @@ def _frame(i, bad=False):
 
 
 def _run(script, fail_opens=0, overrides=()):
-    cfg = load_config(None, ["capture.reopen_initial_s=0.01", "capture.reopen_max_s=0.02", *overrides])
+    cfg = load_config(None, ["capture.reopen_initial_s=0.01", "capture.reopen_max_s=0.02",
+                             "capture.path=fake", *overrides])
     link = FakeLink()
     cap = FakeCapture(script, fail_opens)
     d = Daemon(cfg, capture_factory=lambda c: cap, pipeline_factory=FakePipeline, link_factory=lambda s: link)
@@ -151,7 +152,19 @@ def test_daemon_loop_bad_frames_and_camera_faults_never_end_it():
 
 
 def test_daemon_loop_retries_a_camera_that_is_absent_at_start():
-    d, link, cap = _run([_frame(5)], fail_opens=3)
+    d, link, cap = _run([_frame(5)], fail_opens=3, overrides=["capture.backend=freenect"])
     assert cap.opens == 4
     assert link.sent.count(("STOP", 2)) >= 3 and link.sent[0] == ("STOP", 2)
     assert ("DRIVE", 0.005, -0.05) in link.sent
+
+
+def test_daemon_loop_a_recording_absent_at_start_is_fatal():
+    from kinect_nav.errors import RecordingError
+
+    cfg = load_config(None, ["capture.path=fake"])
+    link = FakeLink()
+    d = Daemon(cfg, capture_factory=lambda c: FakeCapture([], fail_opens=1), pipeline_factory=FakePipeline,
+               link_factory=lambda s: link)
+    with pytest.raises(RecordingError):
+        d.run()
+    assert link.closed and link.sent[-1] == ("STOP", 3)

@@ -52,8 +52,12 @@ def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterati
     else:
         rs, cs = r, c
     m = rs.size
-    i = rng.integers(0, m, iterations)
-    j = rng.integers(0, m, iterations)
+    # pairs that span the edge: one point from the lower rows, one from the upper rows (a line
+    # through two points far apart is well determined; near pairs waste iterations)
+    order = np.argsort(rs, kind="stable")
+    q = max(1, int(0.4 * m))
+    i = order[rng.integers(0, q, iterations)]
+    j = order[m - q + rng.integers(0, q, iterations)]
     dr = rs[j] - rs[i]
     good = np.abs(dr) >= 2
     if not good.any():

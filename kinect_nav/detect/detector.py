@@ -221,10 +221,10 @@ class Detector:
                 dbg["candidate_map"] = region_a
                 dbg["root_edges"] = rl | rr
             sides = []
-            for m in (rl, rr):
+            for m, shift in ((rl, 0), (rr, s - 1)):
                 ri, ci = np.nonzero(m)
                 fr, fc = self._upsample_pixels(ri, ci, s)
-                sides.append((fr + r0, fc, ri.size, None))
+                sides.append((fr + r0, fc + shift, ri.size, None))
             lap("growth")
             return self._finish(edges, sides, hz, n_cand, stage, dbg, lap, valid & ~cand, r0, s)
 
@@ -291,12 +291,14 @@ class Detector:
         for root, side_name in ((rl, "left"), (rr, "right")):
             ri, ci = np.nonzero(root)
             fr, fc = self._upsample_pixels(ri, ci, s)
+            if side_name == "right":
+                fc = fc + (s - 1)  # the last floor column of a right-boundary pixel's block
             tol = cfg.column_tolerance + (s - 1)
             if inward:
                 px = corresponding_pixels_inward(fr, fc, canny, tol, cfg.inward_search_px, side_name)
             else:
                 px = corresponding_pixels(fr, fc, canny, tol)
-            roots.append((px, int(ri.size), (fr, fc + ((s - 1) if side_name == "right" else 0))))
+            roots.append((px, int(ri.size), (fr, fc)))
         lap("corresponding")
         allowed_maps = [canny, canny]
         if guard_on:

@@ -119,19 +119,22 @@ def root_edges_inward(candidate_region: np.ndarray, dominant_region: np.ndarray,
 
 def corresponding_pixels_inward(rows: np.ndarray, cols: np.ndarray, canny: np.ndarray, tolerance: int,
                                 inward: int, side: str) -> tuple[np.ndarray, np.ndarray]:
-    """Per root pixel, the OUTERMOST Canny pixel of its row in [j - tol, j + tol + inward] (left side;
-    mirrored on the right): the first edge met coming from the row side, i.e. where
-    the floor begins.  Unique pixels, raster order."""
+    """Per root pixel, one Canny pixel of its row in [j - tol, j + tol + inward] (left side;
+    mirrored on the right): the nearest, where an inward pixel at distance k counts as
+    an outward one at k/2.  Unique pixels, raster order."""
     rows = np.asarray(rows, np.intp)
     cols = np.asarray(cols, np.intp)
     if rows.size == 0:
         e = np.zeros(0, np.intp)
         return e, e
     h, w = canny.shape
-    if side == "left":
-        off = np.arange(-tolerance, tolerance + inward + 1)          # outermost first
-    else:
-        off = np.arange(tolerance, -(tolerance + inward) - 1, -1)
+    # candidates in order of preference: nearest first, an inward pixel before an outward one
+    # at half the distance (the floor-height boundary lies outward of the true edge; foliage
+    # texture just outside the floor must not win)
+    d = np.arange(-tolerance, tolerance + inward + 1)                  # + = inward (left side)
+    cost = np.where(d >= 0, d, -2 * d)
+    d = d[np.argsort(cost, kind="stable")]
+    off = d if side == "left" else -d
     c = cols[:, None] + off[None, :]
     inside = (c >= 0) & (c < w)
     cc = np.clip(c, 0, w - 1)

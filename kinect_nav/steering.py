@@ -174,8 +174,8 @@ class Steering:
         wmin, wmax = cfg.corridor_width_min_m, cfg.corridor_width_max_m
         margin = 0.1 * (wmax - wmin)  # confidence falls over the last 10 % inside the plausible range
         f_w = min(_ramp(width, wmin, wmin + margin), 1.0 - _ramp(width, wmax - margin, wmax))
-        f_fit = min(_ramp(L.inlier_ratio, 0.3, 0.7), _ramp(R.inlier_ratio, 0.3, 0.7))
-        conf = f_len * f_dir * f_w * max(f_fit, 0.2)
+        f_fit = min(_ramp(L.inlier_ratio, 0.15, 0.5), _ramp(R.inlier_ratio, 0.15, 0.5))
+        conf = f_len * f_dir * f_w * (0.4 + 0.6 * f_fit)  # a ragged (leafy) edge is still an edge
         est = Estimate(True, heading, offset, conf, width, raw_heading_rad=heading, raw_offset_m=offset,
                        left=L, right=R)
         if width <= 0 or ddir > cfg.max_direction_diff_deg or not (wmin <= width <= wmax):

@@ -34,6 +34,9 @@ class Receiver:
             fields = dict(line.split("=", 1) for line in data.decode().strip().split("\n"))
             self.messages.append((time.monotonic(), fields))
 
+    def close(self) -> None:
+        self.sock.close()
+
     def has(self, key, value=None, after=0) -> bool:
         return any(key in f and (value is None or f[key] == value) for _, f in self.poll()[after:])
 
@@ -68,6 +71,7 @@ def test_daemon_e2e_notify_ready_watchdog_status_and_reload(tmp_path, drive):
         ctl.stop()
     assert rc == 0, d.stderr()
     msgs = rx.poll()
+    rx.close()
     first = msgs[0][1]
     assert first["READY"] == "1" and "STATUS" in first and first["STATUS"].startswith("running")
     assert "STOPPING" in msgs[-1][1]
@@ -95,4 +99,5 @@ def test_daemon_e2e_notify_degraded_when_the_link_is_absent(tmp_path, drive):
         wait_for(lambda: sum(1 for _, f in rx.poll() if "WATCHDOG" in f) >= 3, 30, "watchdog pings")
     finally:
         rc = d.terminate()
+        rx.close()
     assert rc == 0, d.stderr()

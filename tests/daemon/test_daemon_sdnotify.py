@@ -63,6 +63,7 @@ def test_daemon_sdnotify_send_failure_is_not_raised(tmp_path):
     n = Notifier(str(tmp_path / "nobody-listens.sock"), 1.0)
     assert n.notify(STATUS="x") is False
     assert n.errors == 1
+    n.close()
 
 
 def test_daemon_sdnotify_watchdog_paced_at_half_the_interval(tmp_path):
@@ -73,6 +74,7 @@ def test_daemon_sdnotify_watchdog_paced_at_half_the_interval(tmp_path):
         n.watchdog(now=100.0)
         assert not n.watchdog_due(now=100.49)
         assert n.watchdog_due(now=100.5)
+        n.close()
 
 
 def test_daemon_sdnotify_watchdog_pid_is_honoured():
@@ -91,6 +93,7 @@ def test_daemon_sdnotify_unset_environment(monkeypatch, tmp_path):
     n = Notifier.from_environment(unset=True)
     assert n.socket_path == str(tmp_path / "s")
     assert "NOTIFY_SOCKET" not in os.environ and "WATCHDOG_USEC" not in os.environ
+    n.close()
 
 
 def test_daemon_sdnotify_never_blocks_on_a_full_queue(tmp_path):
@@ -101,3 +104,4 @@ def test_daemon_sdnotify_never_blocks_on_a_full_queue(tmp_path):
         results = [n.status("x" * 200) for _ in range(5000)]  # nobody reads: the queue fills up
         assert __import__("time").monotonic() - t0 < 30
         assert results[0] is True and results[-1] is False and n.errors > 0
+        n.close()

@@ -185,7 +185,9 @@ def _inside_row_ends(scene: S.Scene, Y: np.ndarray, Z: np.ndarray, salt: float) 
 
 
 def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: Intrinsics,
-           light: Lighting, want_rgb: bool = True) -> Render:
+           light: Lighting, want_rgb: bool = True, want_sun: bool = True) -> Render:
+    """Render one view; ``want_rgb`` False skips all shading (a depth-only pass) and
+    ``want_sun`` False skips the direct-sun map (``sunlit`` is then 0)."""
     p = scene.params
     H, W = intr.height, intr.width
     rays = intr.rays()
@@ -508,7 +510,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
         ir[(cls == S.FLOOR_SIDE) | (cls == S.ROW_BED)] = 0.06
 
     sunlit = np.zeros(n, np.float32)
-    if float(light.sun.max()) > 0:
+    if float(light.sun.max()) > 0 and (want_sun or want_rgb):
         # direct sun on the floor, bags, rails and boxes (the foliage textures get their own)
         li = np.nonzero((surf == _FLOOR) | ((surf >= _BAGF_L) & (surf <= _BAGT_R))
                         | ((surf >= _RAIL0) & (surf < _POLY)))[0]

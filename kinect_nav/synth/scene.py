@@ -148,13 +148,13 @@ class Scene:
 _KINDS = {
     # leaf half-length range (m), aspect (width/length), leaves per metre of stem,
     # base colour (linear), bare stem bottom fraction
-    "tomato": dict(size=(0.035, 0.07), aspect=0.55, density=90, colour=(0.040, 0.095, 0.020), bare=0.28,
+    "tomato": dict(size=(0.042, 0.08), aspect=0.55, density=60, colour=(0.040, 0.095, 0.020), bare=0.28,
                    spread=0.32, fruit=True),
-    "cucumber": dict(size=(0.07, 0.12), aspect=0.9, density=30, colour=(0.060, 0.130, 0.025), bare=0.18,
+    "cucumber": dict(size=(0.075, 0.13), aspect=0.9, density=25, colour=(0.060, 0.130, 0.025), bare=0.18,
                      spread=0.34, fruit=False),
-    "pepper": dict(size=(0.03, 0.055), aspect=0.45, density=120, colour=(0.030, 0.080, 0.018), bare=0.1,
+    "pepper": dict(size=(0.036, 0.065), aspect=0.45, density=80, colour=(0.030, 0.080, 0.018), bare=0.1,
                    spread=0.26, fruit=True),
-    "young": dict(size=(0.025, 0.05), aspect=0.6, density=140, colour=(0.060, 0.135, 0.030), bare=0.0,
+    "young": dict(size=(0.03, 0.058), aspect=0.6, density=100, colour=(0.060, 0.135, 0.030), bare=0.0,
                   spread=0.2, fruit=False),
 }
 
@@ -211,7 +211,7 @@ def _leaves_for_row(rng: np.random.Generator, p: SceneParams, side: int, kind: s
         py = ys + (rng.uniform(-0.1, 0.1, n_pl) if frac < 1 else 0)
         # level of detail: fewer, larger leaves far from where the camera will be
         dist = np.clip(py - cam_range[1], 0, None) + np.clip(cam_range[0] - py, 0, None)
-        lod = np.clip(dist / 3.5, 1.0, 4.0)
+        lod = np.clip(dist / 3.0, 1.0, 4.0)
         plant_tone = rng.uniform(0.75, 1.25, n_pl)
         plant_hue = rng.uniform(-0.15, 0.15, n_pl)
         counts = np.maximum(4, (k["density"] * heights * frac / lod ** 2)).astype(np.int64)

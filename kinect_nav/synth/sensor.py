@@ -78,12 +78,14 @@ def kinect_raw_depth(z: np.ndarray, cls: np.ndarray, ir: np.ndarray, gloss: np.n
     zmin = cv2.erode(zf, np.ones((3, 3), np.uint8))
     zmax = cv2.dilate(zf, np.ones((3, 3), np.uint8))
     jump = (zmax - zmin) > 0.06 * zf
-    drop = rng.random((H, W), dtype=np.float32) < model.edge_drop
-    valid &= ~(jump & drop & (zf > zmin + 0.03 * zf))        # the background side of edges mostly
-    valid &= ~(jump & (rng.random((H, W), dtype=np.float32) < model.edge_drop * 0.3))
+    # one uniform field drives the independent per-pixel decisions (decorrelated by scrambling)
+    speck = rng.random((H, W), dtype=np.float32)
+    u2 = np.modf(speck * np.float32(97.0))[0]
+    u3 = np.modf(speck * np.float32(7919.0))[0]
+    valid &= ~(jump & (u2 < model.edge_drop) & (zf > zmin + 0.03 * zf))   # the background side of edges mostly
+    valid &= ~(jump & (u3 < model.edge_drop * 0.3))
     # ---- range limit: fades over the last metre, earlier for dark surfaces; blotchy
     blob = _blobs(rng, (H, W), (24, 18))
-    speck = rng.random((H, W), dtype=np.float32)
     refl = np.clip(ir, 0.05, 1.0)
     eff = zf / np.sqrt(np.clip(refl / 0.6, 0.25, 1.5))
     fade = np.clip((eff - (model.max_range_m - 1.0)) / 1.0, 0, 1)
@@ -103,7 +105,7 @@ def kinect_raw_depth(z: np.ndarray, cls: np.ndarray, ir: np.ndarray, gloss: np.n
     if model.blob_drop > 0:
         blob4 = _blobs(rng, (H, W), (12, 9)) * 0.5 + 0.5
         valid &= ~(blob4 < model.blob_drop)
-    valid &= ~(rng.random((H, W), dtype=np.float32) < model.random_drop)
+    valid &= ~(np.modf(speck * np.float32(389.0))[0] < model.random_drop)
     # ---- disparity noise and quantisation
     disp = (1.0 / zf - DISPARITY_B) / DISPARITY_A
     lf = _blobs(rng, (H, W), (40, 30)) * np.float32(model.sigma_raw_lowfreq * 1.7)
@@ -153,13 +155,14 @@ def colour_image(rgb_lin: np.ndarray, model: ColourModel, gain: float, rng: np.r
     """Linear radiance (H, W, 3) to an 8-bit RGB image: gain and white balance, vignetting,
     lens blur, shot + read noise, clipping (over-exposure) and an sRGB-like transfer curve."""
     H, W = rgb_lin.shape[:2]
-    x = rgb_lin * (np.float32(gain * model.exposure) * np.asarray(model.wb, np.float32))[None, None, :]
-    x *= _vignette(H, W, float(model.vignette))
+    g = (np.float32(gain * model.exposure) * np.asarray(model.wb, np.float32)).astype(np.float32)
+    x = cv2.multiply(np.ascontiguousarray(rgb_lin, np.float32), _vignette(H, W, float(model.vignette)))
+    x = cv2.transform(x, np.diag(g).astype(np.float32))
     if model.blur_sigma > 0:
         x = cv2.GaussianBlur(x, (0, 0), model.blur_sigma)
-    sd = np.sqrt(np.float32(model.read_noise ** 2) + np.float32(model.shot_noise ** 2) * np.maximum(x, 0))
+    sd = cv2.sqrt(cv2.max(x, 0.0) * np.float32(model.shot_noise ** 2) + np.float32(model.read_noise ** 2))
     x += rng.standard_normal(x.shape, dtype=np.float32) * sd
-    idx = np.clip(x * 4095.0 + 0.5, 0, 4095).astype(np.int16)
+    idx = np.clip(x * np.float32(4095.0) + np.float32(0.5), 0, 4095).astype(np.uint16)
     return _GAMMA_LUT[idx]
 
 

@@ -114,7 +114,8 @@ class FrameRenderer:
         else:
             d = self.calibration
             oi, Mi = pose.ir_camera(d.depth_to_color)
-            ri = R.render(self.scene, oi, Mi, d.depth, self.light, want_rgb=False)
+            ri = R.render(self.scene, oi, Mi, d.depth, self.light, want_rgb=False,
+                          want_sun=sc.depth.sun_washout > 0)
             depth = SN.kinect_raw_depth(ri.z, ri.cls, ri.ir, ri.gloss, ri.sunlit, d.depth, sc.depth, rng)
         visible = T.corridor_visible(labels, sc.positive)
         heading, offset = pose.truth()

@@ -50,7 +50,10 @@ def tileable_noise(rng: np.random.Generator, size: int, cells: int, octaves: int
 
 
 class Texture:
-    """A tiled RGB texture over a plane, ``texel_m`` metres per texel, with mip levels."""
+    """A tiled RGB texture over a plane, ``texel_m`` metres per texel, with mip levels.
+
+    The levels are packed into one atlas (each padded by a wrapped border texel) so that
+    a single bilinear ``cv2.remap`` samples every point at its own level."""
 
     def __init__(self, image: np.ndarray, texel_m: float, levels: int = 5):
         img = np.ascontiguousarray(image, dtype=np.float32)
@@ -61,35 +64,46 @@ class Texture:
                 break
             self.pyramid.append(cv2.pyrDown(self.pyramid[-1]))
         self.mean = img.reshape(-1, img.shape[2]).mean(axis=0)
+        width = img.shape[1] + 2
+        rows, oy, ws, hs = [], [], [], []
+        y = 0
+        for lvl in self.pyramid:
+            h, w = lvl.shape[:2]
+            padded = cv2.copyMakeBorder(lvl, 1, 1, 1, 1, cv2.BORDER_WRAP)
+            block = np.zeros((h + 2, width, img.shape[2]), np.float32)
+            block[:, :w + 2] = padded
+            rows.append(block)
+            oy.append(y + 1)
+            ws.append(w)
+            hs.append(h)
+            y += h + 2
+        self.atlas = np.ascontiguousarray(np.concatenate(rows, axis=0))
+        self._oy = np.array(oy, np.float32)
+        self._w = np.array(ws, np.float32)
+        self._h = np.array(hs, np.float32)
+        self._inv_scale = np.array([1.0 / (self.texel_m * 2 ** k) for k in range(len(self.pyramid))], np.float32)
 
     def sample(self, a: np.ndarray, b: np.ndarray, footprint_m: np.ndarray) -> np.ndarray:
         """Colours (N, 3) at plane coordinates (a along the texture's columns, b along rows, metres)
         for points whose pixel covers ``footprint_m`` metres (selects the mip level)."""
         n = a.shape[0]
-        out = np.empty((n, 3), np.float32)
         if n == 0:
-            return out
-        lev = np.log2(np.maximum(footprint_m, 1e-6) / self.texel_m)
-        lev = np.clip(np.rint(lev), 0, len(self.pyramid) - 1).astype(np.int32)
-        for L, img in enumerate(self.pyramid):
-            sel = np.nonzero(lev == L)[0]
-            if sel.size == 0:
-                continue
-            h, w = img.shape[:2]
-            scale = self.texel_m * (2 ** L)
-            x = np.mod(a[sel] / scale, w).astype(np.float32)
-            y = np.mod(b[sel] / scale, h).astype(np.float32)
-            # remap on a (rows, 1024) "image" of sample points; wrap at the borders
-            k = x.size
-            rows = -(-k // 1024)
-            mx = np.zeros(rows * 1024, np.float32)
-            my = np.zeros(rows * 1024, np.float32)
-            mx[:k] = x
-            my[:k] = y
-            s = cv2.remap(img, mx.reshape(rows, 1024), my.reshape(rows, 1024), cv2.INTER_LINEAR,
-                          borderMode=cv2.BORDER_WRAP)
-            out[sel] = s.reshape(-1, 3)[:k]
-        return out
+            return np.empty((0, 3), np.float32)
+        lev = np.log2(np.maximum(footprint_m, 1e-6) * np.float32(1.0 / self.texel_m))
+        lev = np.clip(lev + 0.5, 0, len(self.pyramid) - 1).astype(np.int32)
+        inv = self._inv_scale[lev]
+        w = self._w[lev]
+        h = self._h[lev]
+        x = np.mod(a.astype(np.float32) * inv, w) + 1.0
+        y = np.mod(b.astype(np.float32) * inv, h) + self._oy[lev]
+        rows = -(-n // 1024)
+        mx = np.zeros(rows * 1024, np.float32)
+        my = np.zeros(rows * 1024, np.float32)
+        mx[:n] = x
+        my[:n] = y
+        out = cv2.remap(self.atlas, mx.reshape(rows, 1024), my.reshape(rows, 1024), cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_REPLICATE)
+        return out.reshape(-1, 3)[:n]
 
 
 def _rgb(base, var: np.ndarray) -> np.ndarray:
@@ -150,10 +164,11 @@ def gravel(rng: np.random.Generator, size: int = 512, texel_m: float = 0.005) ->
     cs = rng.integers(0, size, (n, 2))
     ax = rng.integers(2, 6, (n, 2))
     ang = rng.uniform(0, 180, n)
-    tone = rng.uniform(0.6, 1.4, n)
-    hue = rng.uniform(-0.06, 0.06, (n, 3))
+    tone = rng.uniform(0.65, 1.35, n)
+    mix = rng.random(n)
+    grey, beige = np.array([0.40, 0.40, 0.39]), np.array([0.44, 0.39, 0.32])
     for i in range(n):
-        col = np.clip(base * tone[i] + hue[i], 0, 1)
+        col = np.clip((grey * (1 - mix[i]) + beige * mix[i]) * tone[i] * (base.mean() / 0.4), 0, 1)
         cv2.ellipse(img, (int(cs[i, 0]), int(cs[i, 1])), (int(ax[i, 0]), int(ax[i, 1])), float(ang[i]), 0, 360,
                     tuple(float(v) for v in col), -1)
     img *= (1.0 + 0.1 * tileable_noise(rng, size, 4, 3))[..., None]

@@ -45,6 +45,9 @@ from kinect_nav.recordings.calibration import Calibration
 
 log = logging.getLogger(__name__)
 
+#: edge points farther than this along the floor are ignored (a pixel there spans metres)
+MAX_FLOOR_Y_M = 30.0
+
 
 @dataclass(frozen=True)
 class FloorLine:
@@ -102,11 +105,14 @@ def floor_line(line, calib: Calibration, image_h: int, horizon: float) -> Option
     hi = float(line.row_max)
     if hi - lo < 3:
         return None
-    v = np.array([lo, hi])
+    # sample the span: with roll the horizon is not one row, so the far end may look above it
+    v = np.linspace(lo, hi, 24)
     u = line.col(v)
     X, Y, ok = pixels_to_floor(u, v, intr, calib.mount)
-    if not ok.all():
+    ok &= Y < MAX_FLOOR_Y_M
+    if ok.sum() < 2:
         return None
+    X, Y = X[ok][[0, -1]], Y[ok][[0, -1]]
     dy = Y[0] - Y[1]  # lo row is farther
     if abs(dy) < 1e-6:
         return None

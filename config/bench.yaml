@@ -1,6 +1,7 @@
 # kinect-nav on the bench: a recording replayed in real time against the mock
 # controller on a pseudo-terminal (what `make run` does).  Only the keys that
-# differ from config/default.yaml are here.
+# differ from config/default.yaml are here, plus backend and realtime, which
+# are the defaults but say what this file is about.
 #
 #   kinect-nav mock-controller --pty                  # prints "PTY /dev/pts/N"
 #   kinect-nav run --config config/bench.yaml \

@@ -89,7 +89,7 @@ def kinect_raw_depth(z: np.ndarray, cls: np.ndarray, ir: np.ndarray, gloss: np.n
     refl = np.clip(ir, 0.05, 1.0)
     eff = zf / np.sqrt(np.clip(refl / 0.6, 0.25, 1.5))
     fade = np.clip((eff - (model.max_range_m - 1.0)) / 1.0, 0, 1)
-    valid &= ~(fade > 0.5 * (blob * 0.5 + 0.5) + 0.5 * speck)
+    valid &= ~((fade > 0) & (fade > 0.5 * np.clip(blob * 0.5 + 0.5, 0, 1) + 0.5 * speck))
     # ---- dark and specular surfaces
     blob2 = _blobs(rng, (H, W), (64, 48)) * 0.5 + 0.5
     dark = np.clip((0.15 - refl) / 0.15, 0, 1) * model.dark_drop
@@ -107,7 +107,7 @@ def kinect_raw_depth(z: np.ndarray, cls: np.ndarray, ir: np.ndarray, gloss: np.n
         valid &= ~(blob4 < model.blob_drop)
     valid &= ~(np.modf(speck * np.float32(389.0))[0] < model.random_drop)
     # ---- disparity noise and quantisation
-    disp = (1.0 / zf - DISPARITY_B) / DISPARITY_A
+    disp = (1.0 / zf.astype(np.float64) - DISPARITY_B) / DISPARITY_A     # float64: rounds like metres_to_raw
     lf = _blobs(rng, (H, W), (40, 30)) * np.float32(model.sigma_raw_lowfreq * 1.7)
     disp = disp + rng.normal(0.0, model.sigma_raw, (H, W)).astype(np.float32) + lf
     raw = np.rint(disp)

@@ -359,6 +359,11 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             col[wet_any] *= 0.55
             # large-scale variation (wear, dirt, damp) so the tiled texture does not repeat visibly
             col *= (1.0 + 0.12 * _noise(scene, X + 31.0, Y * 0.5, 0.06))[:, None]
+            if p.floor != "soil":
+                # wheel tracks of the harvesting trolleys, a little darker, worn unevenly
+                tr = np.minimum(np.abs(np.abs(X) - 0.22), 0.2)
+                wear = 0.5 + 0.5 * _noise(scene, X * 0.1 + 3.0, Y * 0.3, 0.05)
+                col *= (1.0 - 0.07 * np.exp(-(tr / 0.035) ** 2) * wear * corridor)[:, None]
             # ambient occlusion near the rows (the rows hide part of the sky)
             dist_edge = np.maximum(hw - np.abs(X), 0)
             ao[m] = np.where(corridor, 1.0 - 0.45 * np.exp(-dist_edge / 0.18), 0.5)
@@ -495,10 +500,17 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             # leaf-local shading: darker rim, light midrib, faint side veins
             r2 = al * al + ac * ac
             vein = np.where(np.abs(ac) < 0.06, 1.3, 1.0) * (1.0 + 0.06 * np.sin((al - np.abs(ac) * 0.9) * 14.0))
-            f = np.where(leaf, (1.05 - 0.3 * r2) * vein, 1.0)
+            # blistered leaf surface: a little per-leaf texture (phase from the polygon index)
+            ph = (pid % 97).astype(np.float32) * np.float32(0.37)
+            blister = 1.0 + 0.07 * np.sin(al * 11.0 + ph) * np.sin(ac * 9.0 + 2.0 * ph)
+            f = np.where(leaf, (1.05 - 0.3 * r2) * vein * blister, 1.0)
             alb[m] = col * f[:, None]
-            normal[m] = pol.normal[pid]
+            nrm_p = pol.normal[pid]
+            normal[m] = nrm_p
             ao[m] = pol.shade[pid]
+            # waxy sheen: leaves facing up mirror the bright roof a little
+            sheen = np.where(leaf, np.clip(nrm_p[:, 2], 0, 1) ** 6, 0.0) * pol.gloss[pid] * pol.shade[pid]
+            emit[m] += (sheen * np.float32(0.25 * light.ambient.mean()))[:, None] * np.array([0.9, 0.95, 1.0], np.float32)
     ir = _IR_BY_CLASS[cls].copy()
     ir[glass] = 0.0
     if m.size:

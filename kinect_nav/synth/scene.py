@@ -483,6 +483,7 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0, cam_range: O
         polys_parts.append(dict(v=q, col=np.tile(hose_col, (q.shape[0], 1)), n=np.tile(np.array([0, 0, 1.0]),
                                 (q.shape[0], 1)), cls=WEED, kind=3, shade=np.ones(q.shape[0]),
                                 gloss=np.full(q.shape[0], 0.4, np.float32)))
+    polys_parts.extend(_row_details(rng, p, base_h, base_d, bag_present, ygrid, cam_range))
     polys = _concat_polys(polys_parts)
     rails = []
     if p.rails:
@@ -540,6 +541,64 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0, cam_range: O
         sc.body_top[s] = np.zeros_like(sc.body_top[s])
     log.debug("scene %d: %d polygons", seed, polys.verts.shape[0])
     return sc
+
+
+def _quad_strip(xs: np.ndarray, ys: np.ndarray, zs: np.ndarray, half_w: float, vertical: bool) -> np.ndarray:
+    """Quads (N-1, K, 3) along a polyline, ``half_w`` wide (horizontally or vertically)."""
+    n = xs.size - 1
+    q = np.zeros((n, _K, 3), np.float32)
+    d = np.stack([np.diff(xs), np.diff(ys)], axis=1)
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+    corners = [(0, 1), (1, 1), (1, -1), (0, -1)]
+    for i in range(_K):
+        a, sg = corners[min(i * 4 // _K, 3)]
+        sl = slice(a, a + n)
+        if vertical:
+            q[:, i, 0], q[:, i, 1], q[:, i, 2] = xs[sl], ys[sl], zs[sl] + sg * half_w
+        else:
+            q[:, i, 0] = xs[sl] - sg * half_w * d[:, 1]
+            q[:, i, 1] = ys[sl] + sg * half_w * d[:, 0]
+            q[:, i, 2] = zs[sl]
+    return q
+
+
+def _row_details(rng: np.random.Generator, p: SceneParams, base_h: float, base_d: float, bag_present: dict,
+                 ygrid: np.ndarray, cam_range: tuple) -> list[dict]:
+    """Black drip lines on the bags/pots and, for high-wire tomatoes, the lowered stems lying
+    along the row above the bags (near the sensor's path only: they are thin)."""
+    parts = []
+    hw = p.corridor_width / 2
+    y0 = max(p.row_start, cam_range[0] - 1.0)
+    y1 = min(p.row_end, cam_range[1] + 9.0)
+    if y1 <= y0:
+        return parts
+    for side, kind in ((1, p.plant_left), (-1, p.plant_right)):
+        if p.bench_side == side:
+            continue
+        if p.base in ("bags", "pots"):
+            ys = np.arange(y0, y1, 0.25)
+            xs = np.full(ys.size, side * (hw + 0.06)) + 0.01 * np.sin(ys * 3.0 + side)
+            zs = np.full(ys.size, base_h + 0.012)
+            q = _quad_strip(xs, ys, zs, 0.008, vertical=False)
+            on = bag_present[side][np.clip(((ys[:-1] - ygrid[0]) / (ygrid[1] - ygrid[0])).astype(int), 0,
+                                           ygrid.size - 1)]
+            q = q[on] if p.base == "bags" else q
+            if q.shape[0]:
+                parts.append(dict(v=q, col=np.tile(np.array([0.02, 0.02, 0.022]), (q.shape[0], 1)),
+                                  n=np.tile(np.array([0, 0, 1.0]), (q.shape[0], 1)), cls=BASE, kind=1,
+                                  shade=np.full(q.shape[0], 0.8), gloss=np.full(q.shape[0], 0.6, np.float32)))
+        if kind == "tomato":
+            # lowered stems: two or three sagging stems along the row at 0.2-0.45 m
+            for k in range(3):
+                ys = np.arange(y0, y1, 0.12)
+                zs = base_h + 0.12 + 0.1 * k + 0.05 * np.sin(ys * rng.uniform(1.5, 3.0) + rng.uniform(0, 6))
+                xs = side * (hw + 0.12 + 0.05 * k) + 0.02 * np.sin(ys * 2.3 + k)
+                q = _quad_strip(xs, ys, zs, 0.007, vertical=True)
+                col = np.array([0.07, 0.09, 0.03]) * rng.uniform(0.8, 1.2)
+                parts.append(dict(v=q, col=np.tile(col, (q.shape[0], 1)),
+                                  n=np.tile(np.array([-side, 0, 0.0]), (q.shape[0], 1)), cls=PLANT, kind=1,
+                                  shade=np.full(q.shape[0], 0.6), gloss=np.zeros(q.shape[0], np.float32)))
+    return parts
 
 
 def _concat_polys(parts: list[dict]) -> Polys:

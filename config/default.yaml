@@ -96,6 +96,8 @@ detect:
   depth_veto: true
   # full mode: root edges and corresponding edges may lie this far inward of the floor-height boundary (it runs up the rows' vertical faces) [px; range 0..100]
   inward_search_px: 14
+  # full mode: root-edge pixels on the colour boundary or on the floor-height boundary [one of colour, height]
+  root_at: height
   # full mode: box blur (reduced image) before quantisation, against sensor noise; 1 = none [px; range 1..15]
   color_blur_px: 3
   # octree levels (bits per channel) of the colour codes [range 2..7]

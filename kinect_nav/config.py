@@ -121,6 +121,8 @@ class DetectConfig:
     inward_search_px: int = opt(14, "full mode: root edges and corresponding edges may lie this far inward of "
                                     "the floor-height boundary (it runs up the rows' vertical faces)",
                                 unit="px", min=0, max=100)
+    root_at: Literal["colour", "height"] = opt(
+        "height", "full mode: root-edge pixels on the colour boundary or on the floor-height boundary")
     color_blur_px: int = opt(3, "full mode: box blur (reduced image) before quantisation, against sensor noise; "
                                 "1 = none", unit="px", min=1, max=15)
     octree_depth: int = opt(4, "octree levels (bits per channel) of the colour codes", min=2, max=7)

@@ -265,7 +265,8 @@ class Detector:
         if mode == "color_only":
             rl, rr = side_boundaries(region_b)
         elif inward:
-            rl, rr = root_edges_inward(region_a, region_b, cfg.root_slack_px, -(-cfg.inward_search_px // s))
+            rl, rr = root_edges_inward(region_a, region_b, cfg.root_slack_px, -(-cfg.inward_search_px // s),
+                                       at=cfg.root_at)
         else:
             rl, rr = root_edges(region_a, region_b, slack=cfg.root_slack_px)
         centre = None

@@ -96,7 +96,7 @@ def _shift_dilate(m: np.ndarray, lo: int, hi: int) -> np.ndarray:
 
 
 def root_edges_inward(candidate_region: np.ndarray, dominant_region: np.ndarray, slack: int = 1,
-                      inward: int = 7) -> tuple[np.ndarray, np.ndarray]:
+                      inward: int = 7, at: str = "colour") -> tuple[np.ndarray, np.ndarray]:
     """Root edges where the two regions' side boundaries may be up to ``inward`` pixels apart.
 
     The floor-height (candidate) region runs a little way up the rows' vertical
@@ -106,15 +106,20 @@ def root_edges_inward(candidate_region: np.ndarray, dominant_region: np.ndarray,
     boundary is at the true edge wherever the colours differ.  A left root-edge
     pixel is a left boundary pixel of the dominant-colour region with a left
     boundary pixel of the candidate region at most ``inward`` pixels to its
-    left (or ``slack`` to its right); mirrored on the right.  The root pixel is
-    the colour boundary, the more precise of the two.
+    left (or ``slack`` to its right); mirrored on the right.  ``at="colour"``
+    puts the root pixel on the colour boundary; ``at="height"`` on the
+    floor-height boundary (outward of the true edge by at most the face's
+    image width at the fine tolerance), from where the corresponding-edge
+    search looks inward: this also finds the edge when a shaded strip along
+    the rows' base pulls the colour boundary inward.
     """
     al, ar = side_boundaries(candidate_region)
     bl, br = side_boundaries(dominant_region)
-    # left: A's boundary at column j + k, k in [-inward, slack]
-    left = bl & _shift_dilate(al, -inward, slack)
-    right = br & _shift_dilate(ar, -slack, inward)
-    return left, right
+    if at == "colour":
+        # left: A's boundary at column j + k, k in [-inward, slack]
+        return bl & _shift_dilate(al, -inward, slack), br & _shift_dilate(ar, -slack, inward)
+    # at the floor-height boundary: B's boundary at j + k, k in [-slack, inward]
+    return al & _shift_dilate(bl, -slack, inward), ar & _shift_dilate(br, -inward, slack)
 
 
 def corresponding_pixels_inward(rows: np.ndarray, cols: np.ndarray, canny: np.ndarray, tolerance: int,

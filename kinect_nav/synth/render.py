@@ -234,6 +234,13 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
         if p.side_path is not None and p.side_path[0] == side:
             ok &= ~((Y > p.side_path[1]) & (Y < p.side_path[2]))     # the cross path goes on through
         best.offer_idx(idx[ok], lam[ok], c_back)
+        # the further rows of the house (seen over low crops): the same backdrop, repeated
+        pitch = p.corridor_width + 2 * scene.row_depth
+        for k in (1, 2):
+            idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.row_depth + k * pitch))
+            ok = (Z >= 0) & (Z < np.maximum(scene.lookup(scene.canopy_height[side], Y + 3.7 * k) * 1.05, 0.3))
+            ok &= _inside_row_ends(scene, Y, Z, 9.0 + k)
+            best.offer_idx(idx[ok], lam[ok], c_back)
         for yh in (p.row_start + ROW_END_INSET, p.row_end - ROW_END_INSET):
             idx, lam, (X, Y, Z) = plane_cands(1, yh)
             X = X * side

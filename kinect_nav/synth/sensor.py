@@ -125,6 +125,7 @@ class ColourModel:
     read_noise: float = 0.006      # linear units
     shot_noise: float = 0.012
     target_grey: float = 0.20      # auto-exposure target (mean linear luminance)
+    bayer: bool = True             # simulate the RGGB mosaic and its demosaicing
 
 
 def auto_exposure(rgb: np.ndarray, target: float) -> float:
@@ -153,17 +154,29 @@ def _vignette(h: int, w: int, strength: float) -> np.ndarray:
 
 def colour_image(rgb_lin: np.ndarray, model: ColourModel, gain: float, rng: np.random.Generator) -> np.ndarray:
     """Linear radiance (H, W, 3) to an 8-bit RGB image: gain and white balance, vignetting,
-    lens blur, shot + read noise, clipping (over-exposure) and an sRGB-like transfer curve."""
+    lens blur, then (with ``model.bayer``, as the Kinect's sensor) an RGGB Bayer mosaic with
+    shot + read noise per photosite, clipping (over-exposure), an sRGB-like transfer curve
+    and bilinear demosaicing to RGB (what libfreenect does on the host)."""
     H, W = rgb_lin.shape[:2]
     g = (np.float32(gain * model.exposure) * np.asarray(model.wb, np.float32)).astype(np.float32)
     x = cv2.multiply(np.ascontiguousarray(rgb_lin, np.float32), _vignette(H, W, float(model.vignette)))
     x = cv2.transform(x, np.diag(g).astype(np.float32))
     if model.blur_sigma > 0:
         x = cv2.GaussianBlur(x, (0, 0), model.blur_sigma)
+    if model.bayer and H % 2 == 0 and W % 2 == 0:
+        m = np.empty((H, W), np.float32)
+        m[0::2, 0::2] = x[0::2, 0::2, 0]
+        m[0::2, 1::2] = x[0::2, 1::2, 1]
+        m[1::2, 0::2] = x[1::2, 0::2, 1]
+        m[1::2, 1::2] = x[1::2, 1::2, 2]
+        x = m
     sd = cv2.sqrt(cv2.max(x, 0.0) * np.float32(model.shot_noise ** 2) + np.float32(model.read_noise ** 2))
-    x += rng.standard_normal(x.shape, dtype=np.float32) * sd
+    x = x + rng.standard_normal(x.shape, dtype=np.float32) * sd
     idx = np.clip(x * np.float32(4095.0) + np.float32(0.5), 0, 4095).astype(np.uint16)
-    return _GAMMA_LUT[idx]
+    out = _GAMMA_LUT[idx]
+    if out.ndim == 2:
+        out = cv2.cvtColor(out, cv2.COLOR_BayerBG2RGB)   # OpenCV's name for an RGGB mosaic
+    return out
 
 
 def floor_mask(cls: np.ndarray) -> np.ndarray:

@@ -277,18 +277,23 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
         Y = o[1] + lam * Dy
         ok = (disc > 0) & (lam > 1e-3) & (Y > p.row_start) & (Y < p.row_end)
         best.offer(lam, _RAIL0 + i, ok)
-    # ---- boxes (slab method; a few only)
+    # ---- boxes (slab method), each only over the pixels its projection covers
     for bi, (lo, hi, _alb, _cls) in enumerate(scene.boxes):
-        tn = np.full(n, -np.inf, np.float32)
-        tf = np.full(n, np.inf, np.float32)
-        axis = np.zeros(n, np.int8)
+        pix = _box_pixels(lo, hi, o, M, intr)
+        if pix is not None and pix.size == 0:
+            continue
+        Dsub = D if pix is None else tuple(d[pix] for d in D)
+        k = Dsub[0].shape[0]
+        tn = np.full(k, -np.inf, np.float32)
+        tf = np.full(k, np.inf, np.float32)
+        axis = np.zeros(k, np.int8)
         for ax in range(3):
             with np.errstate(divide="ignore", invalid="ignore"):
-                t1 = (np.float32(lo[ax]) - o[ax]) / D[ax]
-                t2 = (np.float32(hi[ax]) - o[ax]) / D[ax]
+                t1 = (np.float32(lo[ax]) - o[ax]) / Dsub[ax]
+                t2 = (np.float32(hi[ax]) - o[ax]) / Dsub[ax]
             t_near = np.fmin(t1, t2)
             t_far = np.fmax(t1, t2)
-            par = D[ax] == 0
+            par = Dsub[ax] == 0
             inside = (o[ax] >= lo[ax]) & (o[ax] <= hi[ax])
             t_near[par] = -np.inf if inside else np.inf
             t_far[par] = np.inf if inside else -np.inf
@@ -296,9 +301,11 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             np.copyto(tn, t_near, where=upd)
             np.copyto(axis, np.int8(ax), where=upd)
             np.minimum(tf, t_far, out=tf)
-        ok = (tn <= tf) & (tn > 1e-3)
+        sel = pix if pix is not None else np.arange(n)
+        ok = (tn <= tf) & (tn > 1e-3) & (tn < best.lam[sel])
         for ax in range(3):
-            best.offer(tn, _BOX0 + bi * 3 + ax, ok & (axis == ax))
+            w = ok & (axis == ax)
+            best.offer_idx(sel[w], tn[w], _BOX0 + bi * 3 + ax)
 
     # ---- polygons
     poly_id, poly_lam, poly_uv = _raster_polys(scene, o, M, intr, local=want_rgb)
@@ -562,6 +569,24 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
     z = lam.reshape(H, W)
     return Render(z=z, cls=cls.reshape(H, W), rgb=rgb, ir=ir.reshape(H, W), gloss=gloss.reshape(H, W),
                   sunlit=sunlit.reshape(H, W), world=(PX.reshape(H, W), PY.reshape(H, W), PZ.reshape(H, W)))
+
+
+def _box_pixels(lo, hi, o: np.ndarray, M: np.ndarray, intr: Intrinsics):
+    """Flat pixel indices inside the image bounding box of a box's projection; None when
+    the box reaches behind the camera (then every pixel is tested), empty when out of view."""
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])],
+                       np.float64)
+    pc = (corners - o[None, :].astype(np.float64)) @ M.astype(np.float64)
+    if (pc[:, 2] <= 0.05).any():
+        return None if (pc[:, 2] > 0.05).any() else np.zeros(0, np.int64)
+    u = pc[:, 0] / pc[:, 2] * intr.fx + intr.cx
+    v = pc[:, 1] / pc[:, 2] * intr.fy + intr.cy
+    u0, u1 = max(0, int(np.floor(u.min())) - 1), min(intr.width, int(np.ceil(u.max())) + 2)
+    v0, v1 = max(0, int(np.floor(v.min())) - 1), min(intr.height, int(np.ceil(v.max())) + 2)
+    if u0 >= u1 or v0 >= v1:
+        return np.zeros(0, np.int64)
+    rows = np.arange(v0, v1, dtype=np.int64)[:, None] * intr.width
+    return (rows + np.arange(u0, u1, dtype=np.int64)[None, :]).reshape(-1)
 
 
 def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics, local: bool = True):

@@ -229,6 +229,11 @@ def _leaves_for_row(rng: np.random.Generator, p: SceneParams, side: int, kind: s
         inner = (cx - lim) * side < 0
         cx = np.where(inner, lim + (cx - lim) * 0.15, cx)
         cz = z + z0
+        if z0 > 0:
+            # plants on a bench: part of the foliage hangs over the bench's front edge
+            hang = rng.random(m) < 0.3
+            cz = np.where(hang, z0 - rng.uniform(0.0, 0.35, m), cz)
+            cx = np.where(hang, side * (hw + rng.uniform(-0.05, 0.08, m)), cx)
         size = rng.uniform(k["size"][0], k["size"][1], m) * lod[idx] ** 0.85
         droop = np.radians(rng.uniform(10, 55, m))
         mid = np.stack([np.cos(az) * np.cos(droop), np.sin(az) * np.cos(droop), -np.sin(droop)], axis=1)

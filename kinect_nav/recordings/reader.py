@@ -16,7 +16,7 @@ from kinect_nav.errors import RecordingError
 from kinect_nav.geometry import Mount, raw_to_metres, register_depth
 from kinect_nav.recordings.calibration import Calibration, default_calibration, load_calibration
 from kinect_nav.recordings.frame import Frame
-from kinect_nav.recordings.pnm import PnmError, read_pgm16_le, read_ppm
+from kinect_nav.recordings.pnm import read_pgm16_le, read_ppm
 
 log = logging.getLogger(__name__)
 
@@ -54,18 +54,72 @@ class Recording:
         self.calibration: Calibration = load_calibration(calib_file, defaults) if calib_file.is_file() else defaults
         self.has_calibration_file = calib_file.is_file()
 
-    # subclasses fill these
-    def __len__(self) -> int:  # number of colour frames
+    # subclasses fill these: sorted (TIME, name) lists, and the two image loaders
+    _rgb: list[tuple[float, str]]
+    _depth: list[tuple[float, str]]
+    _pairs: list[Optional[int]]
+
+    def _load_color(self, name: str) -> np.ndarray:
+        """The colour image as RGB; ValueError (or OSError) saying what is wrong."""
         raise NotImplementedError
+
+    def _load_depth(self, name: str) -> np.ndarray:
+        """The depth in metres registered to colour; ValueError (or OSError) saying what is wrong."""
+        raise NotImplementedError
+
+    def accel_at(self, t: float) -> Optional[tuple[float, float, float]]:
+        return None
+
+    def __len__(self) -> int:  # number of colour frames
+        return len(self._rgb)
 
     def __iter__(self) -> Iterator[Frame]:
         return self.frames()
 
-    def frames(self, start: int = 0) -> Iterator[Frame]:
-        raise NotImplementedError
-
     def timestamps(self) -> list[float]:
-        raise NotImplementedError
+        return [t for t, _ in self._rgb]
+
+    def _pair(self) -> list[Optional[int]]:
+        """For each colour frame, the index of its depth partner (nearest, within 20 ms) or None."""
+        dts = [t for t, _ in self._depth]
+        pairs: list[Optional[int]] = []
+        used = set()
+        for t, _ in self._rgb:
+            j = nearest(dts, t) if dts else None
+            if j is not None and abs(dts[j] - t) <= PAIR_TOLERANCE_S:
+                pairs.append(j)
+                used.add(j)
+            else:
+                pairs.append(None)
+        for j, (t, name) in enumerate(self._depth):
+            if j not in used:
+                self._problem(f"depth {name}", f"no colour image within {PAIR_TOLERANCE_S * 1000:.0f} ms "
+                                               f"(t={t:.6f}); not used")
+        return pairs
+
+    def frames(self, start: int = 0) -> Iterator[Frame]:
+        """Every colour frame from ``start``, in order; a bad one is yielded flagged and counted."""
+        for i in range(start, len(self._rgb)):
+            t, name = self._rgb[i]
+            current = name
+            try:
+                color = self._load_color(name)
+                depth = dt = None
+                j = self._pairs[i]
+                if j is not None:
+                    dt, current = self._depth[j]
+                    depth = self._load_depth(current)
+            except FileNotFoundError:
+                reason = "missing depth image" if current != name else "missing colour image"
+                self._problem(f"frame {i} ({current})", reason)
+                yield Frame.bad(i, t, f"{current}: {reason}", source=name)
+                continue
+            except (OSError, ValueError) as exc:
+                self._problem(f"frame {i} ({current})", str(exc))
+                yield Frame.bad(i, t, f"{current}: {exc}", source=name)
+                continue
+            yield Frame(index=i, timestamp=t, color=color, depth=depth, accel=self.accel_at(t),
+                        depth_timestamp=dt, source=name)
 
     @property
     def bad_count(self) -> int:
@@ -116,26 +170,6 @@ class TumRecording(Recording):
         self._pairs = self._pair()
         self._accel = self._read_accel()
 
-    def _pair(self) -> list[Optional[int]]:
-        dts = [t for t, _ in self._depth]
-        pairs: list[Optional[int]] = []
-        used = set()
-        for t, _ in self._rgb:
-            if not dts:
-                pairs.append(None)
-                continue
-            j = nearest(dts, t)
-            if abs(dts[j] - t) <= PAIR_TOLERANCE_S:
-                pairs.append(j)
-                used.add(j)
-            else:
-                pairs.append(None)
-        for j, (t, name) in enumerate(self._depth):
-            if j not in used:
-                self._problem(f"depth {name}", f"no colour image within {PAIR_TOLERANCE_S * 1000:.0f} ms "
-                                               f"(t={t:.6f}); not used")
-        return pairs
-
     def _read_accel(self) -> list[tuple[float, tuple[float, float, float]]]:
         p = self.path / "accelerometer.txt"
         if not p.is_file():
@@ -154,12 +188,6 @@ class TumRecording(Recording):
         out.sort(key=lambda e: e[0])
         return out
 
-    def __len__(self) -> int:
-        return len(self._rgb)
-
-    def timestamps(self) -> list[float]:
-        return [t for t, _ in self._rgb]
-
     def accel_at(self, t: float) -> Optional[tuple[float, float, float]]:
         if not self._accel:
             return None
@@ -167,34 +195,18 @@ class TumRecording(Recording):
         j = nearest(times, t)
         return self._accel[j][1] if abs(times[j] - t) <= ACCEL_TOLERANCE_S else None
 
-    def frames(self, start: int = 0) -> Iterator[Frame]:
+    def _load_color(self, name: str) -> np.ndarray:
         c = self.calibration.color
-        for i in range(start, len(self._rgb)):
-            t, name = self._rgb[i]
-            try:
-                color = self._read_color(self.path / name, c.width, c.height)
-            except ValueError as exc:
-                self._problem(f"frame {i} ({name})", str(exc))
-                yield Frame.bad(i, t, f"{name}: {exc}", source=name)
-                continue
-            depth = None
-            dt = None
-            j = self._pairs[i]
-            if j is not None:
-                dt, dname = self._depth[j]
-                try:
-                    depth = self._read_depth(self.path / dname, c.width, c.height)
-                except ValueError as exc:
-                    self._problem(f"frame {i} ({dname})", str(exc))
-                    yield Frame.bad(i, t, f"{dname}: {exc}", source=name)
-                    continue
-            yield Frame(index=i, timestamp=t, color=color, depth=depth, accel=self.accel_at(t),
-                        depth_timestamp=dt, source=name)
+        return self._read_color(self.path / name, c.width, c.height)
+
+    def _load_depth(self, name: str) -> np.ndarray:
+        c = self.calibration.color
+        return self._read_depth(self.path / name, c.width, c.height)
 
     @staticmethod
     def _read_color(path: Path, w: int, h: int) -> np.ndarray:
         if not path.is_file():
-            raise ValueError("missing colour image")
+            raise FileNotFoundError(path)
         img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if img is None:
             raise ValueError("unreadable or truncated colour image")
@@ -208,7 +220,7 @@ class TumRecording(Recording):
     @classmethod
     def _read_depth(cls, path: Path, w: int, h: int) -> np.ndarray:
         if not path.is_file():
-            raise ValueError("missing depth image")
+            raise FileNotFoundError(path)
         img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if img is None:
             raise ValueError("unreadable or truncated depth image")
@@ -270,14 +282,6 @@ class FakenectRecording(Recording):
             self.calibration = Calibration(c.color, c.mount, c.depth or d.depth,
                                            c.depth_to_color or d.depth_to_color)
 
-    _pair = TumRecording._pair
-
-    def __len__(self) -> int:
-        return len(self._rgb)
-
-    def timestamps(self) -> list[float]:
-        return [t for t, _ in self._rgb]
-
     def accel_at(self, t: float) -> Optional[tuple[float, float, float]]:
         """The latest accelerometer dump at or before t (as fakenect playback has it)."""
         if not self._accel:
@@ -299,35 +303,8 @@ class FakenectRecording(Recording):
         c = self.calibration
         return register_depth(raw_to_metres(raw), c.depth, c.color, c.depth_to_color)
 
-    def frames(self, start: int = 0) -> Iterator[Frame]:
-        for i in range(start, len(self._rgb)):
-            t, name = self._rgb[i]
-            try:
-                color = read_ppm(self.path / name, self.WIDTH, self.HEIGHT)
-            except FileNotFoundError:
-                reason = "missing colour image"
-                self._problem(f"frame {i} ({name})", reason)
-                yield Frame.bad(i, t, f"{name}: {reason}", source=name)
-                continue
-            except (OSError, PnmError) as exc:
-                self._problem(f"frame {i} ({name})", str(exc))
-                yield Frame.bad(i, t, f"{name}: {exc}", source=name)
-                continue
-            depth = None
-            dt = None
-            j = self._pairs[i]
-            if j is not None:
-                dt, dname = self._depth[j]
-                try:
-                    raw = read_pgm16_le(self.path / dname, self.WIDTH, self.HEIGHT)
-                except FileNotFoundError:
-                    self._problem(f"frame {i} ({dname})", "missing depth image")
-                    yield Frame.bad(i, t, f"{dname}: missing depth image", source=name)
-                    continue
-                except (OSError, PnmError) as exc:
-                    self._problem(f"frame {i} ({dname})", str(exc))
-                    yield Frame.bad(i, t, f"{dname}: {exc}", source=name)
-                    continue
-                depth = self.convert_depth(raw)
-            yield Frame(index=i, timestamp=t, color=color, depth=depth, accel=self.accel_at(t),
-                        depth_timestamp=dt, source=name)
+    def _load_color(self, name: str) -> np.ndarray:
+        return read_ppm(self.path / name, self.WIDTH, self.HEIGHT)  # PnmError is a ValueError
+
+    def _load_depth(self, name: str) -> np.ndarray:
+        return self.convert_depth(read_pgm16_le(self.path / name, self.WIDTH, self.HEIGHT))

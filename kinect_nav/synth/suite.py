@@ -26,6 +26,7 @@ from typing import Optional
 import cv2
 import numpy as np
 
+from kinect_nav.capture.kinect_motor import tilt_roll_to_accel
 from kinect_nav.errors import RecordingError, UsageError
 from kinect_nav.geometry import KINECT_COLOR_INTRINSICS, KINECT_DEPTH_INTRINSICS, KINECT_DEPTH_TO_COLOR, \
     TUM_DEFAULT_INTRINSICS, raw_to_metres
@@ -138,7 +139,10 @@ class FrameRenderer:
             "floor_rows": int((rc.cls == 1).any(axis=1).sum()),
             "floor_pixels": int((rc.cls == 1).sum()),
         }
-        return {"color": colour, "depth": depth, "labels": labels, "truth": rec}
+        # the accelerometer at rest (the project's axis convention, kinect_motor.py), slightly noisy
+        a = np.asarray(tilt_roll_to_accel(sc.mount.tilt_down_deg, sc.mount.roll_deg)) + rng.normal(0, 0.02, 3)
+        accel = tuple(float(round(v, 4)) for v in a)
+        return {"color": colour, "depth": depth, "labels": labels, "truth": rec, "accel": accel}
 
     def timestamp(self, i: int) -> float:
         return EPOCH + 1000.0 * SC.scenario_index(self.scenario.name) + i / FPS
@@ -162,7 +166,7 @@ def generate(outdir: str | Path, name: str, frames: Optional[int] = None, seed: 
         out.mkdir(parents=True, exist_ok=True)
         if (out / "truth.jsonl").exists():
             raise RecordingError(f"{out}: already holds a synthetic recording (truth.jsonl); choose an empty directory")
-        writer = TumWriter(out, fr.calibration, accelerometer=False) if layout == "tum" \
+        writer = TumWriter(out, fr.calibration, accelerometer=True) if layout == "tum" \
             else FakenectWriter(out, fr.calibration)
         (out / "truth").mkdir(exist_ok=True)
         _write_json(out / "scenario.json", {
@@ -175,9 +179,9 @@ def generate(outdir: str | Path, name: str, frames: Optional[int] = None, seed: 
                 f = fr.frame(i)
                 ts = fr.timestamp(i)
                 if layout == "tum":
-                    writer.write(f["color"], f["depth"], ts)
+                    writer.write(f["color"], f["depth"], ts, accel=f["accel"])
                 else:
-                    writer.write(f["color"], f["depth"], ts, sensor_stamp=i * 2_000_000)
+                    writer.write(f["color"], f["depth"], ts, sensor_stamp=i * 2_000_000, accel=f["accel"])
                 if not cv2.imwrite(str(out / "truth" / f"{i:06d}.png"), f["labels"]):
                     raise RecordingError(f"{out}/truth/{i:06d}.png: could not write")
                 tf.write(json.dumps(f["truth"], sort_keys=False) + "\n")

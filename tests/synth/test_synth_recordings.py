@@ -80,7 +80,7 @@ def minimal_read_tum(d: Path):
 
 
 def minimal_read_fakenect(d: Path):
-    names = [n.strip() for n in (d / "INDEX.txt").read_text().splitlines() if n.strip()]
+    names = [n.strip() for n in (d / "INDEX.txt").read_text().splitlines() if n.strip() and not n.startswith("a-")]
     depth = {}
     frames = []
     for n in names:
@@ -118,6 +118,12 @@ def test_both_layouts_read_back(recs):
             assert 0.3 < valid.mean() < 0.98
             assert 0.5 < np.median(f.depth[valid]) < 6.0
         assert rec.calibration.mount.height_m == pytest.approx(0.5)
+        # the accelerometer agrees with the mount (the project's axis convention)
+        from kinect_nav.capture.kinect_motor import accel_to_tilt_roll
+        for f in frames:
+            assert f.accel is not None
+            t, r = accel_to_tilt_roll(f.accel)
+            assert abs(t) < 1.0 and abs(r) < 1.0
         truth = [json.loads(line) for line in (recs[layout] / "truth.jsonl").read_text().splitlines()]
         assert [t["frame"] for t in truth] == [0, 1, 2]
         assert [t["timestamp"] for t in truth] == pytest.approx(rec.timestamps(), abs=1e-6)
@@ -137,10 +143,11 @@ def test_fakenect_calibration_and_timestamps(recs):
     assert c.color == KINECT_COLOR_INTRINSICS
     assert c.depth is not None and c.depth.fx == pytest.approx(594.214)
     names = (recs["fakenect"] / "INDEX.txt").read_text().split()
-    # depth written before colour with the same TIME
-    for i in range(0, len(names), 2):
-        assert names[i].startswith("d-") and names[i + 1].startswith("r-")
-        assert names[i].split("-")[1] == names[i + 1].split("-")[1]
+    # per frame: accelerometer, depth, then colour, all with the same TIME
+    assert len(names) == 3 * len(rec)
+    for i in range(0, len(names), 3):
+        assert [n[0] for n in names[i:i + 3]] == ["a", "d", "r"]
+        assert len({n.split("-")[1] for n in names[i:i + 3]}) == 1
     ts = rec.timestamps()
     assert np.diff(ts) == pytest.approx(1 / 30.0, abs=1e-5)
 

@@ -199,3 +199,20 @@ def test_drive_is_smooth_and_weaves():
     assert np.abs(np.diff(o)).max() < 0.01
     assert np.ptp(h) > np.radians(3) and np.ptp(o) > 0.02  # but it does weave
     assert np.abs(h).max() < np.radians(15) and np.abs(o).max() < 0.2
+
+
+def test_ir_camera_sits_left_of_the_colour_camera():
+    """P_rgb = R P_ir + t: the IR camera's centre is t (about 2 cm along the colour camera's -x)."""
+    from kinect_nav.geometry import KINECT_DEPTH_TO_COLOR
+
+    pose = T.Pose.from_truth(0.1, 0.05, 1.0, Mount(0.6, 10.0, 4.0))
+    o, M = pose.colour_camera()
+    oi, Mi = pose.ir_camera(KINECT_DEPTH_TO_COLOR)
+    in_colour = (oi - o) @ M
+    np.testing.assert_allclose(in_colour, KINECT_DEPTH_TO_COLOR.t, atol=1e-12)
+    assert -0.025 < in_colour[0] < -0.015
+    # and a point seen by both maps between the two frames with P_rgb = R P_ir + t
+    pw = np.array([0.3, 4.0, 0.2])
+    p_rgb = (pw - o) @ M
+    p_ir = (pw - oi) @ Mi
+    np.testing.assert_allclose(KINECT_DEPTH_TO_COLOR.R @ p_ir + KINECT_DEPTH_TO_COLOR.t, p_rgb, atol=1e-9)

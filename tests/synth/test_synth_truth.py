@@ -215,4 +215,5 @@ def test_ir_camera_sits_left_of_the_colour_camera():
     pw = np.array([0.3, 4.0, 0.2])
     p_rgb = (pw - o) @ M
     p_ir = (pw - oi) @ Mi
-    np.testing.assert_allclose(KINECT_DEPTH_TO_COLOR.R @ p_ir + KINECT_DEPTH_TO_COLOR.t, p_rgb, atol=1e-9)
+    # (the published R is orthonormal to ~1e-6 only)
+    np.testing.assert_allclose(KINECT_DEPTH_TO_COLOR.R @ p_ir + KINECT_DEPTH_TO_COLOR.t, p_rgb, atol=2e-5)

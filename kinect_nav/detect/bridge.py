@@ -131,14 +131,17 @@ def line_band_seeds(line: ImageLine, allowed: np.ndarray, tolerance: float, row_
 
 
 def innermost_line(rows: np.ndarray, cols: np.ndarray, side: str, threshold: float = 2.0,
-                   min_pixels: int = 30, band: float = 6.0) -> ImageLine | None:
+                   min_pixels: int = 30, band: float = 6.0, max_slope_diff: float = 0.3,
+                   min_span_ratio: float = 0.3) -> ImageLine | None:
     """The robust line of an edge, preferring the innermost of several parallel candidates.
 
     Through a gap in a row, the floor beside the corridor and the next row's
     grow-bags are visible: their boundary is a second line, parallel to the
     true edge and farther out, and sometimes longer.  The corridor edge is the
     inner one: after each fit, if enough pixels lie inward of the line (beyond
-    ``band``) to make a line of their own, that line is taken instead.
+    ``band``) to make a line of their own, nearly parallel (image slopes within
+    ``max_slope_diff``) and at least ``min_span_ratio`` as long in rows, that line
+    is taken instead.
     """
     r = np.asarray(rows)
     c = np.asarray(cols)
@@ -152,6 +155,11 @@ def innermost_line(rows: np.ndarray, cols: np.ndarray, side: str, threshold: flo
             return line
         cand = fit_line(r[inner], c[inner], threshold=threshold)
         if cand is None or cand.n_inliers < min_pixels or cand.n_inliers < 0.5 * int(inner.sum()):
+            return line
+        # a second corridor-edge candidate is parallel to the first and long: not a bag end,
+        # a stain or a shadow stub
+        span, cspan = line.row_max - line.row_min, cand.row_max - cand.row_min
+        if abs(cand.a - line.a) > max_slope_diff or cspan < min_span_ratio * span:
             return line
         line = cand
         r, c = r[inner], c[inner]

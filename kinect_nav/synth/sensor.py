@@ -22,7 +22,6 @@ import cv2
 import numpy as np
 
 from kinect_nav.geometry import DISPARITY_A, DISPARITY_B, RAW_NO_READING, Intrinsics
-from kinect_nav.synth import scene as S
 
 #: the IR projector sits ~7.5 cm along +x (image right) of the IR camera
 PROJECTOR_BASELINE_IR_M = 0.075
@@ -69,7 +68,12 @@ def projector_shadow(z: np.ndarray, intr: Intrinsics, baseline_m: float) -> np.n
 def kinect_raw_depth(z: np.ndarray, cls: np.ndarray, ir: np.ndarray, gloss: np.ndarray, sunlit: np.ndarray,
                      intr: Intrinsics, model: DepthModel, rng: np.random.Generator,
                      projector_baseline_m: float = PROJECTOR_BASELINE_IR_M) -> np.ndarray:
-    """Raw 11-bit disparity (uint16, 2047 = none) from exact z-depth (inf = nothing)."""
+    """Raw 11-bit disparity (uint16, 2047 = none) from exact z-depth (inf = nothing).
+
+    ``ir`` is the IR reflectivity (0 = glass: no reading), ``gloss`` the specularity and
+    ``sunlit`` the direct sun per pixel; ``cls`` (the class map) is accepted for custom
+    models and not used by this one.
+    """
     H, W = z.shape
     valid = np.isfinite(z) & (z > model.min_range_m) & (ir > 0)     # ir 0: glass, seen through
     zf = np.where(valid, z, np.float32(1.0)).astype(np.float32)
@@ -177,7 +181,3 @@ def colour_image(rgb_lin: np.ndarray, model: ColourModel, gain: float, rng: np.r
     if out.ndim == 2:
         out = cv2.cvtColor(out, cv2.COLOR_BayerBG2RGB)   # OpenCV's name for an RGGB mosaic
     return out
-
-
-def floor_mask(cls: np.ndarray) -> np.ndarray:
-    return cls == S.FLOOR_CORRIDOR

@@ -372,7 +372,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
                 col[k] = scene.cover_tex.sample(X[k], Y[k], footprint[m][k])
             col[wet_any] *= 0.55
             # large-scale variation (wear, dirt, damp) so the tiled texture does not repeat visibly
-            col *= (1.0 + 0.12 * _noise(scene, X + 31.0, Y * 0.5, 0.06))[:, None]
+            col *= (1.0 + 0.09 * _noise(scene, X + 31.0, Y * 0.5, 0.06))[:, None]
             if p.floor != "soil":
                 # wheel tracks of the harvesting trolleys, a little darker, worn unevenly
                 tr = np.minimum(np.abs(np.abs(X) - 0.22), 0.2)

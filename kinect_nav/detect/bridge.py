@@ -38,7 +38,8 @@ class ImageLine:
 
 
 def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterations: int = 40,
-             seed: int = 0, max_points: int = 256) -> ImageLine | None:
+             seed: int = 0, max_points: int = 256, slope_hint: float | None = None,
+             slope_tol: float = 0.35) -> ImageLine | None:
     """Robust (RANSAC + least squares) fit of col = a*row + b; None with fewer than 8 pixels."""
     r = np.asarray(rows, np.float64)
     c = np.asarray(cols, np.float64)
@@ -65,6 +66,11 @@ def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterati
     i, j, dr = i[good], j[good], dr[good]
     a = (cs[j] - cs[i]) / dr
     b = cs[i] - a * rs[i]
+    if slope_hint is not None:  # only hypotheses near the expected direction
+        near = np.abs(a - slope_hint) <= slope_tol
+        if not near.any():
+            return None
+        a, b = a[near], b[near]
     res = np.abs(cs[None, :] - (a[:, None] * rs[None, :] + b[:, None]))
     score = (res <= threshold).sum(axis=1)
     k = int(np.argmax(score))
@@ -132,7 +138,7 @@ def line_band_seeds(line: ImageLine, allowed: np.ndarray, tolerance: float, row_
 
 def innermost_line(rows: np.ndarray, cols: np.ndarray, side: str, threshold: float = 2.0,
                    min_pixels: int = 30, band: float = 6.0, max_slope_diff: float = 0.3,
-                   min_span_ratio: float = 0.3) -> ImageLine | None:
+                   min_span_ratio: float = 0.3, slope_hint: float | None = None) -> ImageLine | None:
     """The robust line of an edge, preferring the innermost of several parallel candidates.
 
     Through a gap in a row, the floor beside the corridor and the next row's
@@ -145,7 +151,7 @@ def innermost_line(rows: np.ndarray, cols: np.ndarray, side: str, threshold: flo
     """
     r = np.asarray(rows)
     c = np.asarray(cols)
-    line = fit_line(r, c, threshold=threshold)
+    line = fit_line(r, c, threshold=threshold, slope_hint=slope_hint)
     for _ in range(2):
         if line is None:
             return None
@@ -153,7 +159,7 @@ def innermost_line(rows: np.ndarray, cols: np.ndarray, side: str, threshold: flo
         inner = off > band if side == "left" else off < -band
         if int(inner.sum()) < min_pixels:
             return line
-        cand = fit_line(r[inner], c[inner], threshold=threshold)
+        cand = fit_line(r[inner], c[inner], threshold=threshold, slope_hint=slope_hint)
         if cand is None or cand.n_inliers < min_pixels or cand.n_inliers < 0.5 * int(inner.sum()):
             return line
         # a second corridor-edge candidate is parallel to the first and long: not a bag end,
@@ -167,15 +173,16 @@ def innermost_line(rows: np.ndarray, cols: np.ndarray, side: str, threshold: flo
 
 
 def bridge_gaps(allowed: np.ndarray, rows: np.ndarray, cols: np.ndarray, side: str, row_lo: int, row_hi: int,
-                tolerance: float = 2.0, regrow: bool = False, min_pixels: int = 30, band: float = 6.0
-                ) -> tuple[np.ndarray, np.ndarray, ImageLine | None]:
+                tolerance: float = 2.0, regrow: bool = False, min_pixels: int = 30, band: float = 6.0,
+                slope_hint: float | None = None) -> tuple[np.ndarray, np.ndarray, ImageLine | None]:
     """Fit the grown edge robustly, collect the allowed pixels along the fitted line: the bridged edge.
 
     With ``regrow`` the collected pixels also seed a new directional growth
     (kept only near the line); without it (default, cheaper) the band itself is
     the continuation, which on a straight edge is the same set.
     """
-    line = innermost_line(rows, cols, side, threshold=tolerance, min_pixels=min_pixels, band=band)
+    line = innermost_line(rows, cols, side, threshold=tolerance, min_pixels=min_pixels, band=band,
+                          slope_hint=slope_hint)
     if line is None or line.n_inliers < 8:
         return rows, cols, line
     sr, sc = line_band_seeds(line, allowed, tolerance, row_lo, row_hi)

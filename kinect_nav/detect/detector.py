@@ -334,9 +334,17 @@ class Detector:
                 gr = np.concatenate([gr, root_px[0]])
                 gc = np.concatenate([gc, root_px[1]])
             if mode != "paper" and cfg.bridge_gaps and gr.size:
+                # the root edge (the floor's own boundary) tells the edge's direction: a line
+                # through bag ends or a stain is not a candidate
+                hint = None
+                if root_px[0].size >= 16:
+                    rl_ = fit_line(root_px[0], root_px[1], threshold=2 * s + 1.0)
+                    if rl_ is not None and rl_.n_inliers >= 0.4 * root_px[0].size:
+                        hint = rl_.a
                 gr, gc, line = bridge_gaps(allowed, gr, gc, side_name, 0, canny.shape[0] - 1,
                                            cfg.bridge_tolerance_px, min_pixels=cfg.min_edge_pixels,
-                                           band=max(cfg.edge_band_px, 2 * cfg.bridge_tolerance_px))
+                                           band=max(cfg.edge_band_px, 2 * cfg.bridge_tolerance_px),
+                                           slope_hint=hint)
                 if line is not None and cfg.edge_band_px > 0:
                     near = np.abs(gc - line.col(gr)) <= cfg.edge_band_px
                     gr, gc = gr[near], gc[near]

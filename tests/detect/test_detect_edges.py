@@ -184,10 +184,27 @@ def test_innermost_line_prefers_the_inner_parallel_edge():
     rows = np.arange(100, 300)
     inner = 0.5 * rows + 100            # left edge: inner = larger columns
     outer = 0.5 * rows + 60
-    r = np.concatenate([rows[:60], rows])
-    c = np.concatenate([inner[:60], outer])   # the outer line is longer
+    r = np.concatenate([rows[:90], rows])
+    c = np.concatenate([inner[:90], outer])   # the outer line is longer
     line = innermost_line(r, c, "left", min_pixels=30)
     assert line.b == pytest.approx(100, abs=1)
+    # a short stub (a bag end) or a line of another direction is not taken
+    stub_r = np.concatenate([rows[:30], rows])
+    stub_c = np.concatenate([inner[:30], outer])
+    assert innermost_line(stub_r, stub_c, "left", min_pixels=20).b == pytest.approx(60, abs=1)
+    across = np.concatenate([np.full(90, 250.0), outer])     # a vertical line inward
+    assert innermost_line(r, across, "left", min_pixels=30).b == pytest.approx(60, abs=1)
+
+
+def test_slope_hint_rejects_other_directions():
+    rows = np.arange(100, 300).astype(float)
+    edge = 0.5 * rows + 20
+    vertical_r = np.repeat(np.arange(200, 240), 8).astype(float)   # a dense bag-end stub
+    vertical_c = np.full(vertical_r.size, 250.0)
+    r = np.concatenate([rows, vertical_r])
+    c = np.concatenate([edge, vertical_c])
+    line = fit_line(r, c, threshold=2.0, slope_hint=0.45)
+    assert line.a == pytest.approx(0.5, abs=0.02)
 
 
 def test_bridge_gaps_continues_past_a_break():

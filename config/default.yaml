@@ -91,7 +91,7 @@ detect:
   # full mode: fit this frame's floor plane to the candidates and measure heights from it with floor_fine_tolerance_m
   floor_fit: true
   # full mode: height tolerance around the fitted floor plane [m; range 0.005..1.0]
-  floor_fine_tolerance_m: 0.03
+  floor_fine_tolerance_m: 0.02
   # full mode: pixels whose valid depth is off the floor are not dominant colour
   depth_veto: true
   # full mode: root edges and corresponding edges may lie this far inward of the floor-height boundary (it runs up the rows' vertical faces) [px; range 0..100]

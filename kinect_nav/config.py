@@ -115,7 +115,7 @@ class DetectConfig:
     brightness_weight: float = opt(0.25, "chroma space: weight of the brightness channel", min=0.0, max=1.0)
     floor_fit: bool = opt(True, "full mode: fit this frame's floor plane to the candidates and measure heights "
                                 "from it with floor_fine_tolerance_m")
-    floor_fine_tolerance_m: float = opt(0.03, "full mode: height tolerance around the fitted floor plane",
+    floor_fine_tolerance_m: float = opt(0.02, "full mode: height tolerance around the fitted floor plane",
                                         unit="m", min=0.005, max=1.0)
     depth_veto: bool = opt(True, "full mode: pixels whose valid depth is off the floor are not dominant colour")
     inward_search_px: int = opt(14, "full mode: root edges and corresponding edges may lie this far inward of "

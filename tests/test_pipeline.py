@@ -78,3 +78,28 @@ def test_same_frames_same_results(scene):
     a = Pipeline(load_config(None), CAL).process(Frame(0, 0.0, rgb, depth))
     b = Pipeline(load_config(None), CAL).process(Frame(0, 0.0, rgb, depth))
     assert a.heading_rad == b.heading_rad and a.offset_m == b.offset_m and np.array_equal(a.edges, b.edges)
+
+
+@pytest.mark.realdata
+def test_real_kinect_frames_do_not_break_the_pipeline(real_data):
+    """The real TUM and NYU frames (an office and a room, no corridor): valid output, no corridor invented."""
+    import cv2
+
+    from kinect_nav.geometry import raw_to_metres, register_depth
+    from kinect_nav.recordings import load_calibration
+    from kinect_nav.recordings.pnm import read_pgm16_le, read_ppm
+
+    color = cv2.cvtColor(cv2.imread(str(real_data / "TUM_color.png")), cv2.COLOR_BGR2RGB)
+    depth = cv2.imread(str(real_data / "TUM_depth.png"), cv2.IMREAD_UNCHANGED).astype(np.float32) / 5000.0
+    frames = [(default_calibration("tum"), color, depth)]
+    cal = load_calibration(real_data / "NYU_calibration.yaml", default_calibration("fakenect"))
+    rgb = read_ppm(real_data / "NYU_color.ppm")
+    d = register_depth(raw_to_metres(read_pgm16_le(real_data / "NYU_depth.pgm")), cal.depth, cal.color,
+                       cal.depth_to_color)
+    frames.append((cal, rgb, d))
+    for calib, c, dep in frames:
+        r = Pipeline(load_config(None), calib).process(Frame(0, 0.0, c, dep), debug=True)
+        assert r.error is None
+        assert r.edges.shape == c.shape[:2] and set(np.unique(r.edges)) <= {0, 1, 2}
+        assert 0.0 <= r.confidence <= 1.0
+        json.dumps(r.to_json(), allow_nan=False)

@@ -64,8 +64,10 @@ def edge_labels(cls: np.ndarray) -> np.ndarray:
     """Truth edge map (uint8): 1 = left corridor edge, 2 = right corridor edge, 0 elsewhere.
 
     Per image row, the leftmost pixel that sees the corridor floor is labelled 1
-    if the pixel just left of it sees the row side (plants, their bags or pots,
-    pipe-rails, bench structure or the floor under a bench); likewise the
+    if the pixel just left of it sees the row side (plants, their bags, pots or
+    raised soil beds, the row's bed (the floor or soil under the row where its
+    plants stand), pipe-rails, bench structure or the floor under a bench,
+    i.e. ``scene.ROW_SIDE_CLASSES``); likewise the
     rightmost one is labelled 2 if its right neighbour sees the row side.  Rows
     where the floor reaches the image border, the far end (headland floor, end
     wall, sky), an obstacle or the floor seen through a gap in a row get no

@@ -217,3 +217,45 @@ def test_ir_camera_sits_left_of_the_colour_camera():
     p_ir = (pw - oi) @ Mi
     # (the published R is orthonormal to ~1e-6 only)
     np.testing.assert_allclose(KINECT_DEPTH_TO_COLOR.R @ p_ir + KINECT_DEPTH_TO_COLOR.t, p_rgb, atol=2e-5)
+
+
+def _suite_truth(name: str, seed: int, frames=None, **scene_kw):
+    """The colour camera's edge labels of a scenario's suite frames (no sensor model: fast)."""
+    from kinect_nav.synth.suite import FrameRenderer
+
+    sc = get_scenario(name)
+    if scene_kw:
+        sc = dataclasses.replace(sc, scene=dataclasses.replace(sc.scene, **scene_kw))
+    fr = FrameRenderer(sc, seed, "tum", frames or sc.suite_frames)
+    out = []
+    for pose in fr.poses:
+        o, M = pose.colour_camera()
+        r = R.render(fr.scene, o, M, fr.calibration.color, fr.light, want_rgb=False)
+        out.append((r.cls, T.edge_labels(r.cls)))
+    return out
+
+
+@pytest.mark.parametrize("seed", [1, 7])
+def test_paper_soil_has_both_edges_in_every_frame(seed):
+    """Regression: on the soil path the row's soil (its raised bed, the soil under the row)
+    is the row side, so every paper_soil frame shows a corridor with both edges labelled
+    along most of the visible floor (seeds 1, 7, 11 once had corridor_visible false)."""
+    for cls, lab in _suite_truth("paper_soil", seed):
+        assert T.corridor_visible(lab, True)
+        floor_rows = int((cls == S.FLOOR_CORRIDOR).any(axis=1).sum())
+        for side in (1, 2):
+            assert (lab == side).sum() > 0.8 * floor_rows
+
+
+def test_soil_under_the_rows_without_a_bed_is_the_row_side():
+    """A soil path with the same soil under the rows and no raised bed: the edge is still the
+    boundary of the corridor strip against the row (the row's bed, where its plants stand)."""
+    n_bed = 0
+    for cls, lab in _suite_truth("paper_soil", 1, frames=3, base="none"):
+        assert T.corridor_visible(lab, True)
+        floor_rows = int((cls == S.FLOOR_CORRIDOR).any(axis=1).sum())
+        for side, dx in ((1, -1), (2, 1)):
+            ry, rx = np.nonzero(lab == side)
+            assert ry.size > 0.8 * floor_rows
+            n_bed += int((cls[ry, rx + dx] == S.ROW_BED).sum())
+    assert n_bed > 100          # most of it against the bare soil of the row's bed

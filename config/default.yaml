@@ -124,6 +124,18 @@ detect:
   root_pixels_as_edges: true
   # full mode: rows without a Canny edge pixel take the dominant-colour region's boundary pixel near the edge line
   boundary_fill: true
+  # full mode: move each edge onto the foot of the rows' faces: face points just outward of the floor region, dropped onto the floor plane (depth)
+  foot_points: true
+  # full mode: face points up to this height above the floor give foot points [m; range 0.01..2.0]
+  foot_max_height_m: 0.12
+  # full mode: foot points within this of the edge line are its candidates [px; range 1.0..100.0]
+  foot_band_px: 12.0
+  # full mode: move each edge, row by row, onto the colour step where the floor begins (near its line) and refit the line there
+  refine_edges: true
+  # full mode: edge refinement searches this far either side of the edge line [px; range 1..50]
+  refine_window_px: 6
+  # full mode: a row's floor colour step must be at least this (quantisation units) to be an edge pixel [range 0.0..500.0]
+  refine_min_step: 6.0
   # edge line fit: inlier distance and re-seeding band [px; range 0.5..20.0]
   bridge_tolerance_px: 2.5
   # stages 1-6 run on the image reduced by this factor [one of 1, 2]

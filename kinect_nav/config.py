@@ -151,6 +151,18 @@ class DetectConfig:
                                            "(where Canny misses a low-contrast edge)")
     boundary_fill: bool = opt(True, "full mode: rows without a Canny edge pixel take the dominant-colour region's "
                                     "boundary pixel near the edge line")
+    foot_points: bool = opt(True, "full mode: move each edge onto the foot of the rows' faces: face points just "
+                                  "outward of the floor region, dropped onto the floor plane (depth)")
+    foot_max_height_m: float = opt(0.12, "full mode: face points up to this height above the floor give foot points",
+                                   unit="m", min=0.01, max=2.0)
+    foot_band_px: float = opt(12.0, "full mode: foot points within this of the edge line are its candidates",
+                              unit="px", min=1.0, max=100.0)
+    refine_edges: bool = opt(True, "full mode: move each edge, row by row, onto the colour step where the floor "
+                                   "begins (near its line) and refit the line there")
+    refine_window_px: int = opt(6, "full mode: edge refinement searches this far either side of the edge line",
+                                unit="px", min=1, max=50)
+    refine_min_step: float = opt(6.0, "full mode: a row's floor colour step must be at least this "
+                                      "(quantisation units) to be an edge pixel", min=0.0, max=500.0)
     bridge_tolerance_px: float = opt(2.5, "edge line fit: inlier distance and re-seeding band", unit="px",
                                      min=0.5, max=20.0)
     work_scale: Literal[1, 2] = opt(2, "stages 1-6 run on the image reduced by this factor")

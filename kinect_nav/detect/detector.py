@@ -47,6 +47,8 @@ from kinect_nav.detect.edges import (canny_edges, corresponding_pixels, correspo
 from kinect_nav.detect.growth import directional_growth
 from kinect_nav.detect.octree import NO_COLOR, color_codes, octree_quantize
 from kinect_nav.detect.points import valid_points
+from kinect_nav.detect.footpoints import face_foot_points
+from kinect_nav.detect.refine import refined_line
 from kinect_nav.detect.regions import (candidate_binary_map, dominant_binary_map, dominant_set,
                                       fill_holes, largest_component)
 from kinect_nav.geometry import Intrinsics, Mount, horizon_row
@@ -193,10 +195,12 @@ class Detector:
             cand = corridor_candidates(depth_s, valid, small, mount, cfg.floor_tolerance_m)
             lap("candidates")
         veto = None
+        plane = height_s = None
         if mode == "full" and cfg.floor_fit:
             # beyond the paper: this frame's floor plane, a tight tolerance around it
             plane = fit_floor_plane(depth_s, cand, small, mount)
             resid = floor_residual(depth_s, small, mount, plane)
+            height_s = resid.copy() if cfg.foot_points else None
             np.abs(resid, out=resid)
             off_floor = resid > np.float32(cfg.floor_fine_tolerance_m)
             cand = valid & ~off_floor
@@ -325,6 +329,15 @@ class Detector:
         lap("growth")
         # 10: bridging breaks along the robust edge line (beyond the paper)
         sides = []
+        blur_full = floor_ref = None
+        foot = None
+        if mode == "full" and cfg.foot_points and height_s is not None:
+            fl, fr_ = split_by_centre(*side_boundaries(region_a), centre)
+            foot = []
+            for bmap, side_name in ((fl, "left"), (fr_, "right")):
+                v, u = face_foot_points(depth_s, height_s, bmap, side_name, small, mount, plane,
+                                        cfg.floor_fine_tolerance_m, cfg.foot_max_height_m)
+                foot.append(((v + 0.5) * s - 0.5, (u + 0.5) * s - 0.5))
         for (gr, gc), side_name, allowed, (_, n_root, root_px) in zip(grown, ("left", "right"), allowed_maps,
                                                                           roots):
             line = None
@@ -348,7 +361,19 @@ class Detector:
                 if line is not None and cfg.edge_band_px > 0:
                     near = np.abs(gc - line.col(gr)) <= cfg.edge_band_px
                     gr, gc = gr[near], gc[near]
-                if line is not None and side_b is not None:
+                refined = None
+                if line is not None and foot is not None:
+                    refined = self._foot_line(foot[0 if side_name == "left" else 1], line, gr, gc, s, canny.shape)
+                if line is not None and mode == "full" and cfg.refine_edges and refined is None:
+                    if blur_full is None:
+                        blur_full = cv2.blur(color_roi, (3, 3))
+                        floor_ref = color_q[region_a].mean(axis=0) if region_a.any() else None
+                    if floor_ref is not None:
+                        refined = refined_line(blur_full, floor_ref, line, side_name, cfg.refine_window_px,
+                                               cfg.refine_min_step, cfg.bridge_tolerance_px, cfg.min_edge_pixels)
+                if refined is not None:
+                    gr, gc, line = refined
+                if line is not None and side_b is not None and refined is None:
                     gr, gc = self._boundary_fill(gr, gc, side_b[0 if side_name == "left" else 1], line, s,
                                                  side_name, max(cfg.edge_band_px, 2 * cfg.bridge_tolerance_px))
                 if line is not None:
@@ -359,6 +384,33 @@ class Detector:
         return self._finish(edges, sides, hz, n_cand, stage, dbg, lap, veto, r0, s)
 
     # ------------------------------------------------------------------ helpers
+    def _foot_line(self, foot, line, gr, gc, s, shape):
+        """Beyond the paper: the edge on the foot of the rows' faces (footpoints.py), when enough
+        foot points lie near the edge's line: their line (near the old direction), the foot
+        points and the grown pixels on it.  None: keep the edge as it is."""
+        cfg = self.cfg
+        fr, fc = foot
+        if fr.size == 0:
+            return None
+        near = np.abs(fc - line.col(fr)) <= cfg.foot_band_px
+        span_rows = (line.row_max - line.row_min + 1) / s
+        if int(near.sum()) < max(cfg.min_edge_pixels // 2, 0.25 * span_rows):
+            return None
+        tol = cfg.bridge_tolerance_px
+        new = fit_line(fr[near], fc[near], threshold=tol, slope_hint=line.a, slope_tol=0.15)
+        if new is None or new.n_inliers < max(cfg.min_edge_pixels // 2, 0.5 * int(near.sum())):
+            return None
+        on = near & (np.abs(fc - new.col(fr)) <= tol)
+        pr, pc = np.rint(fr[on]).astype(np.intp), np.rint(fc[on]).astype(np.intp)
+        inside = (pr >= 0) & (pr < shape[0]) & (pc >= 0) & (pc < shape[1])
+        pr, pc = pr[inside], pc[inside]
+        keep = np.abs(gc - new.col(gr)) <= tol
+        rows = np.concatenate([pr, gr[keep]])
+        cols = np.concatenate([pc, gc[keep]])
+        new = dataclasses.replace(new, n=int(rows.size), n_inliers=int(rows.size),
+                                  row_min=min(new.row_min, line.row_min), row_max=max(new.row_max, line.row_max))
+        return rows, cols, new
+
     @staticmethod
     def _boundary_fill(gr, gc, boundary, line, s, side, band):
         """Beyond the paper: rows where the Canny edge is missing (low contrast, a ragged leaf

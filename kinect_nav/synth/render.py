@@ -328,8 +328,12 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
         emit = np.zeros((n, 3), np.float32)      # sky / seen through glass (not lit)
         ao = np.ones(n, np.float32)
     footprint = lam0 / np.float32(intr.fx)
-    codes = np.unique(surf)
-    idx_of = {int(c): np.nonzero(surf == c)[0] for c in codes}
+    # pixel indices per surface code (ascending within each): one stable (radix) sort of the codes
+    order_s = np.argsort(surf, kind="stable")
+    counts = np.bincount(surf, minlength=1)
+    codes = np.nonzero(counts)[0]
+    ends = np.cumsum(counts)
+    idx_of = {int(c): order_s[ends[c] - counts[c]:ends[c]] for c in codes}
     empty = np.zeros(0, np.int64)
 
     def sel(code):
@@ -637,7 +641,7 @@ def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics
     pts = np.rint(pts * 4.0).astype(np.int32)
     ids = np.zeros((H, W), np.int32)
     fill = cv2.fillConvexPoly
-    for j, pt in zip((order + 1).tolist(), list(pts[order])):
+    for j, pt in zip((order + 1).tolist(), pts[order]):
         fill(ids, pt, j, 8, 2)
     idf = ids.reshape(-1)
     pix = np.nonzero(idf)[0]
@@ -654,15 +658,15 @@ def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics
     rays = intr.rays()
     rxp = rays[..., 0].reshape(-1)[pix]
     ryp = rays[..., 1].reshape(-1)[pix]
-    nj = nrm_c[j]
-    denom = rxp * nj[:, 0] + ryp * nj[:, 1] + nj[:, 2]
+    nx, ny, nz = (np.ascontiguousarray(nrm_c[:, k]) for k in range(3))
+    denom = rxp * nx.take(j) + ryp * ny.take(j) + nz.take(j)
     with np.errstate(divide="ignore", invalid="ignore"):
         lz = dpl[j] / denom
     zmin, zmax = zz.min(axis=1), zz.max(axis=1)
-    lz = np.where(np.isfinite(lz) & (lz > 0), lz, zz.mean(axis=1)[j])
-    lz = np.clip(lz, zmin[j], zmax[j])
+    lz = np.where(np.isfinite(lz) & (lz > 0), lz, zz.mean(axis=1).take(j))
+    lz = np.clip(lz, zmin.take(j), zmax.take(j))
     lam[pix] = lz
-    out_id[pix] = keep[j]
+    out_id[pix] = keep.take(j)
     if not local:
         return out_id, lam, (local_a, local_c)
     # leaf-local coordinates from the projected outline (vertex 0 = tip, K/4 = side)
@@ -671,10 +675,11 @@ def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics
     e2 = np.stack([u[:, K // 4] - cu, v[:, K // 4] - cv], axis=1)
     det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
     det = np.where(np.abs(det) < 1e-6, 1e-6, det)
-    pu = (pix % W).astype(np.float32) - cu[j]
-    pv = (pix // W).astype(np.float32) - cv[j]
-    a_ = (pu * e2[j, 1] - pv * e2[j, 0]) / det[j]
-    c_ = (e1[j, 0] * pv - e1[j, 1] * pu) / det[j]
+    pu = (pix % W).astype(np.float32) - cu.take(j)
+    pv = (pix // W).astype(np.float32) - cv.take(j)
+    dj = det.take(j)
+    a_ = (pu * e2[:, 1].take(j) - pv * e2[:, 0].take(j)) / dj
+    c_ = (e1[:, 0].take(j) * pv - e1[:, 1].take(j) * pu) / dj
     local_a[pix] = np.clip(a_, -1.5, 1.5)
     local_c[pix] = np.clip(c_, -1.5, 1.5)
     return out_id, lam, (local_a, local_c)

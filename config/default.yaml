@@ -124,6 +124,10 @@ detect:
   root_pixels_as_edges: true
   # full mode: rows without a Canny edge pixel take the dominant-colour region's boundary pixel near the edge line
   boundary_fill: true
+  # full mode: the corridor-candidate map is every floor-height piece of the dominant colour inside the dominant-colour region, not only the largest (depth holes split it)
+  candidates_in_region: true
+  # full mode: with candidates_in_region, pieces smaller than this share of the largest are dropped (floor seen through gaps in the rows) [range 0.0..1.0]
+  candidate_piece_share: 0.2
   # full mode: move each edge onto the foot of the rows' faces: face points just outward of the floor region, dropped onto the floor plane (depth)
   foot_points: true
   # full mode: face points up to this height above the floor give foot points [m; range 0.01..2.0]

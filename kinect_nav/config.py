@@ -151,6 +151,12 @@ class DetectConfig:
                                            "(where Canny misses a low-contrast edge)")
     boundary_fill: bool = opt(True, "full mode: rows without a Canny edge pixel take the dominant-colour region's "
                                     "boundary pixel near the edge line")
+    candidates_in_region: bool = opt(True, "full mode: the corridor-candidate map is every floor-height piece of "
+                                           "the dominant colour inside the dominant-colour region, not only the "
+                                           "largest (depth holes split it)")
+    candidate_piece_share: float = opt(0.2, "full mode: with candidates_in_region, pieces smaller than this share "
+                                            "of the largest are dropped (floor seen through gaps in the rows)",
+                                       min=0.0, max=1.0)
     foot_points: bool = opt(True, "full mode: move each edge onto the foot of the rows' faces: face points just "
                                   "outward of the floor region, dropped onto the floor plane (depth)")
     foot_max_height_m: float = opt(0.12, "full mode: face points up to this height above the floor give foot points",

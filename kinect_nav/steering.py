@@ -129,6 +129,10 @@ def _ramp(x: float, lo: float, hi: float) -> float:
     return float(min(1.0, max(0.0, (x - lo) / (hi - lo))))
 
 
+#: reasons of a two-edge measurement whose pair is implausible (one edge may still be right)
+_PAIR_FAILURES = ("edges cross", "edge directions disagree", "implausible corridor width")
+
+
 class Steering:
     """Heading/offset with confidence and a temporal alpha-beta filter (one sequence)."""
 
@@ -244,10 +248,18 @@ class Steering:
             return self._final(est)
         # not detected this frame: bounded hold from one edge
         self._since_good += 1
-        if (cfg.filter and self._x is not None and self._width is not None
-                and self._since_good <= cfg.hold_frames and (est.left is None) != (est.right is None)):
-            line = est.left if est.left is not None else est.right
-            sign = -1.0 if est.left is not None else 1.0
+        usable = cfg.filter and self._x is not None and self._width is not None \
+            and self._since_good <= cfg.hold_frames
+        one = None
+        if usable and (est.left is None) != (est.right is None):
+            one = "left" if est.left is not None else "right"
+        elif usable and est.left is not None and est.right is not None and est.reason in _PAIR_FAILURES:
+            # both edges seen but the pair is implausible: one of them is not the corridor's
+            # (a bench's back, a leaf, a bag line); the one the track predicts can be held on
+            one = self._track_side(est, dt)
+        if one is not None:
+            line = est.left if one == "left" else est.right
+            sign = -1.0 if one == "left" else 1.0
             heading = line.heading
             offset = line.x0 + sign * 0.5 * self._width / max(math.cos(heading), 0.5)
             xp = self._x + self._v * dt
@@ -264,6 +276,22 @@ class Steering:
         if self._since_good > cfg.hold_frames:
             self._x = None
         return est
+
+    def _track_side(self, est: Estimate, dt: float) -> Optional[str]:
+        """Of two edges that do not make a plausible pair, the one the track predicts (within
+        half the gates) while the other is outside the gates; None when that is not clear."""
+        cfg = self.cfg
+        xp = self._x + self._v * dt
+        gate = np.array([math.radians(cfg.gate_heading_deg), cfg.gate_offset_m])
+        jumps = {}
+        for name, line, sign in (("left", est.left, -1.0), ("right", est.right, 1.0)):
+            off = line.x0 + sign * 0.5 * self._width / max(math.cos(line.heading), 0.5)
+            jumps[name] = float(np.max(np.abs(np.array([line.heading, off]) - xp) / gate))
+        good = min(jumps, key=jumps.get)
+        bad = "right" if good == "left" else "left"
+        if jumps[good] <= 0.5 and jumps[bad] > 1.0:
+            return good
+        return None
 
     def _init(self, z: np.ndarray, timestamp) -> None:
         self._x = z.astype(np.float64)

@@ -126,3 +126,23 @@ def test_floor_line_rejects_lines_above_the_horizon():
     line = ImageLine(0.0, 320.0, 50, 50, 100, 200, 0.5)        # entirely above the horizon (row 239.5)
     assert floor_line(line, CAL, 480, 239.5) is None
     assert floor_line(None, CAL, 480, 239.5) is None
+
+
+def test_hold_on_the_tracked_edge_when_the_pair_is_implausible():
+    cfg = load_config(None).steering
+    st = Steering(cfg, CAL)
+    for i in range(5):
+        st.update(_det(_line_through(0.45, 0), _line_through(-0.45, 0)), timestamp=i / 30)
+    # the right "edge" jumps out to a bench's back wall: the pair is 1.9 m wide
+    est = st.update(_det(_line_through(0.45, 0), _line_through(-1.45, 0)), timestamp=5 / 30)
+    assert est.detected and est.held
+    assert est.offset_m == pytest.approx(0.0, abs=0.02)
+    assert est.confidence <= 0.5
+    # both edges far from the track: nothing to hold on
+    st2 = Steering(cfg, CAL)
+    for i in range(5):
+        st2.update(_det(_line_through(0.45, 0), _line_through(-0.45, 0)), timestamp=i / 30)
+    assert not st2.update(_det(_line_through(1.45, 0), _line_through(-1.45, 0)), timestamp=5 / 30).detected
+    # no track: an implausible pair is not detected
+    st3 = Steering(cfg, CAL)
+    assert not st3.update(_det(_line_through(0.45, 0), _line_through(-1.45, 0))).detected

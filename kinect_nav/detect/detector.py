@@ -50,7 +50,8 @@ from kinect_nav.detect.points import valid_points
 from kinect_nav.detect.footpoints import face_foot_points
 from kinect_nav.detect.refine import refined_line
 from kinect_nav.detect.regions import (candidate_binary_map, dominant_binary_map, dominant_set,
-                                      fill_holes, largest_component)
+                                      fill_holes, is_dominant, large_components,
+                                      largest_component)
 from kinect_nav.geometry import Intrinsics, Mount, horizon_row
 from kinect_nav.recordings.calibration import Calibration
 
@@ -256,6 +257,10 @@ class Detector:
         # 5: dominant-colour-binary map
         keep = "largest" if mode == "paper" else cfg.dominant_region
         region_b = dominant_binary_map(pidx, dom, region_a, keep, exclude=veto)
+        if mode == "full" and cfg.candidates_in_region:
+            # beyond the paper: depth blotches split the floor-height region; every floor-height
+            # piece of the dominant colour inside the (connected) dominant-colour region is corridor
+            region_a = large_components(is_dominant(pidx, dom) & cand & region_b, cfg.candidate_piece_share)
         if mode != "paper":
             region_a = fill_holes(region_a)
             region_b = fill_holes(region_b)

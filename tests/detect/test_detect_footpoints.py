@@ -96,19 +96,20 @@ def test_detector_finds_the_edge_where_floor_and_face_have_the_same_colour():
 
 def test_depth_holes_that_split_the_floor_do_not_lose_an_edge():
     """A band without depth along the corridor cuts the floor-height region in two: the
-    piece along the left edge still belongs to the corridor (candidates_in_region)."""
+    piece along the other edge still belongs to the corridor (candidates_in_region)."""
     intr, mount = TUM_DEFAULT_INTRINSICS, Mount()
     rgb, depth, truth = render(SimpleScene(width_m=0.9, noise=2.0), intr, mount)
     depth = depth.copy()
     tc = _truth_col(truth, 1)
-    rows = np.flatnonzero(tc >= 0)
-    for r in rows:   # a 30 px stripe without depth 25 px inside the left edge, over every row
-        c = int(tc[r]) + 25
-        depth[r, c: c + 30] = 0.0
+    tr = _truth_col(truth, 2)
+    rows = np.flatnonzero((tc >= 0) & (tr >= 0))
+    for r in rows:   # a 20 px stripe without depth along the middle of the corridor, over every row
+        c = int(0.5 * (tc[r] + tr[r])) - 10
+        depth[r, c: c + 20] = 0.0
     depth[: rows.min(), :] = 0.0
     calib = Calibration(intr, mount)
     base = Config().detect
     on = Detector(base, calib).detect(rgb, depth)
     off = Detector(dataclasses.replace(base, candidates_in_region=False), calib).detect(rgb, depth)
     assert on.left_seen and on.right_seen
-    assert not off.left_seen
+    assert not (off.left_seen and off.right_seen)

@@ -195,7 +195,7 @@ class Detector:
             lap("points")
             cand = corridor_candidates(depth_s, valid, small, mount, cfg.floor_tolerance_m)
             lap("candidates")
-        veto = None
+        veto = blocking = None
         plane = height_s = None
         if mode == "full" and cfg.floor_fit:
             # beyond the paper: this frame's floor plane, a tight tolerance around it
@@ -207,6 +207,10 @@ class Detector:
             cand = valid & ~off_floor
             if cfg.depth_veto:
                 veto = valid & off_floor
+            # for the blocked test: also what stands closer than depth_min_m (a person, a cart
+            # right in front of the sensor has no valid depth but is not floor)
+            near_off = off_floor & (depth_s > 0) & (depth_s < np.float32(cfg.depth_min_m))
+            blocking = (valid & off_floor) | near_off
             lap("floor_fit")
         n_cand = int(np.count_nonzero(cand))
         if dbg is not None:
@@ -386,7 +390,8 @@ class Detector:
                                                row_max=line.row_max + r0)
             sides.append((gr + r0, gc, n_root, line))
         lap("bridge")
-        return self._finish(edges, sides, hz, n_cand, stage, dbg, lap, veto, r0, s)
+        return self._finish(edges, sides, hz, n_cand, stage, dbg, lap, blocking if blocking is not None else veto,
+                            r0, s)
 
     # ------------------------------------------------------------------ helpers
     def _foot_line(self, foot, line, gr, gc, s, shape):

@@ -113,3 +113,4 @@ def test_depth_holes_that_split_the_floor_do_not_lose_an_edge():
     off = Detector(dataclasses.replace(base, candidates_in_region=False), calib).detect(rgb, depth)
     assert on.left_seen and on.right_seen
     assert not (off.left_seen and off.right_seen)
+

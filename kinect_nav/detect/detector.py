@@ -50,8 +50,7 @@ from kinect_nav.detect.points import valid_points
 from kinect_nav.detect.footpoints import face_foot_points
 from kinect_nav.detect.refine import refined_line
 from kinect_nav.detect.regions import (candidate_binary_map, dominant_binary_map, dominant_set,
-                                      fill_holes, is_dominant, large_components,
-                                      largest_component)
+                                      fill_holes, is_dominant, largest_component)
 from kinect_nav.geometry import Intrinsics, Mount, horizon_row
 from kinect_nav.recordings.calibration import Calibration
 
@@ -256,7 +255,17 @@ class Detector:
             dom = dom if len(dom_set) == 1 else dom_set
         lap("quantise")
         # 4: corridor-candidate-binary map
-        region_a = candidate_binary_map(pidx, cand, dom)
+        pieces = None
+        if mode == "full" and cfg.candidates_in_region:
+            dom_mask = is_dominant(pidx, dom)
+            n_lab, labels, stats, _ = cv2.connectedComponentsWithStats((dom_mask & cand).view(np.uint8),
+                                                                       connectivity=8, ltype=cv2.CV_32S)
+            area = stats[:, cv2.CC_STAT_AREA].copy()
+            area[0] = 0
+            region_a = labels == int(np.argmax(area)) if n_lab > 1 else np.zeros(cand.shape, bool)
+            pieces = (n_lab, labels, area, dom_mask)
+        else:
+            region_a = candidate_binary_map(pidx, cand, dom)
         lap("candidate_map")
         # 5: dominant-colour-binary map
         keep = "largest" if mode == "paper" else cfg.dominant_region
@@ -264,7 +273,13 @@ class Detector:
         if mode == "full" and cfg.candidates_in_region:
             # beyond the paper: depth blotches split the floor-height region; every floor-height
             # piece of the dominant colour inside the (connected) dominant-colour region is corridor
-            region_a = large_components(is_dominant(pidx, dom) & cand & region_b, cfg.candidate_piece_share)
+            # (a piece of floor-height dominant colour lies wholly inside one dominant-colour region)
+            n_lab, labels, area, dom_mask = pieces
+            if n_lab > 2:
+                inside = np.bincount(labels[region_b], minlength=n_lab) > 0
+                keep_lab = inside & (area >= max(1.0, cfg.candidate_piece_share * float(area.max())))
+                keep_lab[0] = False
+                region_a = keep_lab[labels]
         if mode != "paper":
             region_a = fill_holes(region_a)
             region_b = fill_holes(region_b)

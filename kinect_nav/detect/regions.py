@@ -16,19 +16,6 @@ def largest_component(mask: np.ndarray, connectivity: int = 8) -> np.ndarray:
     return labels == best
 
 
-def large_components(mask: np.ndarray, share: float, connectivity: int = 8) -> np.ndarray:
-    """The connected regions of a binary map at least ``share`` times the largest one's area (bool)."""
-    m = np.asarray(mask).astype(np.uint8, copy=False)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=connectivity, ltype=cv2.CV_32S)
-    if n <= 1:
-        return np.zeros(m.shape, bool)
-    area = stats[:, cv2.CC_STAT_AREA].copy()
-    area[0] = 0
-    keep = area >= max(1.0, share * float(area.max()))
-    keep[0] = False
-    return keep[labels]
-
-
 def component_overlapping(mask: np.ndarray, reference: np.ndarray, connectivity: int = 8) -> np.ndarray:
     """The connected region of ``mask`` that overlaps ``reference`` most (bool).
 

@@ -209,6 +209,7 @@ def main(argv=None) -> int:
     peak = max((r for _, r in samples), default=None)
     gaps = [b - a for a, b in zip(pings, pings[1:])]
     missed = sum(1 for g in gaps if g > WATCHDOG_S)
+    late = [(round((pings[i] - t0) / 60.0, 2), round(g, 3)) for i, g in enumerate(gaps) if g > 0.75 * WATCHDOG_S]
     fps, p50, p99 = [], [], []
     frames = drive = 0
     for _, ln in status_lines:
@@ -229,6 +230,7 @@ def main(argv=None) -> int:
         "rss_after_warmup_mb": rss_warm, "rss_end_mb": rss_end, "rss_growth_pct": growth, "rss_peak_mb": peak,
         "watchdog_interval_s": WATCHDOG_S, "watchdog_pings": len(pings),
         "watchdog_max_gap_s": max(gaps) if gaps else None, "watchdog_missed": missed,
+        "watchdog_late_gaps": late,  # (minute of the run, gap in s) for gaps > 0.75 of the interval
         "frames": frames, "drive": drive, "fps_mean": statistics.fmean(fps) if fps else None,
         "latency_p50_ms_median": statistics.median(p50) if p50 else None,
         "latency_p99_ms_max": max(p99) if p99 else None,
@@ -244,6 +246,8 @@ def main(argv=None) -> int:
     print(f"  RSS peak {f(peak)} MB (target < 200 MB)")
     print(f"  watchdog: {len(pings)} pings, longest gap {f(res['watchdog_max_gap_s'], 2)} s for a "
           f"{WATCHDOG_S:g} s interval, missed {missed} (target 0)")
+    if late:
+        print("  gaps over 0.75 of the interval (minute, seconds): " + ", ".join(f"{m} min {g} s" for m, g in late))
     print(f"  {frames} frames, {drive} DRIVE, {f(res['fps_mean'])} fps mean; latency p50 {f(res['latency_p50_ms_median'])} ms "
           f"(median of 10 s windows), p99 {f(res['latency_p99_ms_median'])} ms median / "
           f"{f(res['latency_p99_ms_max'])} ms worst window")

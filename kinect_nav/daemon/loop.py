@@ -64,6 +64,9 @@ LINK_STALL_S = 2.0
 IDLE_STEP_S = 0.1
 #: STOP(sensor fault) is repeated at least this often while the camera is down
 FAULT_REPEAT_S = 1.0
+#: an iteration (read + process + send) longer than this is logged as slow (a quarter of the
+#: watchdog interval when that is shorter)
+SLOW_ITERATION_S = 1.0
 
 
 def _default_capture_factory(config):
@@ -166,6 +169,7 @@ class Daemon:
                     self._camera_down_step()
                     self._tick()
                     continue
+                t_start = time.monotonic()
                 try:
                     frame = self.capture.read(self.config.capture.timeout_s)
                 except EndOfStream:
@@ -176,7 +180,9 @@ class Daemon:
                     self._camera_failed(exc)
                     self._tick()
                     continue
+                t_read = time.monotonic()
                 self._process(frame)
+                self._check_slow(t_start, t_read, time.monotonic())
                 self._tick()
         finally:
             self._shutdown()
@@ -216,6 +222,20 @@ class Daemon:
         command = self.policy.decide(result)
         self._send(command, arrival)
         self._progress = True
+
+    def _check_slow(self, t_start: float, t_read: float, t_done: float) -> None:
+        """Warn about an iteration long enough to endanger the watchdog (diagnostics for the journal)."""
+        limit = SLOW_ITERATION_S
+        if self.notifier.watchdog_s is not None:
+            limit = min(limit, self.notifier.watchdog_s / 4.0)
+        if t_done - t_start < limit:
+            return
+        self.stats.slow_iterations += 1
+        if self.stats.slow_iterations <= 5 or self.stats.slow_iterations % 100 == 0:
+            # read longer than a frame period is a late frame (or a pause of the process), not a hang
+            log.warning("slow iteration %d: %.0f ms (waiting for the frame %.0f ms, processing and sending "
+                        "%.0f ms)", self.stats.slow_iterations, (t_done - t_start) * 1000,
+                        (t_read - t_start) * 1000, (t_done - t_read) * 1000)
 
     def _log_bad(self, text: str) -> None:
         # the first few in full, then one in 100 (a corrupt recording must not flood the journal)
@@ -369,6 +389,10 @@ class Daemon:
             self._link_up = link_up
             self.notifier.status(self._readiness_text())
         if self._progress and self.notifier.watchdog_due(now) and self._link_served(now):
+            last = self.notifier.last_watchdog
+            if self.notifier.watchdog_s is not None and now - last > 0.75 * self.notifier.watchdog_s:
+                log.warning("watchdog ping %.0f ms after the previous one (interval %.0f ms)",
+                            (now - last) * 1000, self.notifier.watchdog_s * 1000)
             self.notifier.watchdog(now)
         self._progress = False
         if now >= self._next_status:

@@ -150,6 +150,11 @@ class Notifier:
             fields["STATUS"] = status
         return self.notify(**fields)
 
+    @property
+    def last_watchdog(self) -> float:
+        """time.monotonic of the last WATCHDOG=1 sent (-inf before the first)."""
+        return self._last_watchdog
+
     def watchdog_due(self, now: Optional[float] = None) -> bool:
         """True when a watchdog ping is due (half the interval since the last one)."""
         if self._sock is None or self.watchdog_s is None:

@@ -48,6 +48,7 @@ class LoopStats:
         self.pipeline_errors = 0
         self.link_errors = 0
         self.reloads = 0
+        self.slow_iterations = 0
         self._w_start = self.started
         self._w_frames = 0
         self._w_detected = 0

@@ -390,7 +390,8 @@ class Daemon:
             self.notifier.status(self._readiness_text())
         if self._progress and self.notifier.watchdog_due(now) and self._link_served(now):
             last = self.notifier.last_watchdog
-            if self.notifier.watchdog_s is not None and now - last > 0.75 * self.notifier.watchdog_s:
+            if (self.notifier.watchdog_s is not None and math.isfinite(last)
+                    and now - last > 0.75 * self.notifier.watchdog_s):
                 log.warning("watchdog ping %.0f ms after the previous one (interval %.0f ms)",
                             (now - last) * 1000, self.notifier.watchdog_s * 1000)
             self.notifier.watchdog(now)

@@ -4,7 +4,11 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench soak clean distclean config-template
+.PHONY: run test bench accuracy soak clean distclean config-template
+
+# the synthetic suite the benchmarks and the accuracy report run on (generated once)
+SUITE      := out/suite
+SUITE_SEED ?= 29
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,12 +24,21 @@ run: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
-bench: $(STAMP)
-	$(PY) benchmarks/bench_detect.py
+$(SUITE)/suite.json: | $(STAMP)
+	$(VENV)/bin/kinect-nav synth $(SUITE) --suite --seed $(SUITE_SEED)
+
+## Speed: detector per stage on one thread over the suite, then the motor link round trip.
+bench: $(STAMP) $(SUITE)/suite.json
+	$(PY) benchmarks/bench_detect.py $(SUITE) --repeat 3
 	$(PY) benchmarks/bench_link.py
 
+## Accuracy per scenario family, with the depth-only and colour-only baselines (docs/accuracy.md).
+accuracy: $(STAMP) $(SUITE)/suite.json
+	$(VENV)/bin/kinect-nav eval $(SUITE) --compare --out out/accuracy.json
+
+## An hour of simulated driving: memory growth, watchdog pings, latency (docs/performance.md).
 soak: $(STAMP)
-	$(PY) benchmarks/soak.py
+	$(PY) benchmarks/soak.py --minutes 60
 
 config-template: $(STAMP)
 	$(VENV)/bin/kinect-nav config template > config/default.yaml

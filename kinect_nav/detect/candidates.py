@@ -13,6 +13,19 @@ import numpy as np
 from kinect_nav.geometry import Intrinsics, Mount, depth_to_world, world_heights
 
 _FACTOR_CACHE: dict = {}
+_WORLD_CACHE: dict = {}
+
+
+def _cached(cache: dict, key, build) -> np.ndarray:
+    """A read-only per-calibration array, built once (a handful of calibrations at most)."""
+    f = cache.get(key)
+    if f is None:
+        f = build()
+        f.setflags(write=False)
+        if len(cache) > 16:
+            cache.clear()
+        cache[key] = f
+    return f
 
 
 def height_factor(intr: Intrinsics, mount: Mount) -> np.ndarray:
@@ -22,15 +35,8 @@ def height_factor(intr: Intrinsics, mount: Mount) -> np.ndarray:
     ``geometry.world_heights`` of a unit depth map is the whole per-calibration
     work; each frame then costs one multiply.
     """
-    key = (intr, mount)
-    f = _FACTOR_CACHE.get(key)
-    if f is None:
-        f = world_heights(np.ones((intr.height, intr.width), np.float32), intr, mount).astype(np.float32)
-        f.setflags(write=False)
-        if len(_FACTOR_CACHE) > 16:
-            _FACTOR_CACHE.clear()
-        _FACTOR_CACHE[key] = f
-    return f
+    return _cached(_FACTOR_CACHE, (intr, mount), lambda: world_heights(
+        np.ones((intr.height, intr.width), np.float32), intr, mount).astype(np.float32))
 
 
 def corridor_candidates(depth_m: np.ndarray, valid: np.ndarray, intr: Intrinsics, mount: Mount,
@@ -48,21 +54,10 @@ def corridor_candidates(depth_m: np.ndarray, valid: np.ndarray, intr: Intrinsics
 
 # --------------------------------------------------------------------------- beyond the paper: the local floor
 
-_WORLD_CACHE: dict = {}
-
-
 def world_factors(intr: Intrinsics, mount: Mount) -> np.ndarray:
     """Per-pixel (3, H, W) float32 factors: the paper-frame point is depth * factors (cached)."""
-    key = (intr, mount)
-    f = _WORLD_CACHE.get(key)
-    if f is None:
-        w = depth_to_world(np.ones((intr.height, intr.width), np.float32), intr, mount)
-        f = np.ascontiguousarray(np.moveaxis(w, -1, 0), dtype=np.float32)
-        f.setflags(write=False)
-        if len(_WORLD_CACHE) > 16:
-            _WORLD_CACHE.clear()
-        _WORLD_CACHE[key] = f
-    return f
+    return _cached(_WORLD_CACHE, (intr, mount), lambda: np.ascontiguousarray(np.moveaxis(
+        depth_to_world(np.ones((intr.height, intr.width), np.float32), intr, mount), -1, 0), dtype=np.float32))
 
 
 def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsics, mount: Mount,

@@ -200,25 +200,12 @@ def register_depth(depth_ir_m: np.ndarray, depth_intr: Intrinsics, color_intr: I
     idx = vc[inside] * color_intr.width + uc[inside]
     zc = zc[inside]
     out = np.full(color_intr.width * color_intr.height, np.inf, dtype=np.float32)
-    np.minimum.at(out, idx, zc) if (_FAST_UFUNC_AT or idx.size < 2000) else _zbuffer(out, idx, zc)
+    np.minimum.at(out, idx, zc)  # z-buffer: the nearest point wins (fast ufunc.at since numpy 1.25)
     out[np.isinf(out)] = 0.0
     out = out.reshape(color_intr.height, color_intr.width)
     if fill_holes:
         out = _fill_small_holes(out)
     return out
-
-
-#: numpy >= 1.25 has a fast ufunc.at (0.5 ms for 300k points, vs ~35 ms for the lexsort below)
-_FAST_UFUNC_AT = tuple(int(x) for x in np.__version__.split(".")[:2]) >= (1, 25)
-
-
-def _zbuffer(out: np.ndarray, idx: np.ndarray, z: np.ndarray) -> None:
-    """out[idx] = min(out[idx], z) for repeated idx, faster than np.minimum.at."""
-    order = np.lexsort((z, idx))  # by pixel, then nearest first
-    idx_s, z_s = idx[order], z[order]
-    first = np.ones(idx_s.size, dtype=bool)
-    first[1:] = idx_s[1:] != idx_s[:-1]
-    out[idx_s[first]] = np.minimum(out[idx_s[first]], z_s[first])
 
 
 def _fill_small_holes(depth: np.ndarray) -> np.ndarray:

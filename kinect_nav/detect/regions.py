@@ -8,30 +8,24 @@ import numpy as np
 
 def largest_component(mask: np.ndarray, connectivity: int = 8) -> np.ndarray:
     """The largest connected region of a binary map (bool), empty if there is none."""
-    m = np.asarray(mask).astype(np.uint8, copy=False)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=connectivity, ltype=cv2.CV_32S)
-    if n <= 1:
-        return np.zeros(m.shape, bool)
-    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    return labels == best
+    return component_overlapping(mask, None, connectivity)
 
 
-def component_overlapping(mask: np.ndarray, reference: np.ndarray, connectivity: int = 8) -> np.ndarray:
+def component_overlapping(mask: np.ndarray, reference: np.ndarray | None, connectivity: int = 8) -> np.ndarray:
     """The connected region of ``mask`` that overlaps ``reference`` most (bool).
 
-    When nothing overlaps (an empty reference), the largest region is returned.
+    When nothing overlaps (an empty or absent reference), the largest region is returned.
     """
     m = np.asarray(mask).astype(np.uint8, copy=False)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=connectivity, ltype=cv2.CV_32S)
     if n <= 1:
         return np.zeros(m.shape, bool)
-    ov = np.bincount(labels[np.asarray(reference, bool)], minlength=n)
-    ov[0] = 0
-    if ov.max() == 0:
-        best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    else:
-        best = int(np.argmax(ov))
-    return labels == best
+    if reference is not None:
+        ov = np.bincount(labels[np.asarray(reference, bool)], minlength=n)
+        ov[0] = 0
+        if ov.max() > 0:
+            return labels == int(np.argmax(ov))
+    return labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
 
 
 def is_dominant(palette_index: np.ndarray, dominant) -> np.ndarray:

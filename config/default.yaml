@@ -132,6 +132,10 @@ detect:
   foot_points: true
   # full mode: face points up to this height above the floor give foot points [m; range 0.01..2.0]
   foot_max_height_m: 0.12
+  # full mode: a side without a Canny edge line takes the line of its foot points alone (depth), when they are straight enough
+  foot_fallback: true
+  # full mode: foot_fallback needs this share of the side's foot points on one line [range 0.0..1.0]
+  foot_fallback_inliers: 0.5
   # full mode: foot points within this of the edge line are its candidates [px; range 1.0..100.0]
   foot_band_px: 12.0
   # full mode: move each edge, row by row, onto the colour step where the floor begins (near its line) and refit the line there

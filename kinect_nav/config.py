@@ -161,6 +161,10 @@ class DetectConfig:
                                   "outward of the floor region, dropped onto the floor plane (depth)")
     foot_max_height_m: float = opt(0.12, "full mode: face points up to this height above the floor give foot points",
                                    unit="m", min=0.01, max=2.0)
+    foot_fallback: bool = opt(True, "full mode: a side without a Canny edge line takes the line of its foot "
+                                    "points alone (depth), when they are straight enough")
+    foot_fallback_inliers: float = opt(0.5, "full mode: foot_fallback needs this share of the side's foot points "
+                                            "on one line", min=0.0, max=1.0)
     foot_band_px: float = opt(12.0, "full mode: foot points within this of the edge line are its candidates",
                               unit="px", min=1.0, max=100.0)
     refine_edges: bool = opt(True, "full mode: move each edge, row by row, onto the colour step where the floor "

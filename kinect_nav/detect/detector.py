@@ -370,14 +370,14 @@ class Detector:
                 # (the first floor pixel of the colour boundary) is an edge pixel
                 gr = np.concatenate([gr, root_px[0]])
                 gc = np.concatenate([gc, root_px[1]])
+            # the root edge (the floor's own boundary) tells the edge's direction: a line
+            # through bag ends or a stain is not a candidate
+            hint = None
+            if mode != "paper" and root_px[0].size >= 16:
+                rl_ = fit_line(root_px[0], root_px[1], threshold=2 * s + 1.0)
+                if rl_ is not None and rl_.n_inliers >= 0.4 * root_px[0].size:
+                    hint = rl_.a
             if mode != "paper" and cfg.bridge_gaps and gr.size:
-                # the root edge (the floor's own boundary) tells the edge's direction: a line
-                # through bag ends or a stain is not a candidate
-                hint = None
-                if root_px[0].size >= 16:
-                    rl_ = fit_line(root_px[0], root_px[1], threshold=2 * s + 1.0)
-                    if rl_ is not None and rl_.n_inliers >= 0.4 * root_px[0].size:
-                        hint = rl_.a
                 gr, gc, line = bridge_gaps(allowed, gr, gc, side_name, 0, canny.shape[0] - 1,
                                            cfg.bridge_tolerance_px, min_pixels=cfg.min_edge_pixels,
                                            band=max(cfg.edge_band_px, 2 * cfg.bridge_tolerance_px),
@@ -387,7 +387,7 @@ class Detector:
                     gr, gc = gr[near], gc[near]
                 refined = None
                 if line is not None and foot is not None:
-                    refined = self._foot_line(foot[0 if side_name == "left" else 1], line, gr, gc, s, canny.shape)
+                    refined = self._foot_line(foot[0 if side_name == "left" else 1], line, gr, gc, s, canny)
                 if line is not None and mode == "full" and cfg.refine_edges and refined is None:
                     if blur_full is None:
                         blur_full = cv2.blur(color_roi, (3, 3))
@@ -400,16 +400,23 @@ class Detector:
                 if line is not None and side_b is not None and refined is None:
                     gr, gc = self._boundary_fill(gr, gc, side_b[0 if side_name == "left" else 1], line, s,
                                                  side_name, max(cfg.edge_band_px, 2 * cfg.bridge_tolerance_px))
-                if line is not None:
-                    line = dataclasses.replace(line, b=line.b - line.a * r0, row_min=line.row_min + r0,
-                                               row_max=line.row_max + r0)
+            if line is None and foot is not None and cfg.foot_fallback:
+                # beyond the paper: no usable Canny edge on this side (low contrast, texture, a
+                # break at the wrong place), but the rows' faces stand on the floor: their
+                # foot points alone give the edge
+                fb = self._foot_only(foot[0 if side_name == "left" else 1], hint, canny, s)
+                if fb is not None:
+                    gr, gc, line = fb
+            if line is not None:
+                line = dataclasses.replace(line, b=line.b - line.a * r0, row_min=line.row_min + r0,
+                                           row_max=line.row_max + r0)
             sides.append((gr + r0, gc, n_root, line))
         lap("bridge")
         return self._finish(edges, sides, hz, n_cand, stage, dbg, lap, blocking if blocking is not None else veto,
                             r0, s)
 
     # ------------------------------------------------------------------ helpers
-    def _foot_line(self, foot, line, gr, gc, s, shape):
+    def _foot_line(self, foot, line, gr, gc, s, canny):
         """Beyond the paper: the edge on the foot of the rows' faces (footpoints.py), when enough
         foot points lie near the edge's line: their line (near the old direction), the foot
         points and the grown pixels on it.  None: keep the edge as it is."""
@@ -427,14 +434,53 @@ class Detector:
             return None
         on = near & (np.abs(fc - new.col(fr)) <= tol)
         pr, pc = np.rint(fr[on]).astype(np.intp), np.rint(fc[on]).astype(np.intp)
-        inside = (pr >= 0) & (pr < shape[0]) & (pc >= 0) & (pc < shape[1])
+        inside = (pr >= 0) & (pr < canny.shape[0]) & (pc >= 0) & (pc < canny.shape[1])
         pr, pc = pr[inside], pc[inside]
         keep = np.abs(gc - new.col(gr)) <= tol
-        rows = np.concatenate([pr, gr[keep]])
-        cols = np.concatenate([pc, gc[keep]])
-        new = dataclasses.replace(new, n=int(rows.size), n_inliers=int(rows.size),
-                                  row_min=min(new.row_min, line.row_min), row_max=max(new.row_max, line.row_max))
+        lo, hi = min(new.row_min, line.row_min), max(new.row_max, line.row_max)
+        cr, cc = self._canny_on_line(canny, new, lo, hi, tol)
+        rows = np.concatenate([pr, gr[keep], cr])
+        cols = np.concatenate([pc, gc[keep], cc])
+        new = dataclasses.replace(new, n=int(rows.size), n_inliers=int(rows.size), row_min=lo, row_max=hi)
         return rows, cols, new
+
+    @staticmethod
+    def _canny_on_line(canny, line, lo, hi, tol):
+        """The Canny pixels within ``tol`` of ``line`` in rows lo..hi (an edge placed by depth
+        takes the image's own edge pixels along it, wherever the colour regions end)."""
+        lo, hi = max(int(lo), 0), min(int(hi), canny.shape[0] - 1)
+        if hi < lo:
+            return np.zeros(0, np.intp), np.zeros(0, np.intp)
+        cr, cc = np.nonzero(canny[lo: hi + 1])
+        cr = cr + lo
+        near = np.abs(cc - line.col(cr)) <= tol
+        return cr[near], cc[near]
+
+    def _foot_only(self, foot, hint, canny, s):
+        """The edge from its foot points alone (no Canny line): their robust line, near the root
+        edge's direction when known, with the foot points and the Canny pixels on it."""
+        cfg = self.cfg
+        fr, fc = foot
+        need = max(cfg.min_edge_pixels // 2, 8)
+        if fr.size < need:
+            return None
+        tol = cfg.bridge_tolerance_px
+        line = fit_line(fr, fc, threshold=tol, slope_hint=hint, slope_tol=0.15 if hint is not None else 0.35)
+        if line is None or line.n_inliers < max(need, cfg.foot_fallback_inliers * fr.size):
+            return None
+        on = np.abs(fc - line.col(fr)) <= tol
+        pr, pc = np.rint(fr[on]).astype(np.intp), np.rint(fc[on]).astype(np.intp)
+        hh, ww = canny.shape
+        inside = (pr >= 0) & (pr < hh) & (pc >= 0) & (pc < ww)
+        pr, pc = pr[inside], pc[inside]
+        if pr.size < need:
+            return None
+        lo, hi = int(pr.min()), int(pr.max())
+        cr, cc = self._canny_on_line(canny, line, lo, hi, tol)
+        rows = np.concatenate([pr, cr])
+        cols = np.concatenate([pc, cc])
+        line = dataclasses.replace(line, n=int(rows.size), n_inliers=int(rows.size), row_min=lo, row_max=hi)
+        return rows, cols, line
 
     @staticmethod
     def _boundary_fill(gr, gc, boundary, line, s, side, band):

@@ -82,3 +82,32 @@ def test_other_modes_run(mode):
 def test_work_scale_one():
     det, p, r = _run(SimpleScene(), sets=["detect.work_scale=1"])
     assert r > 0.9
+
+
+def test_foot_fallback_line_from_foot_points_takes_the_canny_pixels_on_it():
+    """A side without a Canny line: its foot points (with outliers) give the line, and the
+    Canny pixels along that line, wherever they are, become its edge pixels."""
+    from kinect_nav.recordings import default_calibration
+
+    cfg = load_config(None)
+    det = Detector(cfg.detect, default_calibration("tum"))
+    rng = np.random.default_rng(3)
+    fr = np.arange(250.0, 470.0, 2.0)
+    fc = 0.8 * fr + 60.0 + rng.normal(0, 0.4, fr.size)
+    out_r = rng.uniform(250, 470, 20)
+    out_c = rng.uniform(0, 640, 20)
+    foot = (np.concatenate([fr, out_r]), np.concatenate([fc, out_c]))
+    canny = np.zeros((480, 640), np.uint8)
+    rows = np.arange(260, 460)
+    canny[rows, np.rint(0.8 * rows + 60.0).astype(int)] = 255       # the edge, unseen by the growth
+    canny[rows, np.rint(0.3 * rows + 300.0).astype(int)] = 255      # another line, not on it
+    got = det._foot_only(foot, None, canny, 2)
+    assert got is not None
+    r, c, line = got
+    assert abs(line.a - 0.8) < 0.01 and abs(line.b - 60.0) < 3.0
+    assert np.all(np.abs(c - (0.8 * r + 60.0)) <= cfg.detect.bridge_tolerance_px + 0.5)
+    on_canny = canny[r, c] > 0
+    assert on_canny.sum() >= rows.size * 0.9          # the Canny edge along the line is collected
+    # too few or scattered foot points: no line
+    assert det._foot_only((out_r, out_c), None, canny, 2) is None
+    assert det._foot_only((fr[:5], fc[:5]), None, canny, 2) is None

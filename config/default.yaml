@@ -136,6 +136,12 @@ detect:
   foot_fallback: true
   # full mode: foot_fallback needs this share of the side's foot points on one line [range 0.0..1.0]
   foot_fallback_inliers: 0.5
+  # full mode: an edge with a row's faces standing inward of it (floor seen through a gap in the row) moves onto their line
+  inner_row_line: true
+  # full mode: inner_row_line needs this share of the inward foot points on one line [range 0.0..1.0]
+  inner_line_inliers: 0.5
+  # full mode: the inner line and the edge must meet this close to the horizon (parallel on the floor) [px; range 1.0..500.0]
+  inner_line_horizon_px: 25.0
   # full mode: foot points within this of the edge line are its candidates [px; range 1.0..100.0]
   foot_band_px: 12.0
   # full mode: move each edge, row by row, onto the colour step where the floor begins (near its line) and refit the line there

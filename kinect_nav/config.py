@@ -165,6 +165,12 @@ class DetectConfig:
                                     "points alone (depth), when they are straight enough")
     foot_fallback_inliers: float = opt(0.5, "full mode: foot_fallback needs this share of the side's foot points "
                                             "on one line", min=0.0, max=1.0)
+    inner_row_line: bool = opt(True, "full mode: an edge with a row's faces standing inward of it (floor seen "
+                                     "through a gap in the row) moves onto their line")
+    inner_line_inliers: float = opt(0.5, "full mode: inner_row_line needs this share of the inward foot points on "
+                                          "one line", min=0.0, max=1.0)
+    inner_line_horizon_px: float = opt(25.0, "full mode: the inner line and the edge must meet this close to the "
+                                             "horizon (parallel on the floor)", unit="px", min=1.0, max=500.0)
     foot_band_px: float = opt(12.0, "full mode: foot points within this of the edge line are its candidates",
                               unit="px", min=1.0, max=100.0)
     refine_edges: bool = opt(True, "full mode: move each edge, row by row, onto the colour step where the floor "

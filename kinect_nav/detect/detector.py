@@ -355,6 +355,7 @@ class Detector:
         sides = []
         blur_full = floor_ref = None
         foot = None
+        inners: list = []
         if mode == "full" and cfg.foot_points and height_s is not None:
             fl, fr_ = split_by_centre(*side_boundaries(region_a), centre)
             foot = []
@@ -397,6 +398,8 @@ class Detector:
                                                cfg.refine_min_step, cfg.bridge_tolerance_px, cfg.min_edge_pixels)
                 if refined is not None:
                     gr, gc, line = refined
+                if line is not None and foot is not None and cfg.inner_row_line:
+                    inners.append(self._inner_line(foot[0 if side_name == "left" else 1], line, side_name, canny))
                 if line is not None and side_b is not None and refined is None:
                     gr, gc = self._boundary_fill(gr, gc, side_b[0 if side_name == "left" else 1], line, s,
                                                  side_name, max(cfg.edge_band_px, 2 * cfg.bridge_tolerance_px))
@@ -407,10 +410,18 @@ class Detector:
                 fb = self._foot_only(foot[0 if side_name == "left" else 1], hint, canny, s)
                 if fb is not None:
                     gr, gc, line = fb
+            if len(inners) < len(sides) + 1:
+                inners.append(None)
+            sides.append([gr, gc, n_root, line])
+        if any(i is not None for i in inners):
+            self._take_inner_lines(sides, inners, lambda u: horizon_row(intr, mount, float(u)) - r0)
+        for sd in sides:
+            gr, gc, n_root, line = sd
             if line is not None:
                 line = dataclasses.replace(line, b=line.b - line.a * r0, row_min=line.row_min + r0,
                                            row_max=line.row_max + r0)
-            sides.append((gr + r0, gc, n_root, line))
+            sd[0], sd[3] = gr + r0, line
+        sides = [tuple(sd) for sd in sides]
         lap("bridge")
         return self._finish(edges, sides, hz, n_cand, stage, dbg, lap, blocking if blocking is not None else veto,
                             r0, s)
@@ -455,6 +466,65 @@ class Detector:
         cr = cr + lo
         near = np.abs(cc - line.col(cr)) <= tol
         return cr[near], cc[near]
+
+    def _take_inner_lines(self, sides, inners, horizon):
+        # horizon(u): the horizon's row at column u (ROI coordinates)
+        """Replace a side's line by its inner candidate when that candidate and the other side's
+        line meet at the horizon (a corridor's edges are parallel on the floor) and the current
+        line does not meet it as well."""
+        tol = self.cfg.inner_line_horizon_px
+
+        def miss(a, b):
+            da = a.a - b.a
+            if abs(da) < 1e-6:
+                return math.inf
+            row = (b.b - a.b) / da
+            hz = horizon(a.col(row))
+            return abs(row - hz) if math.isfinite(hz) else math.inf
+
+        for k in (0, 1):
+            cand, other = inners[k], sides[1 - k][3]
+            if cand is None or other is None or sides[k][3] is None:
+                continue
+            new, old = cand[2], sides[k][3]
+            if new.n < self.cfg.min_edge_pixels or \
+                    new.row_max - new.row_min < max(20, 0.25 * (old.row_max - old.row_min)):
+                continue   # too short to overrule the edge
+            m_new, m_old = miss(new, other), miss(old, other)
+            if m_new <= tol and m_new < m_old:
+                sides[k][0], sides[k][1], sides[k][3] = cand
+
+    def _inner_line(self, foot, line, side, canny):
+        """Beyond the paper: floor seen through a gap in a row (or a side path) puts the edge on
+        the next row out; the row's own faces beyond the gap then stand inward of that line.
+        When enough foot points inward of ``line`` lie on one line, that line is a candidate
+        (its foot points and the Canny pixels on it; :meth:`_take_inner_lines` decides).
+        None: no candidate."""
+        cfg = self.cfg
+        fr, fc = foot
+        if fr.size == 0:
+            return None
+        tol = cfg.bridge_tolerance_px
+        inward = 1.0 if side == "left" else -1.0
+        sel = (fc - line.col(fr)) * inward > 3 * tol
+        need = max(cfg.min_edge_pixels // 2, 12)
+        if int(sel.sum()) < need:
+            return None
+        new = fit_line(fr[sel], fc[sel], threshold=tol)
+        if new is None or new.n_inliers < max(need, cfg.inner_line_inliers * int(sel.sum())):
+            return None
+        on = sel & (np.abs(fc - new.col(fr)) <= tol)
+        pr, pc = np.rint(fr[on]).astype(np.intp), np.rint(fc[on]).astype(np.intp)
+        hh, ww = canny.shape
+        inside = (pr >= 0) & (pr < hh) & (pc >= 0) & (pc < ww)
+        pr, pc = pr[inside], pc[inside]
+        if pr.size < need:
+            return None
+        lo, hi = int(pr.min()), int(pr.max())
+        cr, cc = self._canny_on_line(canny, new, lo, hi, tol)
+        rows, cols = np.concatenate([pr, cr]), np.concatenate([pc, cc])
+        new = dataclasses.replace(new, n=int(rows.size), n_inliers=int(rows.size), row_min=lo, row_max=hi)
+        return rows, cols, new
 
     def _foot_only(self, foot, hint, canny, s):
         """The edge from its foot points alone (no Canny line): their robust line, near the root

@@ -111,3 +111,47 @@ def test_foot_fallback_line_from_foot_points_takes_the_canny_pixels_on_it():
     # too few or scattered foot points: no line
     assert det._foot_only((out_r, out_c), None, canny, 2) is None
     assert det._foot_only((fr[:5], fc[:5]), None, canny, 2) is None
+
+
+def _iline(a, b, lo, hi, n=100):
+    from kinect_nav.detect.bridge import ImageLine
+
+    return ImageLine(a, b, n, n, lo, hi, 0.5)
+
+
+@pytest.mark.parametrize("inner_b,inner_span,taken", [
+    (500.0, (150, 300), True),     # meets the right edge at the horizon: the row's own line
+    (560.0, (150, 300), False),    # meets it 32 px below the horizon: not parallel on the floor
+    (500.0, (150, 160), False),    # too short to overrule the edge
+])
+def test_inner_row_line_replaces_an_edge_seen_through_a_gap(inner_b, inner_span, taken):
+    from kinect_nav.recordings import default_calibration
+
+    det = Detector(load_config(None).detect, default_calibration("tum"))
+    horizon = lambda u: 100.0  # noqa: E731
+    right = _iline(0.9, 310.0, 120, 470)              # vanishing point (row 100, col 400)
+    outer = _iline(-1.3, 398.0, 200, 470)             # meets the right edge at row 40: not the corridor's
+    inner = _iline(-1.0, inner_b, *inner_span)
+    px = (np.arange(3), np.arange(3))
+    sides = [[np.zeros(1, np.intp), np.zeros(1, np.intp), 50, outer], [np.zeros(1), np.zeros(1), 50, right]]
+    det._take_inner_lines(sides, [(px[0], px[1], inner), None], horizon)
+    assert (sides[0][3] is inner) == taken
+    assert sides[1][3] is right
+    if taken:
+        assert sides[0][0] is px[0]
+
+
+def test_inner_line_candidate_from_foot_points_inward_of_the_edge():
+    from kinect_nav.recordings import default_calibration
+
+    det = Detector(load_config(None).detect, default_calibration("tum"))
+    outer = _iline(-1.3, 398.0, 200, 470)
+    rows = np.arange(150.0, 300.0)
+    foot = (rows, -1.0 * rows + 500.0)                # the near row's faces, inward (right) of the outer line
+    canny = np.zeros((480, 640), np.uint8)
+    got = det._inner_line(foot, outer, "left", canny)
+    assert got is not None and abs(got[2].a + 1.0) < 0.01 and abs(got[2].b - 500.0) < 1.0
+    # foot points on or outward of the edge give no candidate
+    assert det._inner_line((rows, -1.3 * rows + 398.0), outer, "left", canny) is None
+    assert det._inner_line(foot, _iline(-1.0, 500.0, 150, 300), "left", canny) is None
+    assert det._inner_line(foot, outer, "right", canny) is None

@@ -142,6 +142,12 @@ detect:
   inner_line_inliers: 0.5
   # full mode: the inner line and the edge must meet this close to the horizon (parallel on the floor) [px; range 1.0..500.0]
   inner_line_horizon_px: 25.0
+  # full mode: each edge takes the Canny pixels right on its line beyond the pixels found, up to the horizon and down to the image's bottom
+  extend_edges: true
+  # full mode: extend_edges takes Canny pixels this close to the line [px; range 0.0..10.0]
+  extend_tolerance_px: 1.5
+  # full mode: extend_edges stops this far below the horizon (both edges meet there) [px; range 0.0..200.0]
+  extend_horizon_gap_px: 12.0
   # full mode: foot points within this of the edge line are its candidates [px; range 1.0..100.0]
   foot_band_px: 12.0
   # full mode: move each edge, row by row, onto the colour step where the floor begins (near its line) and refit the line there

@@ -171,6 +171,12 @@ class DetectConfig:
                                           "one line", min=0.0, max=1.0)
     inner_line_horizon_px: float = opt(25.0, "full mode: the inner line and the edge must meet this close to the "
                                              "horizon (parallel on the floor)", unit="px", min=1.0, max=500.0)
+    extend_edges: bool = opt(True, "full mode: each edge takes the Canny pixels right on its line beyond the "
+                                   "pixels found, up to the horizon and down to the image's bottom")
+    extend_tolerance_px: float = opt(1.5, "full mode: extend_edges takes Canny pixels this close to the line",
+                                     unit="px", min=0.0, max=10.0)
+    extend_horizon_gap_px: float = opt(12.0, "full mode: extend_edges stops this far below the horizon (both edges "
+                                             "meet there)", unit="px", min=0.0, max=200.0)
     foot_band_px: float = opt(12.0, "full mode: foot points within this of the edge line are its candidates",
                               unit="px", min=1.0, max=100.0)
     refine_edges: bool = opt(True, "full mode: move each edge, row by row, onto the colour step where the floor "

@@ -417,10 +417,23 @@ class Detector:
             self._take_inner_lines(sides, inners, lambda u: horizon_row(intr, mount, float(u)) - r0)
         for sd in sides:
             gr, gc, n_root, line = sd
+            if line is not None and mode == "full" and cfg.extend_edges:
+                # beyond the paper: the edge goes on past the pixels found, to the horizon and
+                # to the image's bottom; the Canny pixels right on its line there are its pixels
+                # (the far part beyond the depth range has no root edge to grow from)
+                far_lo = int(math.ceil(max(hz - r0, 0.0) + cfg.extend_horizon_gap_px))
+                er, ec = [], []
+                for lo, hi in ((far_lo, line.row_min - 1), (line.row_max + 1, canny.shape[0] - 1)):
+                    if hi >= lo:
+                        r_, c_ = self._canny_on_line(canny, line, lo, hi, cfg.extend_tolerance_px)
+                        er.append(r_)
+                        ec.append(c_)
+                if er:
+                    gr, gc = np.concatenate([gr] + er), np.concatenate([gc] + ec)
             if line is not None:
                 line = dataclasses.replace(line, b=line.b - line.a * r0, row_min=line.row_min + r0,
                                            row_max=line.row_max + r0)
-            sd[0], sd[3] = gr + r0, line
+            sd[0], sd[1], sd[3] = gr + r0, gc, line
         sides = [tuple(sd) for sd in sides]
         lap("bridge")
         return self._finish(edges, sides, hz, n_cand, stage, dbg, lap, blocking if blocking is not None else veto,

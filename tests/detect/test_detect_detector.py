@@ -155,3 +155,15 @@ def test_inner_line_candidate_from_foot_points_inward_of_the_edge():
     assert det._inner_line((rows, -1.3 * rows + 398.0), outer, "left", canny) is None
     assert det._inner_line(foot, _iline(-1.0, 500.0, 150, 300), "left", canny) is None
     assert det._inner_line(foot, outer, "right", canny) is None
+
+
+def test_extending_edges_along_their_lines_carries_the_edge_past_a_break():
+    # without bridging, the growth stops at the break; the extension takes the Canny pixels on
+    # the edge's line beyond it
+    scene = SimpleScene(gap_rows=(300, 320))
+    base = ["detect.bridge_gaps=false"]
+    det_on, p_on, r_on = _run(scene, sets=base)
+    det_off, p_off, r_off = _run(scene, sets=base + ["detect.extend_edges=false"])
+    assert r_on > r_off + 0.2
+    assert p_on >= p_off
+    assert np.count_nonzero(det_on.edges == 1) > 2 * np.count_nonzero(det_off.edges == 1)

@@ -148,6 +148,8 @@ detect:
   extend_tolerance_px: 1.5
   # full mode: extend_edges stops this far below the horizon (both edges meet there) [px; range 0.0..200.0]
   extend_horizon_gap_px: 12.0
+  # full mode: the inner row line ignores foot points with floor just outward of them (under something hanging over visible floor, not a face's foot)
+  foot_on_boundary: true
   # full mode: foot points within this of the edge line are its candidates [px; range 1.0..100.0]
   foot_band_px: 12.0
   # full mode: move each edge, row by row, onto the colour step where the floor begins (near its line) and refit the line there

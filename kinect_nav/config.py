@@ -177,6 +177,8 @@ class DetectConfig:
                                      unit="px", min=0.0, max=10.0)
     extend_horizon_gap_px: float = opt(12.0, "full mode: extend_edges stops this far below the horizon (both edges "
                                              "meet there)", unit="px", min=0.0, max=200.0)
+    foot_on_boundary: bool = opt(True, "full mode: the inner row line ignores foot points with floor just outward "
+                                       "of them (under something hanging over visible floor, not a face's foot)")
     foot_band_px: float = opt(12.0, "full mode: foot points within this of the edge line are its candidates",
                               unit="px", min=1.0, max=100.0)
     refine_edges: bool = opt(True, "full mode: move each edge, row by row, onto the colour step where the floor "

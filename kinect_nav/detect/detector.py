@@ -47,7 +47,7 @@ from kinect_nav.detect.edges import (canny_edges, corresponding_pixels, correspo
 from kinect_nav.detect.growth import directional_growth
 from kinect_nav.detect.octree import NO_COLOR, color_codes, octree_quantize
 from kinect_nav.detect.points import valid_points
-from kinect_nav.detect.footpoints import face_foot_points
+from kinect_nav.detect.footpoints import face_foot_points, on_floor_boundary
 from kinect_nav.detect.refine import refined_line
 from kinect_nav.detect.regions import (candidate_binary_map, dominant_binary_map, dominant_set,
                                       fill_holes, is_dominant, largest_component)
@@ -355,6 +355,7 @@ class Detector:
         sides = []
         blur_full = floor_ref = None
         foot = None
+        foot_inner: list = []
         inners: list = []
         if mode == "full" and cfg.foot_points and height_s is not None:
             fl, fr_ = split_by_centre(*side_boundaries(region_a), centre)
@@ -363,6 +364,10 @@ class Detector:
                 v, u = face_foot_points(depth_s, height_s, bmap, side_name, small, mount, plane,
                                         cfg.floor_fine_tolerance_m, cfg.foot_max_height_m)
                 foot.append(((v + 0.5) * s - 0.5, (u + 0.5) * s - 0.5))
+                # the inner row line takes only the feet of faces that end the floor
+                keep = on_floor_boundary(v, u, region_a, side_name) if cfg.foot_on_boundary else \
+                    np.ones(v.size, bool)
+                foot_inner.append((foot[-1][0][keep], foot[-1][1][keep]))
         for (gr, gc), side_name, allowed, (_, n_root, root_px) in zip(grown, ("left", "right"), allowed_maps,
                                                                           roots):
             line = None
@@ -399,7 +404,8 @@ class Detector:
                 if refined is not None:
                     gr, gc, line = refined
                 if line is not None and foot is not None and cfg.inner_row_line:
-                    inners.append(self._inner_line(foot[0 if side_name == "left" else 1], line, side_name, canny))
+                    inners.append(self._inner_line(foot_inner[0 if side_name == "left" else 1], line, side_name,
+                                                   canny))
                 if line is not None and side_b is not None and refined is None:
                     gr, gc = self._boundary_fill(gr, gc, side_b[0 if side_name == "left" else 1], line, s,
                                                  side_name, max(cfg.edge_band_px, 2 * cfg.bridge_tolerance_px))
@@ -489,8 +495,10 @@ class Detector:
     def _take_inner_lines(self, sides, inners, horizon):
         # horizon(u): the horizon's row at column u (ROI coordinates)
         """Replace a side's line by its inner candidate when that candidate and the other side's
-        line meet at the horizon (a corridor's edges are parallel on the floor) and the current
-        line does not meet it as well."""
+        line meet at the horizon (a corridor's edges are parallel on the floor).  The candidate
+        is the foot of faces standing inward of the line: the line was then on the next row out
+        (seen through a gap), on the top of the row's bags, or on a wall beneath a bench (whose
+        legs stand on the corridor's edge); the corridor ends at the first face."""
         tol = self.cfg.inner_line_horizon_px
 
         def miss(a, b):
@@ -509,8 +517,8 @@ class Detector:
             if new.n < self.cfg.min_edge_pixels or \
                     new.row_max - new.row_min < max(20, 0.25 * (old.row_max - old.row_min)):
                 continue   # too short to overrule the edge
-            m_new, m_old = miss(new, other), miss(old, other)
-            if m_new <= tol and m_new < m_old:
+            m_new = miss(new, other)
+            if m_new <= tol:
                 sides[k][0], sides[k][1], sides[k][3] = cand
 
     def _inner_line(self, foot, line, side, canny):

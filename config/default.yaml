@@ -128,6 +128,8 @@ detect:
   candidates_in_region: true
   # full mode: with candidates_in_region, pieces smaller than this share of the largest are dropped (floor seen through gaps in the rows) [range 0.0..1.0]
   candidate_piece_share: 0.2
+  # full mode: only what stands higher than this above the floor blocks the corridor (weeds, a hose, debris lying on the floor do not) [m; range 0.0..2.0]
+  block_min_height_m: 0.05
   # full mode: move each edge onto the foot of the rows' faces: face points just outward of the floor region, dropped onto the floor plane (depth)
   foot_points: true
   # full mode: face points up to this height above the floor give foot points [m; range 0.01..2.0]

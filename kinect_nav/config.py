@@ -157,6 +157,9 @@ class DetectConfig:
     candidate_piece_share: float = opt(0.2, "full mode: with candidates_in_region, pieces smaller than this share "
                                             "of the largest are dropped (floor seen through gaps in the rows)",
                                        min=0.0, max=1.0)
+    block_min_height_m: float = opt(0.05, "full mode: only what stands higher than this above the floor blocks the "
+                                          "corridor (weeds, a hose, debris lying on the floor do not)",
+                                    unit="m", min=0.0, max=2.0)
     foot_points: bool = opt(True, "full mode: move each edge onto the foot of the rows' faces: face points just "
                                   "outward of the floor region, dropped onto the floor plane (depth)")
     foot_max_height_m: float = opt(0.12, "full mode: face points up to this height above the floor give foot points",

@@ -209,7 +209,10 @@ class Detector:
             # for the blocked test: also what stands closer than depth_min_m (a person, a cart
             # right in front of the sensor has no valid depth but is not floor)
             near_off = off_floor & (depth_s > 0) & (depth_s < np.float32(cfg.depth_min_m))
-            blocking = (valid & off_floor) | near_off
+            # what blocks stands higher than block_min_height_m: weeds, a hose or debris lying in
+            # the corridor are off the floor plane but do not end it
+            tall = resid > np.float32(max(cfg.block_min_height_m, cfg.floor_fine_tolerance_m))
+            blocking = (valid & tall) | near_off
             lap("floor_fit")
         n_cand = int(np.count_nonzero(cand))
         if dbg is not None:

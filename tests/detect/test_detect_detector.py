@@ -167,3 +167,19 @@ def test_extending_edges_along_their_lines_carries_the_edge_past_a_break():
     assert r_on > r_off + 0.2
     assert p_on >= p_off
     assert np.count_nonzero(det_on.edges == 1) > 2 * np.count_nonzero(det_off.edges == 1)
+
+
+def test_low_clutter_does_not_block_the_corridor():
+    """A patch 3 cm above the floor between the edges (weeds, a hose) is off the floor plane
+    but lower than detect.block_min_height_m: it does not count towards 'blocked'."""
+    from kinect_nav.recordings import default_calibration
+
+    mount = Mount()
+    cal = default_calibration("tum").with_mount(mount)
+    rgb, depth, _ = render(SimpleScene(), cal.color, mount)
+    depth[280:420, 250:390] *= (mount.height_m - 0.03) / mount.height_m   # same rays, 3 cm higher
+    low = Detector(load_config(None).detect, cal).detect(rgb, depth)
+    strict = Detector(load_config(None, ["detect.block_min_height_m=0.02"]).detect, cal).detect(rgb, depth)
+    assert low.left_seen and low.right_seen
+    assert low.blocked is not None and strict.blocked is not None
+    assert low.blocked < 0.02 and strict.blocked > 0.05

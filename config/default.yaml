@@ -130,6 +130,10 @@ detect:
   candidate_piece_share: 0.2
   # full mode: only what stands higher than this above the floor blocks the corridor (weeds, a hose, debris lying on the floor do not) [m; range 0.0..2.0]
   block_min_height_m: 0.05
+  # full mode: something filling the corridor this close ahead is an obstacle (no corridor to follow), even where the edges end before it; 0: off [m; range 0.0..10.0]
+  obstacle_lookahead_m: 2.5
+  # full mode: a cross-section of the corridor this much above the floor is blocked (two in a row: an obstacle) [range 0.05..1.0]
+  obstacle_share: 0.6
   # full mode: move each edge onto the foot of the rows' faces: face points just outward of the floor region, dropped onto the floor plane (depth)
   foot_points: true
   # full mode: face points up to this height above the floor give foot points [m; range 0.01..2.0]

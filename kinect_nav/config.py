@@ -160,6 +160,11 @@ class DetectConfig:
     block_min_height_m: float = opt(0.05, "full mode: only what stands higher than this above the floor blocks the "
                                           "corridor (weeds, a hose, debris lying on the floor do not)",
                                     unit="m", min=0.0, max=2.0)
+    obstacle_lookahead_m: float = opt(2.5, "full mode: something filling the corridor this close ahead is an "
+                                           "obstacle (no corridor to follow), even where the edges end before it; "
+                                           "0: off", unit="m", min=0.0, max=10.0)
+    obstacle_share: float = opt(0.6, "full mode: a cross-section of the corridor this much above the floor is "
+                                     "blocked (two in a row: an obstacle)", min=0.05, max=1.0)
     foot_points: bool = opt(True, "full mode: move each edge onto the foot of the rows' faces: face points just "
                                   "outward of the floor region, dropped onto the floor plane (depth)")
     foot_max_height_m: float = opt(0.12, "full mode: face points up to this height above the floor give foot points",

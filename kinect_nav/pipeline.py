@@ -134,6 +134,8 @@ class Pipeline:
             extras = est.extras()
             if det.blocked is not None:
                 extras["blocked"] = round(float(det.blocked), 3)
+            if det.obstacle_m is not None:
+                extras["obstacle_m"] = round(float(det.obstacle_m), 2)
             stage_ms = dict(det.stage_ms)
             stage_ms["steering"] = (time.perf_counter() - t1) * 1e3
             dbg = None

@@ -199,6 +199,9 @@ class Steering:
         elif det.blocked is not None and det.blocked > cfg.max_corridor_blocked:
             est.detected = False
             est.reason = "corridor blocked"
+        elif getattr(det, "obstacle_m", None) is not None:
+            est.detected = False
+            est.reason = "obstacle ahead"
         if det.blocked is not None:
             est.confidence *= 1.0 - _ramp(det.blocked, 0.5 * cfg.max_corridor_blocked, cfg.max_corridor_blocked)
         return est

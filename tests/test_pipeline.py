@@ -103,3 +103,23 @@ def test_real_kinect_frames_do_not_break_the_pipeline(real_data):
         assert r.edges.shape == c.shape[:2] and set(np.unique(r.edges)) <= {0, 1, 2}
         assert 0.0 <= r.confidence <= 1.0
         json.dumps(r.to_json(), allow_nan=False)
+
+
+@pytest.mark.parametrize("obstacle_y,detected", [(1.5, False), (2.0, False), (6.0, True), (None, True)])
+def test_an_obstacle_filling_the_corridor_within_the_lookahead_is_no_corridor(obstacle_y, detected):
+    # the edges end where the box hides the floor, so the area between them never reaches it:
+    # the look-ahead cross-sections do
+    rgb, depth, _ = render(SimpleScene(obstacle_y_m=obstacle_y, heading_rad=0.05))
+    j = Pipeline(load_config(None), CAL).process(Frame(0, 0.0, rgb, depth)).to_json()
+    assert j["detected"] is detected
+    if not detected:
+        assert j["reason"] == "obstacle ahead"
+        assert obstacle_y <= j["obstacle_m"] <= obstacle_y + 0.5
+    else:
+        assert "obstacle_m" not in j
+
+
+def test_obstacle_lookahead_can_be_switched_off():
+    rgb, depth, _ = render(SimpleScene(obstacle_y_m=2.0, heading_rad=0.05))
+    j = Pipeline(load_config(None, ["detect.obstacle_lookahead_m=0"]), CAL).process(Frame(0, 0.0, rgb, depth)).to_json()
+    assert j["detected"] and "obstacle_m" not in j

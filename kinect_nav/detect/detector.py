@@ -51,7 +51,7 @@ from kinect_nav.detect.footpoints import face_foot_points, on_floor_boundary
 from kinect_nav.detect.refine import refined_line
 from kinect_nav.detect.regions import (candidate_binary_map, dominant_binary_map, dominant_set,
                                       fill_holes, is_dominant, largest_component)
-from kinect_nav.geometry import Intrinsics, Mount, horizon_row
+from kinect_nav.geometry import Intrinsics, Mount, horizon_row, pixels_to_floor, world_to_pixel
 from kinect_nav.recordings.calibration import Calibration
 
 log = logging.getLogger(__name__)
@@ -81,6 +81,7 @@ class Detection:
     stage_ms: dict = field(default_factory=dict)
     debug: Optional[dict] = None
     blocked: Optional[float] = None        # share of the corridor between the edges that stands above the floor
+    obstacle_m: Optional[float] = None     # distance of something filling the corridor within the look-ahead
 
     @property
     def left_seen(self) -> bool:
@@ -652,10 +653,52 @@ class Detector:
                     if support < cfg.min_edge_pixels or support < cfg.min_inlier_ratio * rows.size:
                         line = None
             out.append(EdgeSide(rows, cols, line, n_root))
-        blocked = None
+        blocked = obstacle = None
         if off_floor is not None and out[0].line is not None and out[1].line is not None:
             blocked = self.corridor_blocked(off_floor, out[0].line, out[1].line, r0, s)
+            if cfg.mode == "full" and cfg.obstacle_lookahead_m > 0:
+                obstacle = self.obstacle_ahead(off_floor, out[0].line, out[1].line, r0, s, edges.shape)
         lap("fit")
         if dbg is not None:
             dbg["edges"] = edges
-        return Detection(edges, out[0], out[1], hz, n_cand, stage, dbg, blocked)
+        return Detection(edges, out[0], out[1], hz, n_cand, stage, dbg, blocked, obstacle)
+
+    def obstacle_ahead(self, off_floor: np.ndarray, left: ImageLine, right: ImageLine, r0: int, s: int,
+                       shape) -> Optional[float]:
+        """Beyond the paper: the distance of something filling the corridor within
+        ``obstacle_lookahead_m``, or None.
+
+        The edges end where an obstacle (a cart, a person, a box, the row's end) hides the
+        floor, so the area between them may never reach it.  Here the two edge lines are
+        followed (extended if need be) to cross-sections of the floor 1.2 x ... lookahead
+        metres ahead: where the floor should be seen between the edges, a cross-section whose
+        points (10-90 % across) mostly stand above the floor (``obstacle_share``) is blocked;
+        two blocked in a row are an obstacle."""
+        cfg = self.cfg
+        h, w = shape
+        intr = self.calibration.color
+        if (intr.width, intr.height) != (w, h):
+            intr = intr.scaled(w, h)
+        mount = self.calibration.mount
+        _, y_bottom, ok_b = pixels_to_floor(np.array([intr.cx]), np.array([h - 1.0]), intr, mount)
+        y0 = float(y_bottom[0]) if bool(ok_b[0]) else 0.5
+        L = float(cfg.obstacle_lookahead_m)
+        if L <= y0 + 0.2:
+            return None
+        ys = np.linspace(max(y0, 0.3), L, 16)
+        P = np.stack([np.zeros_like(ys), ys, np.full_like(ys, -mount.height_m)], axis=1)
+        _, v, zc = world_to_pixel(P, intr, mount)
+        good = (zc > 0) & np.isfinite(v) & (v >= r0) & (v <= h - 1)
+        if good.sum() < 2:
+            return None
+        cl, cr = left.col(v), right.col(v)
+        fr = np.linspace(0.1, 0.9, 9)
+        cols = cl[:, None] + (cr - cl)[:, None] * fr[None, :]
+        ri = np.clip(((v - r0) / s).astype(np.intp), 0, off_floor.shape[0] - 1)
+        ci = np.clip((np.nan_to_num(cols) / s).astype(np.intp), 0, off_floor.shape[1] - 1)
+        share = off_floor[ri[:, None], ci].mean(axis=1)
+        blocked = good & (cr > cl) & (share >= cfg.obstacle_share)
+        pair = blocked[1:] & blocked[:-1]
+        if not pair.any():
+            return None
+        return float(ys[int(np.argmax(pair))])

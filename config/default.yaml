@@ -156,6 +156,8 @@ detect:
   extend_horizon_gap_px: 12.0
   # full mode: the inner row line ignores foot points with floor just outward of them (under something hanging over visible floor, not a face's foot)
   foot_on_boundary: true
+  # full mode: when the two edge lines do not meet on the horizon (or one is missing), the weaker side is refitted through the stronger one's vanishing point
+  vanishing_rescue: true
   # full mode: foot points within this of the edge line are its candidates [px; range 1.0..100.0]
   foot_band_px: 12.0
   # full mode: move each edge, row by row, onto the colour step where the floor begins (near its line) and refit the line there

@@ -187,6 +187,9 @@ class DetectConfig:
                                              "meet there)", unit="px", min=0.0, max=200.0)
     foot_on_boundary: bool = opt(True, "full mode: the inner row line ignores foot points with floor just outward "
                                        "of them (under something hanging over visible floor, not a face's foot)")
+    vanishing_rescue: bool = opt(True, "full mode: when the two edge lines do not meet on the horizon (or one is "
+                                       "missing), the weaker side is refitted through the stronger one's "
+                                       "vanishing point")
     foot_band_px: float = opt(12.0, "full mode: foot points within this of the edge line are its candidates",
                               unit="px", min=1.0, max=100.0)
     refine_edges: bool = opt(True, "full mode: move each edge, row by row, onto the colour step where the floor "

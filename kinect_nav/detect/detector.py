@@ -423,8 +423,11 @@ class Detector:
             if len(inners) < len(sides) + 1:
                 inners.append(None)
             sides.append([gr, gc, n_root, line])
+        horizon_at = lambda u: horizon_row(intr, mount, float(u)) - r0  # noqa: E731
         if any(i is not None for i in inners):
-            self._take_inner_lines(sides, inners, lambda u: horizon_row(intr, mount, float(u)) - r0)
+            self._take_inner_lines(sides, inners, horizon_at)
+        if mode == "full" and cfg.vanishing_rescue:
+            self._vanishing_rescue(sides, allowed_maps, foot, horizon_at, canny.shape)
         for sd in sides:
             gr, gc, n_root, line = sd
             if line is not None and mode == "full" and cfg.extend_edges:
@@ -524,6 +527,109 @@ class Detector:
             m_new = miss(new, other)
             if m_new <= tol:
                 sides[k][0], sides[k][1], sides[k][3] = cand
+
+    def _lookahead_rows(self, shape, r0):
+        """(distances, image rows, usable) of the look-ahead cross-sections (per calibration)."""
+        h, w = shape
+        intr = self.calibration.color
+        if (intr.width, intr.height) != (w, h):
+            intr = intr.scaled(w, h)
+        mount = self.calibration.mount
+        _, y_bottom, ok_b = pixels_to_floor(np.array([intr.cx]), np.array([h - 1.0]), intr, mount)
+        y0 = float(y_bottom[0]) if bool(ok_b[0]) else 0.5
+        L = float(self.cfg.obstacle_lookahead_m)
+        if L <= y0 + 0.2:
+            return None
+        ys = np.linspace(max(y0, 0.3), L, 16)
+        P = np.stack([np.zeros_like(ys), ys, np.full_like(ys, -mount.height_m)], axis=1)
+        _, v, zc = world_to_pixel(P, intr, mount)
+        good = (zc > 0) & np.isfinite(v) & (v >= r0) & (v <= h - 1)
+        if good.sum() < 2:
+            return None
+        return ys, np.where(good, v, float(r0)), good
+
+    def _vanishing_rescue(self, sides, allowed_maps, foot, horizon, shape):
+        """Beyond the paper: a corridor's edges are parallel on the floor, so their image lines
+        meet on the horizon.  When they do not (one edge ran onto a leaf, a side path, a bag
+        line) or one side has no line, the side with the better line sets the vanishing point
+        (its crossing of the horizon) and the other side's line is refitted *through* it, from
+        that side's pixels: its grown pixels, its foot points and the Canny pixels of its guard
+        band.  One free parameter (the slope) is found by a vote, then refined on the inliers."""
+        cfg = self.cfg
+        tol = cfg.bridge_tolerance_px
+        lines = [sides[0][3], sides[1][3]]
+
+        def score(line):
+            if line is None:
+                return 0.0
+            return (line.n_inliers / max(line.n, 1)) * (line.row_max - line.row_min)
+
+        def vanishing(line):
+            row = horizon(line.col(0.0))
+            for _ in range(3):  # the horizon's row at the line's column there (roll tilts it)
+                if not math.isfinite(row):
+                    return None
+                row = horizon(line.col(row))
+            return (row, float(line.col(row))) if math.isfinite(row) else None
+
+        if lines[0] is not None and lines[1] is not None:
+            da = lines[0].a - lines[1].a
+            if abs(da) > 1e-6:
+                meet = (lines[1].b - lines[0].b) / da
+                hz = horizon(lines[0].col(meet))
+                if math.isfinite(hz) and abs(meet - hz) <= cfg.inner_line_horizon_px:
+                    return
+        k_strong = 0 if score(lines[0]) >= score(lines[1]) else 1
+        strong = lines[k_strong]
+        if strong is None or strong.n_inliers < 0.6 * strong.n or \
+                strong.row_max - strong.row_min < 3 * cfg.min_edge_pixels:
+            return
+        vp = vanishing(strong)
+        if vp is None:
+            return
+        k = 1 - k_strong
+        side = "left" if k == 0 else "right"
+        vr, vc = vp
+        ar, ac = np.nonzero(allowed_maps[k])
+        parts_r = [sides[k][0], ar]
+        parts_c = [sides[k][1], ac]
+        if foot is not None and foot[k][0].size:
+            parts_r.append(np.rint(foot[k][0]).astype(np.intp))
+            parts_c.append(np.rint(foot[k][1]).astype(np.intp))
+        r = np.concatenate(parts_r).astype(np.float64)
+        c = np.concatenate(parts_c).astype(np.float64)
+        below = r > vr + cfg.extend_horizon_gap_px
+        r, c = r[below], c[below]
+        if r.size < cfg.min_edge_pixels:
+            return
+        a = (c - vc) / (r - vr)
+        sign = -1.0 if side == "left" else 1.0
+        ok = a * sign > 0.05
+        r, c, a = r[ok], c[ok], a[ok]
+        if r.size < cfg.min_edge_pixels:
+            return
+        bins = np.floor(a / 0.01).astype(np.int64)
+        bins -= bins.min()
+        votes = np.bincount(bins)
+        votes = np.convolve(votes, np.ones(3, np.int64), "same")
+        best = int(np.argmax(votes))
+        a_hat = float(np.median(a[np.abs(bins - best) <= 1]))
+        for _ in range(2):
+            inl = np.abs(c - (vc + a_hat * (r - vr))) <= tol
+            if inl.sum() < cfg.min_edge_pixels:
+                return
+            dr = r[inl] - vr
+            a_hat = float(np.sum(dr * (c[inl] - vc)) / np.sum(dr * dr))
+        inl = np.abs(c - (vc + a_hat * (r - vr))) <= tol
+        inl &= (r >= 0) & (r < shape[0]) & (c >= 0) & (c < shape[1])
+        rows, cols = r[inl].astype(np.intp), c[inl].astype(np.intp)
+        if rows.size < cfg.min_edge_pixels or int(rows.max() - rows.min()) < 2 * cfg.min_edge_pixels:
+            return
+        new = ImageLine(a_hat, vc - a_hat * vr, int(rows.size), int(rows.size), int(rows.min()), int(rows.max()),
+                        float(np.sqrt(np.mean((c[inl] - (vc + a_hat * (r[inl] - vr))) ** 2))))
+        flat = np.unique(rows.astype(np.int64) * shape[1] + cols)
+        sides[k][0], sides[k][1], sides[k][3] = (flat // shape[1]).astype(np.intp), (flat % shape[1]).astype(np.intp), \
+            dataclasses.replace(new, n=int(flat.size), n_inliers=int(flat.size))
 
     def _inner_line(self, foot, line, side, canny):
         """Beyond the paper: floor seen through a gap in a row (or a side path) puts the edge on
@@ -675,22 +781,12 @@ class Detector:
         points (10-90 % across) mostly stand above the floor (``obstacle_share``) is blocked;
         two blocked in a row are an obstacle."""
         cfg = self.cfg
-        h, w = shape
-        intr = self.calibration.color
-        if (intr.width, intr.height) != (w, h):
-            intr = intr.scaled(w, h)
-        mount = self.calibration.mount
-        _, y_bottom, ok_b = pixels_to_floor(np.array([intr.cx]), np.array([h - 1.0]), intr, mount)
-        y0 = float(y_bottom[0]) if bool(ok_b[0]) else 0.5
-        L = float(cfg.obstacle_lookahead_m)
-        if L <= y0 + 0.2:
+        key = (shape, self.calibration.color, self.calibration.mount, cfg.obstacle_lookahead_m, r0)
+        if getattr(self, "_ahead_key", None) != key:
+            self._ahead_key, self._ahead = key, self._lookahead_rows(shape, r0)
+        if self._ahead is None:
             return None
-        ys = np.linspace(max(y0, 0.3), L, 16)
-        P = np.stack([np.zeros_like(ys), ys, np.full_like(ys, -mount.height_m)], axis=1)
-        _, v, zc = world_to_pixel(P, intr, mount)
-        good = (zc > 0) & np.isfinite(v) & (v >= r0) & (v <= h - 1)
-        if good.sum() < 2:
-            return None
+        ys, v, good = self._ahead
         cl, cr = left.col(v), right.col(v)
         fr = np.linspace(0.1, 0.9, 9)
         cols = cl[:, None] + (cr - cl)[:, None] * fr[None, :]

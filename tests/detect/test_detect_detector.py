@@ -183,3 +183,41 @@ def test_low_clutter_does_not_block_the_corridor():
     assert low.left_seen and low.right_seen
     assert low.blocked is not None and strict.blocked is not None
     assert low.blocked < 0.02 and strict.blocked > 0.05
+
+
+@pytest.mark.parametrize("left_line", ["wrong", "missing"])
+def test_vanishing_rescue_refits_the_weak_side_through_the_strong_sides_vanishing_point(left_line):
+    from kinect_nav.recordings import default_calibration
+
+    det = Detector(load_config(None).detect, default_calibration("tum"))
+    horizon = lambda u: 100.0  # noqa: E731
+    right = _iline(0.9, 310.0, 120, 470, n=300)                 # vanishing point (row 100, col 400)
+    rows = np.arange(130, 470)
+    true_cols = np.rint(-1.1 * (rows - 100) + 400).astype(int)  # the real left edge, through it
+    allowed = np.zeros((480, 640), np.uint8)
+    keep = true_cols >= 0
+    allowed[rows[keep], true_cols[keep]] = 255
+    allowed[rows[::3], np.rint(-0.5 * rows[::3] + 380).astype(int)] = 255   # a leaf line, not through it
+    wrong = _iline(-0.5, 380.0, 200, 470, n=90) if left_line == "wrong" else None
+    gr = rows[::3] if wrong is not None else np.zeros(0, np.intp)
+    gc = np.rint(-0.5 * gr + 380).astype(np.intp) if wrong is not None else np.zeros(0, np.intp)
+    sides = [[gr, gc, 50, wrong], [np.zeros(1, np.intp), np.zeros(1, np.intp), 50, right]]
+    det._vanishing_rescue(sides, [allowed, allowed], None, horizon, (480, 640))
+    new = sides[0][3]
+    assert new is not None and new is not wrong
+    assert new.a == pytest.approx(-1.1, abs=0.01)
+    assert new.col(100.0) == pytest.approx(400.0, abs=1.0)
+    assert sides[1][3] is right
+    assert np.all(np.abs(sides[0][1] - new.col(sides[0][0])) <= det.cfg.bridge_tolerance_px + 0.5)
+
+
+def test_vanishing_rescue_leaves_a_parallel_pair_alone():
+    from kinect_nav.recordings import default_calibration
+
+    det = Detector(load_config(None).detect, default_calibration("tum"))
+    right = _iline(0.9, 310.0, 120, 470, n=300)
+    left = _iline(-1.1, 510.0, 130, 470, n=300)                 # also through (100, 400)
+    sides = [[np.zeros(1, np.intp), np.zeros(1, np.intp), 50, left], [np.zeros(1, np.intp), np.zeros(1, np.intp), 50, right]]
+    allowed = np.full((480, 640), 255, np.uint8)
+    det._vanishing_rescue(sides, [allowed, allowed], None, lambda u: 100.0, (480, 640))
+    assert sides[0][3] is left and sides[1][3] is right

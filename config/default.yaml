@@ -158,6 +158,8 @@ detect:
   foot_on_boundary: true
   # full mode: when the two edge lines do not meet on the horizon (or one is missing), the weaker side is refitted through the stronger one's vanishing point
   vanishing_rescue: true
+  # full mode: with no faces inward of an edge, the line of all its foot points is the inner-row-line candidate when it differs from the edge
+  foot_line_candidate: true
   # full mode: foot points within this of the edge line are its candidates [px; range 1.0..100.0]
   foot_band_px: 12.0
   # full mode: move each edge, row by row, onto the colour step where the floor begins (near its line) and refit the line there

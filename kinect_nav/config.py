@@ -190,6 +190,8 @@ class DetectConfig:
     vanishing_rescue: bool = opt(True, "full mode: when the two edge lines do not meet on the horizon (or one is "
                                        "missing), the weaker side is refitted through the stronger one's "
                                        "vanishing point")
+    foot_line_candidate: bool = opt(True, "full mode: with no faces inward of an edge, the line of all its foot "
+                                          "points is the inner-row-line candidate when it differs from the edge")
     foot_band_px: float = opt(12.0, "full mode: foot points within this of the edge line are its candidates",
                               unit="px", min=1.0, max=100.0)
     refine_edges: bool = opt(True, "full mode: move each edge, row by row, onto the colour step where the floor "

@@ -645,10 +645,22 @@ class Detector:
         inward = 1.0 if side == "left" else -1.0
         sel = (fc - line.col(fr)) * inward > 3 * tol
         need = max(cfg.min_edge_pixels // 2, 12)
-        if int(sel.sum()) < need:
-            return None
-        new = fit_line(fr[sel], fc[sel], threshold=tol)
-        if new is None or new.n_inliers < max(need, cfg.inner_line_inliers * int(sel.sum())):
+        new = None
+        if int(sel.sum()) >= need:
+            new = fit_line(fr[sel], fc[sel], threshold=tol)
+            if new is not None and new.n_inliers < max(need, cfg.inner_line_inliers * int(sel.sum())):
+                new = None
+        if new is None and cfg.foot_line_candidate and fr.size >= 2 * need:
+            # no faces inward: the feet of all this side's faces, when they make a line that is
+            # not the edge's (the edge then runs on a floor seam, a stain or a bag joint)
+            sel = np.ones(fr.size, bool)
+            new = fit_line(fr, fc, threshold=tol)
+            if new is None or new.n_inliers < max(2 * need, cfg.inner_line_inliers * fr.size):
+                return None
+            ends = np.array([new.row_min, new.row_max], np.float64)
+            if np.max(np.abs(new.col(ends) - line.col(ends))) <= 2 * tol:
+                return None  # the same line
+        if new is None:
             return None
         on = sel & (np.abs(fc - new.col(fr)) <= tol)
         pr, pc = np.rint(fr[on]).astype(np.intp), np.rint(fc[on]).astype(np.intp)

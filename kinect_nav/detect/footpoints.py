@@ -65,7 +65,7 @@ def face_foot_points(depth: np.ndarray, height: np.ndarray, boundary: np.ndarray
 
 
 def on_floor_boundary(v: np.ndarray, u: np.ndarray, floor_region: np.ndarray, side: str,
-                      outward_px: int = 2, beyond_px: int = 24) -> np.ndarray:
+                      outward_px: int = 5, beyond_px: int = 24) -> np.ndarray:
     """Which foot points (``floor_region``'s grid) are feet of faces that end the floor.
 
     A face stands on the floor, so the floor ends at its foot.  A "foot" with a strip of

@@ -154,7 +154,9 @@ def test_inner_line_candidate_from_foot_points_inward_of_the_edge():
     # foot points on or outward of the edge give no candidate
     assert det._inner_line((rows, -1.3 * rows + 398.0), outer, "left", canny) is None
     assert det._inner_line(foot, _iline(-1.0, 500.0, 150, 300), "left", canny) is None
-    assert det._inner_line(foot, outer, "right", canny) is None
+    # seen from the right side these points are not inward: only the all-feet line is a candidate
+    off = Detector(load_config(None, ["detect.foot_line_candidate=false"]).detect, default_calibration("tum"))
+    assert off._inner_line(foot, outer, "right", canny) is None
 
 
 def test_extending_edges_along_their_lines_carries_the_edge_past_a_break():
@@ -221,3 +223,21 @@ def test_vanishing_rescue_leaves_a_parallel_pair_alone():
     allowed = np.full((480, 640), 255, np.uint8)
     det._vanishing_rescue(sides, [allowed, allowed], None, lambda u: 100.0, (480, 640))
     assert sides[0][3] is left and sides[1][3] is right
+
+
+def test_foot_line_candidate_when_no_face_stands_inward():
+    """The edge ran on a floor seam inward of the faces: with no foot point inward of it, the
+    line of all the foot points (outward) is the candidate; on the edge itself it is not."""
+    from kinect_nav.recordings import default_calibration
+
+    det = Detector(load_config(None).detect, default_calibration("tum"))
+    seam = _iline(-0.8, 420.0, 150, 300)
+    rows = np.arange(150.0, 300.0)
+    foot = (rows, -1.0 * rows + 400.0)                  # the faces' feet, outward (left) of the seam
+    canny = np.zeros((480, 640), np.uint8)
+    got = det._inner_line(foot, seam, "left", canny)
+    assert got is not None and abs(got[2].a + 1.0) < 0.01 and abs(got[2].b - 400.0) < 1.0
+    on_edge = (rows, -0.8 * rows + 420.0)
+    assert det._inner_line(on_edge, seam, "left", canny) is None
+    off = Detector(load_config(None, ["detect.foot_line_candidate=false"]).detect, default_calibration("tum"))
+    assert off._inner_line(foot, seam, "left", canny) is None

@@ -128,11 +128,11 @@ def test_on_floor_boundary_keeps_faces_and_posts_drops_overhang_shadows():
     # 0: a face's foot at the floor's end: no floor outward -> kept
     # 1: the shadow of a rail over the strip (floor 2 px out, none 24 px out) -> dropped
     # 2: a post with floor all around (a bench leg) -> kept
-    keep = on_floor_boundary(v, u, floor, "left")
+    keep = on_floor_boundary(v, u, floor, "left", outward_px=2, beyond_px=24)
     assert keep.tolist() == [True, False, True]
     # the right side looks the other way (towards larger columns)
     right = np.zeros((40, 100), bool)
     right[:, :60] = True                         # the corridor's floor up to column 59
     right[:, 61:70] = True                       # a strip beyond a rail's shadow at column 60
-    keep_r = on_floor_boundary(np.array([5.0, 5.0]), np.array([59.0, 75.0]), right, "right")
+    keep_r = on_floor_boundary(np.array([5.0, 5.0]), np.array([59.0, 75.0]), right, "right", outward_px=2, beyond_px=24)
     assert keep_r.tolist() == [False, True]      # 59: floor 2 px out, none 24 px out; 75: nothing out

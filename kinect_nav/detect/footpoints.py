@@ -72,7 +72,9 @@ def on_floor_boundary(v: np.ndarray, u: np.ndarray, floor_region: np.ndarray, si
     visible floor just outward of it (``outward_px``) and no floor again further out
     (``beyond_px``) is the vertical shadow of something hanging over the floor's edge (a
     pipe-rail on its brackets): it is not where the corridor ends, and is dropped.  A post
-    with floor all around it (a bench leg, floor beneath the bench) is kept.
+    with floor all around it (a bench leg, floor beneath the bench) is kept.  ``outward_px`` (5
+    reduced pixels) steps over the floor-height band that runs up a face (2 cm: up to 4-5
+    reduced pixels at the near end of the depth range), which belongs to the face.
     """
     h, w = floor_region.shape
     step = -1 if side == "left" else 1

@@ -37,6 +37,20 @@ class ImageLine:
         return self.a * np.asarray(row, np.float64) + self.b
 
 
+_DRAWS: dict = {}
+
+
+def _draws(seed: int, iterations: int) -> np.ndarray:
+    """The RANSAC draws (iterations x 2 uniform numbers in [0, 1)) of a seed, made once: a fit
+    is deterministic and creating a generator per fit costs more than the fit's arithmetic."""
+    u = _DRAWS.get((seed, iterations))
+    if u is None:
+        u = np.random.default_rng(seed).random((iterations, 2))
+        u.setflags(write=False)
+        _DRAWS[(seed, iterations)] = u
+    return u
+
+
 def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterations: int = 40,
              seed: int = 0, max_points: int = 256, slope_hint: float | None = None,
              slope_tol: float = 0.35) -> ImageLine | None:
@@ -46,9 +60,10 @@ def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterati
     n = r.size
     if n < 8 or np.ptp(r) < 4:
         return None
-    rng = np.random.default_rng(seed)
+    u = _draws(seed, iterations)
     if n > max_points:
-        sel = rng.choice(n, max_points, replace=False)
+        # an evenly spread subset (deterministic; cheaper than a random choice without replacement)
+        sel = np.linspace(0, n - 1, max_points).astype(np.intp)
         rs, cs = r[sel], c[sel]
     else:
         rs, cs = r, c
@@ -57,8 +72,8 @@ def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterati
     # through two points far apart is well determined; near pairs waste iterations)
     order = np.argsort(rs, kind="stable")
     q = max(1, int(0.4 * m))
-    i = order[rng.integers(0, q, iterations)]
-    j = order[m - q + rng.integers(0, q, iterations)]
+    i = order[(u[:, 0] * q).astype(np.intp)]
+    j = order[m - q + (u[:, 1] * q).astype(np.intp)]
     dr = rs[j] - rs[i]
     good = np.abs(dr) >= 2
     if not good.any():

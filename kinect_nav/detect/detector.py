@@ -156,6 +156,11 @@ class Detector:
             hs, ws = (h - r0) // s, w // s
             small = roi.scaled(ws, hs) if s > 1 else roi
             self._geom = (intr, small, mount, hz, r0, hs, ws)
+            h0, h1 = horizon_row(intr, mount, 0.0), horizon_row(intr, mount, float(w - 1))
+            if math.isfinite(h0) and math.isfinite(h1):
+                self._horizon_line = ((h1 - h0) / max(w - 1, 1), h0)
+            else:
+                self._horizon_line = (0.0, math.inf)
             self._geom_key = key
         return self._geom
 
@@ -423,7 +428,8 @@ class Detector:
             if len(inners) < len(sides) + 1:
                 inners.append(None)
             sides.append([gr, gc, n_root, line])
-        horizon_at = lambda u: horizon_row(intr, mount, float(u)) - r0  # noqa: E731
+        h_a, h_b = self._horizon_line
+        horizon_at = lambda u: h_a * float(u) + h_b - r0  # noqa: E731  (the horizon is a straight image line)
         if any(i is not None for i in inners):
             self._take_inner_lines(sides, inners, horizon_at)
         if mode == "full" and cfg.vanishing_rescue:
@@ -654,7 +660,9 @@ class Detector:
             # no faces inward: the feet of all this side's faces, when they make a line that is
             # not the edge's (the edge then runs on a floor seam, a stain or a bag joint)
             sel = np.ones(fr.size, bool)
-            new = fit_line(fr, fc, threshold=tol)
+            if np.count_nonzero(np.abs(fc - line.col(fr)) <= 2 * tol) >= 0.8 * fr.size:
+                return None  # most feet are on the edge already: it is their line
+            new = fit_line(fr, fc, threshold=tol, iterations=24, max_points=160)
             if new is None or new.n_inliers < max(2 * need, cfg.inner_line_inliers * fr.size):
                 return None
             ends = np.array([new.row_min, new.row_max], np.float64)

@@ -129,6 +129,9 @@ def _ramp(x: float, lo: float, hi: float) -> float:
     return float(min(1.0, max(0.0, (x - lo) / (hi - lo))))
 
 
+#: reasons that end the corridor: no estimate is held over them
+_NO_HOLD = ("obstacle ahead", "corridor blocked")
+
 #: reasons of a two-edge measurement whose pair is implausible (one edge may still be right)
 _PAIR_FAILURES = ("edges cross", "edge directions disagree", "implausible corridor width")
 
@@ -199,11 +202,13 @@ class Steering:
         elif det.blocked is not None and det.blocked > cfg.max_corridor_blocked:
             est.detected = False
             est.reason = "corridor blocked"
-        elif getattr(det, "obstacle_m", None) is not None:
-            est.detected = False
-            est.reason = "obstacle ahead"
+
         if det.blocked is not None:
             est.confidence *= 1.0 - _ramp(det.blocked, 0.5 * cfg.max_corridor_blocked, cfg.max_corridor_blocked)
+        if getattr(det, "obstacle_m", None) is not None:
+            # whatever else is wrong with the pair: something fills the corridor ahead
+            est.detected = False
+            est.reason = "obstacle ahead"
         return est
 
     # ------------------------------------------------------------------ filter
@@ -249,10 +254,10 @@ class Steering:
             if est.width_m is not None and est.width_m > 0:
                 self._width = est.width_m if self._width is None else 0.7 * self._width + 0.3 * est.width_m
             return self._final(est)
-        # not detected this frame: bounded hold from one edge
+        # not detected this frame: bounded hold from one edge (never over an obstacle)
         self._since_good += 1
         usable = cfg.filter and self._x is not None and self._width is not None \
-            and self._since_good <= cfg.hold_frames
+            and self._since_good <= cfg.hold_frames and est.reason not in _NO_HOLD
         one = None
         if usable and (est.left is None) != (est.right is None):
             one = "left" if est.left is not None else "right"

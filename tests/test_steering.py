@@ -146,3 +146,24 @@ def test_hold_on_the_tracked_edge_when_the_pair_is_implausible():
     # no track: an implausible pair is not detected
     st3 = Steering(cfg, CAL)
     assert not st3.update(_det(_line_through(0.45, 0), _line_through(-1.45, 0))).detected
+
+
+def test_no_hold_over_an_obstacle_ahead():
+    """A track, then a frame whose pair is implausible AND with an obstacle filling the corridor:
+    the hold (which would keep the robot driving) must not be used."""
+    cfg = load_config(None).steering
+    st = Steering(cfg, CAL)
+    for k in range(5):
+        assert st.update(_det(_line_through(0.45, 0), _line_through(-0.45, 0)), timestamp=k / 30).detected
+    bad_pair = _det(_line_through(0.45, 0), _line_through(-1.6, 0))   # a wall far right: too wide
+    held = Steering(cfg, CAL)
+    for k in range(5):
+        held.update(_det(_line_through(0.45, 0), _line_through(-0.45, 0)), timestamp=k / 30)
+    assert held.update(bad_pair, timestamp=5 / 30).held                 # without an obstacle: held
+    bad_pair.obstacle_m = 2.0
+    est = st.update(bad_pair, timestamp=5 / 30)
+    assert not est.detected and est.reason == "obstacle ahead" and not est.held
+    one = _det(_line_through(0.45, 0), _line_through(-0.45, 0))
+    one.obstacle_m = 1.8
+    est = st.update(one, timestamp=6 / 30)
+    assert not est.detected and est.reason == "obstacle ahead"

@@ -670,7 +670,13 @@ class Detector:
                 return None  # the same line
         if new is None:
             return None
-        on = sel & (np.abs(fc - new.col(fr)) <= tol)
+        return self._edge_on_line(fr[sel], fc[sel], new, canny, need)
+
+    def _edge_on_line(self, fr, fc, line, canny, need):
+        """An edge placed on ``line`` by foot points: the foot points on it (image pixels) and the
+        Canny pixels along it over their rows; None with fewer than ``need`` foot pixels."""
+        tol = self.cfg.bridge_tolerance_px
+        on = np.abs(fc - line.col(fr)) <= tol
         pr, pc = np.rint(fr[on]).astype(np.intp), np.rint(fc[on]).astype(np.intp)
         hh, ww = canny.shape
         inside = (pr >= 0) & (pr < hh) & (pc >= 0) & (pc < ww)
@@ -678,10 +684,10 @@ class Detector:
         if pr.size < need:
             return None
         lo, hi = int(pr.min()), int(pr.max())
-        cr, cc = self._canny_on_line(canny, new, lo, hi, tol)
+        cr, cc = self._canny_on_line(canny, line, lo, hi, tol)
         rows, cols = np.concatenate([pr, cr]), np.concatenate([pc, cc])
-        new = dataclasses.replace(new, n=int(rows.size), n_inliers=int(rows.size), row_min=lo, row_max=hi)
-        return rows, cols, new
+        line = dataclasses.replace(line, n=int(rows.size), n_inliers=int(rows.size), row_min=lo, row_max=hi)
+        return rows, cols, line
 
     def _foot_only(self, foot, hint, canny, s):
         """The edge from its foot points alone (no Canny line): their robust line, near the root
@@ -695,19 +701,7 @@ class Detector:
         line = fit_line(fr, fc, threshold=tol, slope_hint=hint, slope_tol=0.15 if hint is not None else 0.35)
         if line is None or line.n_inliers < max(need, cfg.foot_fallback_inliers * fr.size):
             return None
-        on = np.abs(fc - line.col(fr)) <= tol
-        pr, pc = np.rint(fr[on]).astype(np.intp), np.rint(fc[on]).astype(np.intp)
-        hh, ww = canny.shape
-        inside = (pr >= 0) & (pr < hh) & (pc >= 0) & (pc < ww)
-        pr, pc = pr[inside], pc[inside]
-        if pr.size < need:
-            return None
-        lo, hi = int(pr.min()), int(pr.max())
-        cr, cc = self._canny_on_line(canny, line, lo, hi, tol)
-        rows = np.concatenate([pr, cr])
-        cols = np.concatenate([pc, cc])
-        line = dataclasses.replace(line, n=int(rows.size), n_inliers=int(rows.size), row_min=lo, row_max=hi)
-        return rows, cols, line
+        return self._edge_on_line(fr, fc, line, canny, need)
 
     @staticmethod
     def _boundary_fill(gr, gc, boundary, line, s, side, band):

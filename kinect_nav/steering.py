@@ -205,7 +205,7 @@ class Steering:
 
         if det.blocked is not None:
             est.confidence *= 1.0 - _ramp(det.blocked, 0.5 * cfg.max_corridor_blocked, cfg.max_corridor_blocked)
-        if getattr(det, "obstacle_m", None) is not None:
+        if det.obstacle_m is not None:
             # whatever else is wrong with the pair: something fills the corridor ahead
             est.detected = False
             est.reason = "obstacle ahead"

@@ -134,6 +134,7 @@ class Detector:
         self.cfg = cfg
         self.calibration = calibration
         self._geom_key = None
+        self._ahead_key = self._ahead = None
         _tune_malloc()
 
     # ------------------------------------------------------------------ geometry cache
@@ -505,23 +506,24 @@ class Detector:
         hit = canny[rr, cols] > 0
         return rr[hit], cols[hit]
 
+    @staticmethod
+    def _horizon_miss(a: ImageLine, b: ImageLine, horizon) -> float:
+        """How far (rows) from the horizon two image lines cross; inf if they do not.  Lines
+        parallel on the floor cross on the horizon.  ``horizon(u)``: the horizon's row at column u."""
+        da = a.a - b.a
+        if abs(da) < 1e-6:
+            return math.inf
+        row = (b.b - a.b) / da
+        hz = horizon(a.col(row))
+        return abs(row - hz) if math.isfinite(hz) else math.inf
+
     def _take_inner_lines(self, sides, inners, horizon):
-        # horizon(u): the horizon's row at column u (ROI coordinates)
         """Replace a side's line by its inner candidate when that candidate and the other side's
         line meet at the horizon (a corridor's edges are parallel on the floor).  The candidate
         is the foot of faces standing inward of the line: the line was then on the next row out
         (seen through a gap), on the top of the row's bags, or on a wall beneath a bench (whose
         legs stand on the corridor's edge); the corridor ends at the first face."""
         tol = self.cfg.inner_line_horizon_px
-
-        def miss(a, b):
-            da = a.a - b.a
-            if abs(da) < 1e-6:
-                return math.inf
-            row = (b.b - a.b) / da
-            hz = horizon(a.col(row))
-            return abs(row - hz) if math.isfinite(hz) else math.inf
-
         for k in (0, 1):
             cand, other = inners[k], sides[1 - k][3]
             if cand is None or other is None or sides[k][3] is None:
@@ -530,8 +532,7 @@ class Detector:
             if new.n < self.cfg.min_edge_pixels or \
                     new.row_max - new.row_min < max(20, 0.25 * (old.row_max - old.row_min)):
                 continue   # too short to overrule the edge
-            m_new = miss(new, other)
-            if m_new <= tol:
+            if self._horizon_miss(new, other, horizon) <= tol:
                 sides[k][0], sides[k][1], sides[k][3] = cand
 
     def _lookahead_rows(self, shape, r0):
@@ -578,13 +579,9 @@ class Detector:
                 row = horizon(line.col(row))
             return (row, float(line.col(row))) if math.isfinite(row) else None
 
-        if lines[0] is not None and lines[1] is not None:
-            da = lines[0].a - lines[1].a
-            if abs(da) > 1e-6:
-                meet = (lines[1].b - lines[0].b) / da
-                hz = horizon(lines[0].col(meet))
-                if math.isfinite(hz) and abs(meet - hz) <= cfg.inner_line_horizon_px:
-                    return
+        if lines[0] is not None and lines[1] is not None and \
+                self._horizon_miss(lines[0], lines[1], horizon) <= cfg.inner_line_horizon_px:
+            return
         k_strong = 0 if score(lines[0]) >= score(lines[1]) else 1
         strong = lines[k_strong]
         if strong is None or strong.n_inliers < 0.6 * strong.n or \
@@ -796,7 +793,7 @@ class Detector:
         two blocked in a row are an obstacle."""
         cfg = self.cfg
         key = (shape, self.calibration.color, self.calibration.mount, cfg.obstacle_lookahead_m, r0)
-        if getattr(self, "_ahead_key", None) != key:
+        if self._ahead_key != key:
             self._ahead_key, self._ahead = key, self._lookahead_rows(shape, r0)
         if self._ahead is None:
             return None

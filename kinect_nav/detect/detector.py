@@ -340,21 +340,21 @@ class Detector:
             roots.append((px, int(ri.size), (fr, fc)))
         lap("corresponding")
         allowed_maps = [canny, canny]
+        # the dominant-colour region's side boundaries, split by the centre line: the guard band
+        # and the boundary fill both use them
+        need_b = guard_on or (mode == "full" and cfg.boundary_fill)
+        region_b_sides = split_by_centre(*side_boundaries(region_b), centre) if need_b else None
         if guard_on:
-            bl, br = side_boundaries(region_b)
             k = np.ones((2 * cfg.guard_px + 1, 2 * cfg.guard_px + 1), np.uint8)
             hh, ww = canny.shape
-            bl, br = split_by_centre(bl, br, centre)
             allowed_maps = []
-            for g in (bl, br):
+            for g in region_b_sides:
                 g = cv2.dilate(g.view(np.uint8), k)
                 g = cv2.resize(g, (ws * s, hs * s), interpolation=cv2.INTER_NEAREST)
                 if g.shape != (hh, ww):
                     g = cv2.copyMakeBorder(g, 0, hh - g.shape[0], 0, ww - g.shape[1], cv2.BORDER_REPLICATE)
                 allowed_maps.append(cv2.bitwise_and(canny, canny, mask=g))
-        side_b = None
-        if mode == "full" and cfg.boundary_fill:
-            side_b = split_by_centre(*side_boundaries(region_b), centre)
+        side_b = region_b_sides if mode == "full" and cfg.boundary_fill else None
         lap("guard")
         # 9: directional growth
         grown = []
@@ -380,7 +380,7 @@ class Detector:
                 foot_inner.append((foot[-1][0][keep], foot[-1][1][keep]))
         for (gr, gc), side_name, allowed, (_, n_root, root_px) in zip(grown, ("left", "right"), allowed_maps,
                                                                           roots):
-            line = None
+            line = inner = None
             if mode == "full" and cfg.root_pixels_as_edges and root_px[0].size and gr.size < 3 * cfg.min_edge_pixels:
                 # where Canny misses a low-contrast edge (little grown), the root edge itself
                 # (the first floor pixel of the colour boundary) is an edge pixel
@@ -414,8 +414,7 @@ class Detector:
                 if refined is not None:
                     gr, gc, line = refined
                 if line is not None and foot is not None and cfg.inner_row_line:
-                    inners.append(self._inner_line(foot_inner[0 if side_name == "left" else 1], line, side_name,
-                                                   canny))
+                    inner = self._inner_line(foot_inner[0 if side_name == "left" else 1], line, side_name, canny)
                 if line is not None and side_b is not None and refined is None:
                     gr, gc = self._boundary_fill(gr, gc, side_b[0 if side_name == "left" else 1], line, s,
                                                  side_name, max(cfg.edge_band_px, 2 * cfg.bridge_tolerance_px))
@@ -426,8 +425,7 @@ class Detector:
                 fb = self._foot_only(foot[0 if side_name == "left" else 1], hint, canny, s)
                 if fb is not None:
                     gr, gc, line = fb
-            if len(inners) < len(sides) + 1:
-                inners.append(None)
+            inners.append(inner)
             sides.append([gr, gc, n_root, line])
         h_a, h_b = self._horizon_line
         horizon_at = lambda u: h_a * float(u) + h_b - r0  # noqa: E731  (the horizon is a straight image line)
@@ -454,7 +452,6 @@ class Detector:
                 line = dataclasses.replace(line, b=line.b - line.a * r0, row_min=line.row_min + r0,
                                            row_max=line.row_max + r0)
             sd[0], sd[1], sd[3] = gr + r0, gc, line
-        sides = [tuple(sd) for sd in sides]
         lap("bridge")
         return self._finish(edges, sides, hz, n_cand, stage, dbg, lap, blocking if blocking is not None else veto,
                             r0, s)
@@ -628,11 +625,11 @@ class Detector:
         rows, cols = r[inl].astype(np.intp), c[inl].astype(np.intp)
         if rows.size < cfg.min_edge_pixels or int(rows.max() - rows.min()) < 2 * cfg.min_edge_pixels:
             return
-        new = ImageLine(a_hat, vc - a_hat * vr, int(rows.size), int(rows.size), int(rows.min()), int(rows.max()),
-                        float(np.sqrt(np.mean((c[inl] - (vc + a_hat * (r[inl] - vr))) ** 2))))
-        flat = np.unique(rows.astype(np.int64) * shape[1] + cols)
-        sides[k][0], sides[k][1], sides[k][3] = (flat // shape[1]).astype(np.intp), (flat % shape[1]).astype(np.intp), \
-            dataclasses.replace(new, n=int(flat.size), n_inliers=int(flat.size))
+        rms = float(np.sqrt(np.mean((c[inl] - (vc + a_hat * (r[inl] - vr))) ** 2)))
+        # duplicate pixels (a grown pixel that is also a foot point) are merged by _finish
+        sides[k][0], sides[k][1] = rows, cols
+        sides[k][3] = ImageLine(a_hat, vc - a_hat * vr, int(rows.size), int(rows.size), int(rows.min()),
+                                int(rows.max()), rms)
 
     def _inner_line(self, foot, line, side, canny):
         """Beyond the paper: floor seen through a gap in a row (or a side path) puts the edge on

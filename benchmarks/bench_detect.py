@@ -22,7 +22,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXP
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import platform  # noqa: E402
+from machine import describe  # noqa: E402  benchmarks/machine.py (this script's folder is on sys.path)
 import resource  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -101,8 +101,7 @@ def main(argv=None) -> int:
         print(f"{k:<16}{np.median(stages[k]):>10.3f}{np.percentile(stages[k], 99):>10.3f}")
     print(f"{'TOTAL':<16}{med:>10.3f}{p99:>10.3f}   ({len(totals)} frames)")
     print(f"peak memory: max RSS {rss_mb:.0f} MB; peak traced allocation per frame {peak / 1e6:.1f} MB")
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, python "
-          f"{platform.python_version()}, numpy {np.__version__}, OpenCV {cv2.__version__}; "
+    print(f"machine: {describe()}, numpy {np.__version__}, OpenCV {cv2.__version__}; "
           f"targets median <= 8 ms, p99 <= 15 ms")
     if args.json:
         args.json.write_text(json.dumps({

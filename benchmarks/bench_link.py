@@ -17,28 +17,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import signal
 import subprocess
 import sys
 import time
 
 from firmware_io.link import MotorLink
-
-
-def machine() -> str:
-    model = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return (f"{os.cpu_count()} cores {platform.machine()} ({model}), Linux {platform.release()}, "
-            f"Python {platform.python_version()}")
+from machine import describe  # benchmarks/machine.py (this script's folder is on sys.path)
 
 
 def run_phase(port: str, count: int, rate_hz: float) -> dict:
@@ -96,7 +81,7 @@ def main(argv=None) -> int:
         if proc is not None:
             proc.send_signal(signal.SIGTERM)
             proc.wait(10)
-    result = {"machine": machine(), "mock": "in-process" if args.in_process else "subprocess",
+    result = {"machine": describe(), "mock": "in-process" if args.in_process else "subprocess",
               "phases": phases}
     if args.json:
         print(json.dumps(result, indent=2))

@@ -24,7 +24,6 @@ import argparse
 import json
 import math
 import os
-import platform
 import re
 import signal
 import socket
@@ -38,6 +37,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from machine import describe  # noqa: E402  benchmarks/machine.py (this script's folder is on sys.path)
 
 WATCHDOG_S = 2.0
 
@@ -73,18 +74,6 @@ def rss_mb(pid: int) -> float | None:
         return None
     return None
 
-
-def machine() -> str:
-    cpu = platform.processor() or ""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} CPUs, Linux {platform.release()}, Python {platform.python_version()}"
 
 
 def main(argv=None) -> int:
@@ -226,7 +215,7 @@ def main(argv=None) -> int:
     elapsed = samples[-1][0] if samples else 0.0
     res = {
         "minutes": round(elapsed / 60.0, 2), "warmup_minutes": round(warmup / 60.0, 2),
-        "recording": str(rec), "machine": machine(),
+        "recording": str(rec), "machine": describe(),
         "rss_after_warmup_mb": rss_warm, "rss_end_mb": rss_end, "rss_growth_pct": growth, "rss_peak_mb": peak,
         "watchdog_interval_s": WATCHDOG_S, "watchdog_pings": len(pings),
         "watchdog_max_gap_s": max(gaps) if gaps else None, "watchdog_missed": missed,

@@ -117,18 +117,24 @@ def test_link_test_text_statistics(mock):
     assert drives and all(r["left_seen"] and not r["right_seen"] for r in drives)
 
 
-def test_ctrl_c_sends_stop_and_prints_statistics(mock):
-    proc = subprocess.Popen(_cli("link-test", "--port", mock.path, "--seconds", "60", "--json"),
+def _interrupted_link_test(mock, sig, drives: int, *extra: str) -> tuple[int, str, str]:
+    """Run `link-test` against the mock, send ``sig`` once ``drives`` DRIVEs arrived: (rc, out, err)."""
+    proc = subprocess.Popen(_cli("link-test", "--port", mock.path, "--seconds", "60", *extra),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert _wait(lambda: len([r for r in mock.records() if r["type"] == "DRIVE"]) >= 5, 10)
-        proc.send_signal(signal.SIGINT)
+        assert _wait(lambda: len([r for r in mock.records() if r["type"] == "DRIVE"]) >= drives, 10)
+        proc.send_signal(sig)
         out, err = proc.communicate(timeout=10)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 0, err
+    return proc.returncode, out, err
+
+
+def test_ctrl_c_sends_stop_and_prints_statistics(mock):
+    rc, out, err = _interrupted_link_test(mock, signal.SIGINT, 5, "--json")
+    assert rc == 0, err
     st = json.loads(out)
     assert st["interrupted"] is True and st["sent_stop"] == 1
     assert _wait(lambda: mock.host_packets()[-1]["type"] == "STOP", 5)
@@ -136,17 +142,8 @@ def test_ctrl_c_sends_stop_and_prints_statistics(mock):
 
 
 def test_sigterm_also_sends_stop(mock):
-    proc = subprocess.Popen(_cli("link-test", "--port", mock.path, "--seconds", "60"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        assert _wait(lambda: len([r for r in mock.records() if r["type"] == "DRIVE"]) >= 3, 10)
-        proc.send_signal(signal.SIGTERM)
-        out, err = proc.communicate(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 0, err
+    rc, out, err = _interrupted_link_test(mock, signal.SIGTERM, 3)
+    assert rc == 0, err
     assert "acknowledged" in out
     assert _wait(lambda: mock.host_packets()[-1]["type"] == "STOP", 5)
 

@@ -44,6 +44,16 @@ def wait_for(cond: Callable[[], object], timeout: float, what: str, step: float 
 SYNTH_SCENARIOS = ("straight", "drive", "demo", "default")
 
 
+def is_shutdown_stop(r: dict) -> bool:
+    """A STOP(3 = shutdown) packet record of the mock controller."""
+    return r.get("type") == "STOP" and r.get("reason") == 3
+
+
+def wait_for_shutdown_stop(ctl, timeout: float = 10.0) -> None:
+    """Wait until the mock controller ``ctl`` has received STOP(shutdown)."""
+    wait_for(lambda: any(is_shutdown_stop(r) for r in ctl.records()), timeout, "STOP(shutdown)")
+
+
 def synth_scenarios() -> list[str]:
     """Scenario names `kinect-nav synth --list` offers, empty if it is not available."""
     proc = subprocess.run(kinect_nav("synth", "--list"), capture_output=True, text=True, env=ENV_BASE,

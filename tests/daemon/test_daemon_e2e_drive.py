@@ -10,6 +10,7 @@ import subprocess
 import pytest
 
 from daemon_e2e_helpers import (
+    wait_for_shutdown_stop,
     BENCH,
     ENV_BASE,
     Daemon,
@@ -61,8 +62,7 @@ def test_daemon_e2e_drives_match_replay(tmp_path, drive):
         finally:
             rc = d.terminate()
         assert rc == 0, d.stderr()
-        wait_for(lambda: any(r.get("type") == "STOP" and r.get("reason") == 3 for r in ctl.records()), 10,
-                 "STOP(shutdown)")
+        wait_for_shutdown_stop(ctl)
     finally:
         ctl.stop()
     got = received_commands(ctl.records())
@@ -91,8 +91,7 @@ def test_daemon_e2e_rate_and_sigterm(tmp_path, drive):
         finally:
             rc = d.terminate()
         assert rc == 0, d.stderr()
-        wait_for(lambda: any(r.get("type") == "STOP" and r.get("reason") == 3 for r in ctl.records()), 10,
-                 "STOP(shutdown)")
+        wait_for_shutdown_stop(ctl)
     finally:
         ctl.stop()
     recs = ctl.records()

@@ -11,6 +11,8 @@ import time
 import pytest
 
 from daemon_e2e_helpers import (
+    is_shutdown_stop,
+    wait_for_shutdown_stop,
     BENCH,
     ENV_BASE,
     Daemon,
@@ -51,7 +53,7 @@ def test_daemon_e2e_kill9_trips_the_controller_failsafe(tmp_path, drive):
     trip = next(r for r in recs if r.get("type") == "STATE" and r.get("to") == 2)
     last_packet = max(r["t"] for r in recs if r["type"] in ("DRIVE", "STOP", "PING") and r["t"] < trip["t"])
     assert 0.25 <= trip["t"] - last_packet <= 0.6  # the 300 ms window, not a STOP from the host
-    assert not any(r.get("type") == "STOP" and r.get("reason") == 3 for r in recs)
+    assert not any(is_shutdown_stop(r) for r in recs)
 
 
 def test_daemon_e2e_controller_unplugged_and_replugged(tmp_path, drive):
@@ -90,8 +92,7 @@ def test_daemon_e2e_corrupt_frames_are_survived(tmp_path):
     try:
         d = Daemon(tmp_path, bench_sets(rec, ctl.path, realtime=False, loop=False), config=BENCH)
         rc = d.wait(120)
-        wait_for(lambda: any(r.get("type") == "STOP" and r.get("reason") == 3 for r in ctl.records()), 10,
-                 "STOP(shutdown)")
+        wait_for_shutdown_stop(ctl)
     finally:
         ctl.stop()
     err = d.stderr()
@@ -154,8 +155,7 @@ def test_daemon_e2e_missing_recording_refuses_to_start(tmp_path):
         proc = subprocess.run(kinect_nav("run", "--config", str(BENCH), "--set", f"serial.port={ctl.path}",
                                          "--set", f"capture.path={tmp_path / 'nothing-here'}"),
                               capture_output=True, text=True, env=ENV_BASE, timeout=60)
-        wait_for(lambda: any(r.get("type") == "STOP" and r.get("reason") == 3 for r in ctl.records()), 10,
-                 "STOP(shutdown)")
+        wait_for_shutdown_stop(ctl)
     finally:
         ctl.stop()
     assert proc.returncode == 1

@@ -31,6 +31,18 @@ def make_tum(path: Path, n: int, interval: float, t0: float = 1000.0) -> list[fl
     return times
 
 
+def read_all(cam, timeout: float = 2.0, pause: float = 0.0) -> list:
+    """Every frame the source gives until EndOfStream (``pause`` s after each: a slow consumer)."""
+    got = []
+    while True:
+        try:
+            got.append(cam.read(timeout))
+        except EndOfStream:
+            return got
+        if pause:
+            time.sleep(pause)
+
+
 def test_not_realtime_yields_every_frame_in_order(tmp_path):
     make_tum(tmp_path / "rec", 12, 0.033)
     expected = list(open_recording(tmp_path / "rec"))
@@ -64,12 +76,7 @@ def test_not_realtime_loop_restarts_indices(tmp_path):
 def test_realtime_paces_frames_by_their_timestamps(tmp_path):
     times = make_tum(tmp_path / "rec", 8, 0.06)
     with FilesSource(tmp_path / "rec", realtime=True) as cam:
-        got = []
-        while True:
-            try:
-                got.append(cam.read(2.0))
-            except EndOfStream:
-                break
+        got = read_all(cam)
         st = cam.stats()
     # a fast consumer gets the frames (a heavily loaded machine may still drop a few)
     assert st.delivered + st.dropped == len(times)
@@ -85,13 +92,7 @@ def test_realtime_slow_consumer_sees_drops_like_a_camera(tmp_path):
     n = 30
     make_tum(tmp_path / "rec", n, 0.02)
     with FilesSource(tmp_path / "rec", realtime=True) as cam:
-        got = []
-        while True:
-            try:
-                got.append(cam.read(2.0))
-            except EndOfStream:
-                break
-            time.sleep(0.1)  # a consumer five times slower than the camera
+        got = read_all(cam, pause=0.1)  # a consumer five times slower than the camera
         st = cam.stats()
     idx = [f.index for f in got]
     assert idx == sorted(set(idx))           # newest first, never an old frame after a newer one
@@ -131,12 +132,7 @@ def test_bad_frames_are_passed_through(tmp_path, realtime):
     victim = sorted((tmp_path / "rec" / "rgb").glob("*.png"))[2]
     victim.write_bytes(victim.read_bytes()[:40])  # truncated PNG
     with FilesSource(tmp_path / "rec", realtime=realtime) as cam:
-        got = []
-        while True:
-            try:
-                got.append(cam.read(2.0))
-            except EndOfStream:
-                break
+        got = read_all(cam)
         st = cam.stats()
     bad = [f for f in got if not f.ok]
     if not realtime:

@@ -82,6 +82,7 @@ class Detection:
     debug: Optional[dict] = None
     blocked: Optional[float] = None        # share of the corridor between the edges that stands above the floor
     obstacle_m: Optional[float] = None     # distance of something filling the corridor within the look-ahead
+    score: float = 1.0                     # the pair's verification score in [0, 1] (1.0: not verified)
 
     @property
     def left_seen(self) -> bool:

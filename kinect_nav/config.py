@@ -210,6 +210,23 @@ class DetectConfig:
     min_edge_pixels: int = opt(30, "an edge needs at least this many final pixels", min=2, max=100_000)
     min_inlier_ratio: float = opt(0.3, "an edge's line fit needs this fraction of its pixels as inliers",
                                   min=0.0, max=1.0)
+    verify: bool = opt(True, "full mode: verify every proposed edge pair in the floor plane (on the floor, "
+                             "parallel, width in range, one material inside, different outside) and steer only "
+                             "by the best verified pair")
+    verify_line_height_m: float = opt(0.06, "full mode: an edge line's points must stand within this of the "
+                                            "floor plane", unit="m", min=0.005, max=0.5)
+    verify_min_on_floor: float = opt(0.6, "full mode: share of an edge line's depth-valid points on the floor "
+                                          "for it to be an edge", min=0.0, max=1.0)
+    verify_max_angle_deg: float = opt(5.0, "full mode: the two edges of a pair meet at most this angle on the "
+                                           "floor", unit="deg", min=0.1, max=45.0)
+    verify_min_score: float = opt(0.2, "full mode: a pair scoring below this is not a corridor (no edges)",
+                                  min=0.0, max=1.0)
+    floor_segments: bool = opt(True, "full mode: long straight Canny segments on the floor are edge proposals "
+                                     "(material changes at floor height)")
+    mount_drift_deg: float = opt(1.0, "full mode: where this frame's floor differs from the calibrated mount by "
+                                      "more than this in tilt or roll, this frame's floor is used", unit="deg",
+                                 min=0.0, max=45.0)
+    mount_drift_m: float = opt(0.03, "full mode: the same for the mount height", unit="m", min=0.0, max=1.0)
 
 
 @dataclass(frozen=True)

@@ -101,7 +101,8 @@ class Pipeline:
 
         self.config = config
         self.calibration = calibration
-        self.detector = Detector(config.detect, calibration)
+        self.detector = Detector(config.detect, calibration,
+                                 (config.steering.corridor_width_min_m, config.steering.corridor_width_max_m))
         self.steering = Steering(config.steering, calibration)
 
     def reset(self) -> None:
@@ -136,6 +137,10 @@ class Pipeline:
                 extras["blocked"] = round(float(det.blocked), 3)
             if det.obstacle_m is not None:
                 extras["obstacle_m"] = round(float(det.obstacle_m), 2)
+            if det.mount_drift is not None:
+                extras["score"] = round(float(det.score), 3)
+                extras["mount_drift"] = [round(float(det.mount_drift[0]), 2), round(float(det.mount_drift[1]), 2),
+                                         round(float(det.mount_drift[2]), 3)]
             stage_ms = dict(det.stage_ms)
             stage_ms["steering"] = (time.perf_counter() - t1) * 1e3
             dbg = None

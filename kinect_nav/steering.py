@@ -162,8 +162,9 @@ class Steering:
         cfg = self.cfg
         h = det.edges.shape[0]
         calib = self.calibration
-        if calib.color.height != h:
-            calib = calib.__class__(calib.color.scaled(det.edges.shape[1], h), calib.mount,
+        mount = det.mount if det.mount is not None else calib.mount  # this frame's floor, where it drifted
+        if calib.color.height != h or mount is not calib.mount:
+            calib = calib.__class__(calib.color.scaled(det.edges.shape[1], h), mount,
                                     calib.depth, calib.depth_to_color)
         L = floor_line(det.left.line, calib, h, det.horizon_row)
         R = floor_line(det.right.line, calib, h, det.horizon_row)
@@ -189,6 +190,7 @@ class Steering:
         f_w = min(_ramp(width, wmin, wmin + margin), 1.0 - _ramp(width, wmax - margin, wmax))
         f_fit = min(_ramp(L.inlier_ratio, 0.15, 0.5), _ramp(R.inlier_ratio, 0.15, 0.5))
         conf = f_len * f_dir * f_w * (0.4 + 0.6 * f_fit)  # a ragged (leafy) edge is still an edge
+        conf *= det.score  # the pair's verification in the floor plane
         est = Estimate(True, heading, offset, conf, width, raw_heading_rad=heading, raw_offset_m=offset,
                        left=L, right=R)
         if width <= 0 or ddir > cfg.max_direction_diff_deg or not (wmin <= width <= wmax):

@@ -48,7 +48,9 @@ from kinect_nav.detect.growth import directional_growth
 from kinect_nav.detect.octree import NO_COLOR, color_codes, octree_quantize
 from kinect_nav.detect.points import valid_points
 from kinect_nav.detect.footpoints import face_foot_points, on_floor_boundary
+from kinect_nav.detect.proposals import boundary_lines, floor_segments
 from kinect_nav.detect.refine import refined_line
+from kinect_nav.detect.verify import FloorMaps, choose_pair, effective_mount, floor_edge, mount_drift
 from kinect_nav.detect.regions import (candidate_binary_map, dominant_binary_map, dominant_set,
                                       fill_holes, is_dominant, largest_component)
 from kinect_nav.geometry import Intrinsics, Mount, horizon_row, pixels_to_floor, world_to_pixel
@@ -83,6 +85,9 @@ class Detection:
     blocked: Optional[float] = None        # share of the corridor between the edges that stands above the floor
     obstacle_m: Optional[float] = None     # distance of something filling the corridor within the look-ahead
     score: float = 1.0                     # the pair's verification score in [0, 1] (1.0: not verified)
+    mount_drift: Optional[tuple] = None    # this frame's floor minus the calibrated mount: (tilt deg, roll deg, m)
+    mount: Optional[Mount] = None          # the mount the edges were measured with (None: the calibrated one)
+    pair_terms: Optional[dict] = None      # the verification's terms of the chosen pair
 
     @property
     def left_seen(self) -> bool:
@@ -94,6 +99,13 @@ class Detection:
 
 
 _EMPTY = np.zeros(0, np.intp)
+
+
+def _same_floor_line(a, b, dx_m: float = 0.04, dangle_deg: float = 1.5) -> bool:
+    """Two verified edges on the same floor line (at 1-3 m ahead)."""
+    ys = np.array([1.0, 3.0])
+    return bool(np.all(np.abs(a.x_at(ys) - b.x_at(ys)) <= dx_m)) and \
+        abs(math.degrees(a.angle - b.angle)) <= dangle_deg
 
 
 def _empty_side() -> EdgeSide:
@@ -131,9 +143,10 @@ _MALLOC_TUNED = False
 class Detector:
     """Corridor edges of one RGB-D frame (stateless across frames)."""
 
-    def __init__(self, cfg: DetectConfig, calibration: Calibration):
+    def __init__(self, cfg: DetectConfig, calibration: Calibration, width_range: tuple = (0.4, 1.6)):
         self.cfg = cfg
         self.calibration = calibration
+        self.width_range = (float(width_range[0]), float(width_range[1]))
         self._geom_key = None
         self._ahead_key = self._ahead = None
         _tune_malloc()
@@ -208,7 +221,7 @@ class Detector:
             # beyond the paper: this frame's floor plane, a tight tolerance around it
             plane = fit_floor_plane(depth_s, cand, small, mount)
             resid = floor_residual(depth_s, small, mount, plane)
-            height_s = resid.copy() if cfg.foot_points else None
+            height_s = resid.copy() if (cfg.foot_points or cfg.verify) else None
             np.abs(resid, out=resid)
             off_floor = resid > np.float32(cfg.floor_fine_tolerance_m)
             cand = valid & ~off_floor
@@ -454,8 +467,73 @@ class Detector:
                                            row_max=line.row_max + r0)
             sd[0], sd[1], sd[3] = gr + r0, gc, line
         lap("bridge")
-        return self._finish(edges, sides, hz, n_cand, stage, dbg, lap, blocking if blocking is not None else veto,
-                            r0, s)
+        verified = None
+        if mode == "full" and cfg.verify and height_s is not None:
+            verified = self._verify(sides, plane, height_s, valid, color_q, canny, cand, r0, s, intr, mount, dbg,
+                                    blocking, (h, w))
+            sides = verified[0]
+            lap("verify")
+        det = self._finish(edges, sides, hz, n_cand, stage, dbg, lap, blocking if blocking is not None else veto,
+                           r0, s)
+        if verified is not None:
+            det.score, det.mount_drift, det.mount, det.pair_terms = verified[1:]
+        return det
+
+    def _verify(self, sides, plane, height_s, valid, colour, canny, cand, r0, s, intr, mount, dbg, blocking, shape):
+        """Beyond the paper, the decision: every proposal (the paper's edges, long floor segments,
+        the height steps) is measured on the floor and the best verified pair is the corridor
+        (verify.py).  Returns (sides, score, mount drift, mount used, the pair's terms)."""
+        cfg = self.cfg
+        drift = mount_drift(plane, mount)
+        use = mount
+        if max(abs(drift[0]), abs(drift[1])) > cfg.mount_drift_deg or abs(drift[2]) > cfg.mount_drift_m:
+            use = effective_mount(plane, mount)
+        maps = FloorMaps(height_s, valid, colour, canny, r0, s, intr, use)
+        if use is mount:
+            h_a, h_b = self._horizon_line
+        else:
+            h0, h1 = horizon_row(intr, use, 0.0), horizon_row(intr, use, float(intr.width - 1))
+            h_a, h_b = ((h1 - h0) / max(intr.width - 1, 1), h0) if math.isfinite(h0) and math.isfinite(h1) \
+                else (0.0, -math.inf)
+        horizon = lambda u: h_a * float(u) + h_b  # noqa: E731
+        props = [(line, "paper", (gr, gc)) for gr, gc, _, line in sides if line is not None]
+        if cfg.floor_segments:
+            above = valid & (height_s > np.float32(cfg.verify_line_height_m))
+            props += [(l, "segment", None) for l in floor_segments(canny, above, s, r0)]
+        props += [(l, "height_step", None) for l in boundary_lines(cand, s, r0)]
+        edges = [fe for fe in (floor_edge(l, src, maps, horizon, cfg.verify_line_height_m, pixels=px)
+                               for l, src, px in props) if fe is not None]
+        best = choose_pair(edges, maps, width_range=self.width_range, max_angle_deg=cfg.verify_max_angle_deg,
+                           block_height_m=cfg.block_min_height_m, min_on_floor=cfg.verify_min_on_floor)
+        if dbg is not None:
+            dbg["proposals"] = [(fe.source, fe.line, round(fe.on_floor, 2)) for fe in edges]
+        if best is None or best[2].score < cfg.verify_min_score:
+            score, terms = (best[2].score, best[2].terms) if best is not None else (0.0, None)
+            if sides[0][3] is not None and sides[1][3] is not None and blocking is not None and \
+                    cfg.obstacle_lookahead_m > 0 and \
+                    self.obstacle_ahead(blocking, sides[0][3], sides[1][3], r0, s, shape) is not None:
+                return sides, 0.0, drift, use, terms    # the paper's pair runs into an obstacle: say so
+            empty = [[_EMPTY, _EMPTY, 0, None], [_EMPTY, _EMPTY, 0, None]]
+            return empty, score, drift, use, terms
+        out = []
+        far_lo = int(math.ceil(max(min(horizon(0.0), horizon(float(intr.width - 1))) - r0, 0.0)
+                               + cfg.extend_horizon_gap_px))
+        for fe in best[:2]:
+            if fe.pixels is None:
+                # the paper's own edge where it is the same line: its grown pixels are the edge
+                fe = next((e for e in edges if e.pixels is not None and _same_floor_line(e, fe)), fe)
+            if fe.pixels is not None:
+                rows, cols = fe.pixels
+                line = fe.line
+            else:
+                roi_line = dataclasses.replace(fe.line, b=fe.line.b + fe.line.a * r0)
+                rr, cc = self._canny_on_line(canny, roi_line, far_lo, canny.shape[0] - 1, cfg.bridge_tolerance_px)
+                rows, cols = rr + r0, cc
+                lo, hi = (int(rows.min()), int(rows.max())) if rows.size else (fe.line.row_min, fe.line.row_max)
+                line = dataclasses.replace(fe.line, n=int(rows.size), n_inliers=int(rows.size),
+                                           row_min=min(lo, fe.line.row_min), row_max=max(hi, fe.line.row_max))
+            out.append([rows, cols, max(cfg.min_root_pixels, 1), line])
+        return out, best[2].score, drift, use, best[2].terms
 
     # ------------------------------------------------------------------ helpers
     def _foot_line(self, foot, line, gr, gc, s, canny):

@@ -49,8 +49,9 @@ def test_debug_maps_present():
 
 def test_gap_bridging_beats_the_paper_growth_on_a_broken_edge():
     scene = SimpleScene(gap_rows=(330, 380))
-    _, _, r_full = _run(scene)
-    _, _, r_nobridge = _run(scene, sets=["detect.bridge_gaps=false"])
+    # the proposal stage on its own (the verification would take a floor segment over the gap)
+    _, _, r_full = _run(scene, sets=["detect.verify=false"])
+    _, _, r_nobridge = _run(scene, sets=["detect.bridge_gaps=false", "detect.verify=false"])
     assert r_full > r_nobridge + 0.03
 
 

@@ -108,7 +108,7 @@ def test_depth_holes_that_split_the_floor_do_not_lose_an_edge():
         depth[r, c: c + 20] = 0.0
     depth[: rows.min(), :] = 0.0
     calib = Calibration(intr, mount)
-    base = Config().detect
+    base = dataclasses.replace(Config().detect, verify=False)   # the proposal stage on its own
     on = Detector(base, calib).detect(rgb, depth)
     off = Detector(dataclasses.replace(base, candidates_in_region=False), calib).detect(rgb, depth)
     assert on.left_seen and on.right_seen

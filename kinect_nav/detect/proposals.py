@@ -1,0 +1,95 @@
+"""Proposal sources beyond the paper's region boundaries: edge lines for the verification.
+
+* :func:`floor_segments`: long straight Canny segments on the floor (a probabilistic
+  Hough transform over the Canny pixels that do not stand above the floor), each
+  refitted on all the Canny pixels along it: a change of material at floor height
+  (a path's edge on foil) has no height step, but it is a long straight line;
+* :func:`boundary_lines`: the side boundaries of the floor-height region (height
+  steps in depth), one robust line per side.
+
+Every proposal is an :class:`~kinect_nav.detect.bridge.ImageLine` in full-image
+coordinates; :mod:`kinect_nav.detect.verify` decides which of them are edges.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from kinect_nav.detect.bridge import ImageLine, fit_line
+from kinect_nav.detect.edges import side_boundaries
+from kinect_nav.detect.regions import largest_component
+
+
+def _line_from_segment(x1, y1, x2, y2) -> ImageLine | None:
+    dy, dx = float(y2 - y1), float(x2 - x1)
+    if abs(dy) < 0.25 * abs(dx) or abs(dy) < 8:
+        return None     # near-horizontal: a cross line, not a corridor edge
+    a = dx / dy
+    b = x1 - a * y1
+    return ImageLine(a, b, 0, 0, int(min(y1, y2)), int(max(y1, y2)), 0.0)
+
+
+def floor_segments(canny: np.ndarray, above_floor: np.ndarray, s: int, r0: int, *, max_lines: int = 10,
+                   min_length: int = 40, tolerance: float = 2.0) -> list[ImageLine]:
+    """Long Canny lines on the floor (full-image coordinates).
+
+    ``canny``: the ROI's Canny map (full resolution); ``above_floor``: reduced-grid
+    mask of pixels whose depth stands above the floor (their Canny pixels are
+    structure: stems, leaves, faces).  Each Hough segment is refitted on the Canny
+    pixels within ``tolerance`` of it over the whole ROI, so a line broken by a leaf
+    or a shadow is one line; near-duplicates are merged (the longer support wins)."""
+    hh, ww = canny.shape
+    block = cv2.resize(above_floor.view(np.uint8), (above_floor.shape[1] * s, above_floor.shape[0] * s),
+                       interpolation=cv2.INTER_NEAREST)
+    if block.shape != (hh, ww):
+        block = cv2.copyMakeBorder(block, 0, max(0, hh - block.shape[0]), 0, max(0, ww - block.shape[1]),
+                                   cv2.BORDER_REPLICATE)[:hh, :ww]
+    on_floor = cv2.bitwise_and(canny, canny, mask=(1 - block).astype(np.uint8))
+    segs = cv2.HoughLinesP(on_floor, 1, np.pi / 180, threshold=30, minLineLength=min_length, maxLineGap=10)
+    if segs is None:
+        return []
+    segs = np.asarray(segs).reshape(-1, 4)
+    length = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
+    order = np.argsort(-length)
+    rows, cols = np.nonzero(on_floor)
+    out: list[ImageLine] = []
+    probe = np.array([0.25 * hh, 0.75 * hh])
+    for k in order[: 4 * max_lines]:
+        x1, y1, x2, y2 = (float(x) for x in segs[k])
+        seg = _line_from_segment(x1, y1, x2, y2)
+        if seg is None:
+            continue
+        near = np.abs(cols - seg.col(rows)) <= tolerance
+        if int(near.sum()) < min_length // 2:
+            continue
+        line = fit_line(rows[near], cols[near], threshold=tolerance, iterations=16, max_points=200)
+        if line is None or abs(line.a) > 6.0:
+            continue
+        if any(np.all(np.abs(line.col(probe) - o.col(probe)) < 4.0) for o in out):
+            continue
+        out.append(line)
+        if len(out) >= max_lines:
+            break
+    return [ImageLine(l.a, l.b - l.a * r0, l.n, l.n_inliers, l.row_min + r0, l.row_max + r0, l.rms) for l in out]
+
+
+def boundary_lines(floor: np.ndarray, s: int, r0: int, tolerance: float = 2.0) -> list[ImageLine]:
+    """One robust line per side boundary of the largest floor-height region (full-image coordinates)."""
+    region = largest_component(floor)
+    if not region.any():
+        return []
+    out = []
+    for m, shift in zip(side_boundaries(region), (0, s - 1)):
+        ri, ci = np.nonzero(m)
+        if ri.size < 8:
+            continue
+        line = fit_line(ri, ci, threshold=max(1.0, tolerance / s), iterations=24, max_points=200)
+        if line is None or line.n_inliers < 0.4 * ri.size:
+            continue
+        # reduced (ri, ci) -> full image: row = ri*s + (s-1)/2 + r0, col = ci*s + shift
+        a = line.a
+        b = line.b * s + shift - a * ((s - 1) / 2.0 + r0)
+        out.append(ImageLine(a, b, line.n * s, line.n_inliers * s, int(line.row_min * s + r0),
+                             int(line.row_max * s + s - 1 + r0), line.rms * s))
+    return out

@@ -1,0 +1,336 @@
+"""Verification in the floor plane: the paper's steps propose edge lines, geometry decides.
+
+Every proposal is an image line (``col = a * row + b``).  This stage measures,
+for each, what the floor says about it (:class:`FloorEdge`), then scores every
+left/right pair as a corridor (:func:`score_pair`) and keeps the best
+(:func:`choose_pair`).  A pair is a corridor when
+
+* **both lines lie on the floor**: where depth is valid, the points under the
+  line stand within ``verify_line_height_m`` of this frame's floor plane along
+  most of the line (a line through stems, posts or the sides of pots does not);
+* **they are near-parallel on the floor** (``verify_max_angle_deg``) and
+  **the corridor width is in range** (``steering.corridor_width_*``);
+* **inside the pair the floor is one material**: the samples between the lines
+  stand on the floor and share one appearance, brightness kept (a cast shadow,
+  a darker sample of the same chromaticity, is the same material); and no
+  other long floor line runs parallel inside it (a material boundary: the
+  path's edge on foil of the same height);
+* **outside, the floor differs on each side**: by height (what stands there),
+  by appearance (brightness included: grey concrete and white foil differ), or
+  by what stands over it (the floor under a bench is the corridor's own
+  material with the bench above it).  A brightness drop that keeps
+  chromaticity (a shadow) is weak evidence only.
+
+The score is the product of these terms in [0, 1]; it becomes the detection's
+``score``, which the steering confidence is multiplied by, so a pair that is
+not verified is never steered by.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+from kinect_nav.detect.bridge import ImageLine
+from kinect_nav.geometry import Intrinsics, Mount, pixels_to_floor, world_to_pixel
+
+#: the farthest floor distance a line is measured to (beyond it the Kinect's depth is gone)
+MAX_Y_M = 6.0
+
+
+@dataclass(frozen=True)
+class FloorMaps:
+    """The per-frame maps the verification reads (reduced ROI grid, ``s`` full px per cell)."""
+
+    height: np.ndarray        # float32 signed height above this frame's floor (valid where ``valid``)
+    valid: np.ndarray         # bool: a depth reading in range
+    colour: np.ndarray        # uint8 RGB (reduced, lightly blurred)
+    canny: np.ndarray         # uint8 full-resolution Canny of the ROI rows (0/255)
+    r0: int                   # first full-image row of the ROI
+    s: int                    # reduction factor
+    intr: Intrinsics          # full-image colour intrinsics
+    mount: Mount              # the mount the floor is measured with (calibrated or this frame's)
+
+    def cell(self, u: np.ndarray, v: np.ndarray):
+        """Reduced-grid (row, col) of full-image pixels and whether they lie inside the ROI."""
+        ri = np.floor((np.asarray(v, np.float64) - self.r0) / self.s).astype(np.intp)
+        ci = np.floor(np.asarray(u, np.float64) / self.s).astype(np.intp)
+        hh, ww = self.valid.shape
+        ok = (ri >= 0) & (ri < hh) & (ci >= 0) & (ci < ww)
+        return np.clip(ri, 0, hh - 1), np.clip(ci, 0, ww - 1), ok
+
+
+@dataclass(frozen=True)
+class FloorEdge:
+    """One proposed edge line and what the floor says about it."""
+
+    line: ImageLine           # full-image coordinates
+    source: str               # which proposal stage made it
+    x0: float                 # floor line X = x0 + slope * Y (paper frame, metres)
+    slope: float
+    y_lo: float               # floor support range along Y (metres)
+    y_hi: float
+    on_floor: float           # share of depth-valid samples under the line standing on the floor
+    n_depth: int              # depth-valid samples
+    canny: float              # share of samples with a Canny pixel on the line
+    pixels: Optional[tuple] = None   # (rows, cols) of the edge pixels the proposal carried
+
+    @property
+    def angle(self) -> float:
+        return math.atan(self.slope)
+
+    def x_at(self, y) -> np.ndarray:
+        return self.x0 + self.slope * np.asarray(y, np.float64)
+
+    @property
+    def length_m(self) -> float:
+        return (self.y_hi - self.y_lo) * math.sqrt(1.0 + self.slope * self.slope)
+
+
+@dataclass(frozen=True)
+class PairScore:
+    score: float
+    terms: dict
+
+
+def floor_edge(line: ImageLine, source: str, maps: FloorMaps, horizon_at, line_height_m: float,
+               samples: int = 32, pixels=None) -> Optional[FloorEdge]:
+    """Measure one image line against the floor; None where it does not reach the floor."""
+    lo = float(line.row_min)
+    hi = float(line.row_max)
+    hz = horizon_at(line.col((lo + hi) * 0.5)) + 4.0
+    lo = max(lo, hz, float(maps.r0))
+    if hi - lo < 6:
+        return None
+    v = np.linspace(lo, hi, samples)
+    u = line.col(v)
+    X, Y, ok = pixels_to_floor(u, v, maps.intr, maps.mount)
+    ok &= (Y > 0.05) & (Y < MAX_Y_M) & (u >= 0) & (u < maps.intr.width)
+    if int(ok.sum()) < 4:
+        return None
+    X, Y, u, v = X[ok], Y[ok], u[ok], v[ok]
+    A = np.stack([np.ones_like(Y), Y], axis=1)
+    x0, slope = np.linalg.lstsq(A, X, rcond=None)[0]
+    ri, ci, inside = maps.cell(u, v)
+    dv = maps.valid[ri, ci] & inside
+    n_depth = int(dv.sum())
+    if n_depth:
+        on = np.abs(maps.height[ri, ci][dv]) <= np.float32(line_height_m)
+        on_floor = float(on.mean())
+    else:
+        on_floor = 0.0
+    canny = _canny_share(maps.canny, u, v - maps.r0)
+    return FloorEdge(line, source, float(x0), float(slope), float(Y.min()), float(Y.max()), on_floor, n_depth,
+                     canny, pixels)
+
+
+def _canny_share(canny: np.ndarray, u: np.ndarray, v_roi: np.ndarray, tol: int = 2) -> float:
+    hh, ww = canny.shape
+    r = np.rint(v_roi).astype(np.intp)
+    c = np.rint(u).astype(np.intp)
+    ok = (r >= 0) & (r < hh)
+    if not ok.any():
+        return 0.0
+    r, c = r[ok], c[ok]
+    cols = np.clip(c[:, None] + np.arange(-tol, tol + 1)[None, :], 0, ww - 1)
+    return float(np.mean(canny[r[:, None], cols].max(axis=1) > 0))
+
+
+# --------------------------------------------------------------------------- appearance
+
+def _appearance(rgb: np.ndarray):
+    """(brightness, chromaticity) of samples (N, 3) uint8: brightness kept, not thrown away."""
+    x = rgb.astype(np.float32) + 1.0
+    L = x.sum(axis=1)
+    return L, x / L[:, None]
+
+
+def appearance_relation(a: np.ndarray, b: np.ndarray) -> str:
+    """How the sample sets ``a`` and ``b`` (N, 3) compare: 'same', 'shadow' or 'different'.
+
+    'shadow': the darker one keeps the other's chromaticity at 25-85 % of its
+    brightness (a cast shadow on the same material).  Saturated (clipped)
+    samples lose their chromaticity, so the relation is read on medians."""
+    La, ca = _appearance(a)
+    Lb, cb = _appearance(b)
+    la, lb = float(np.median(La)), float(np.median(Lb))
+    dc = float(np.abs(np.median(ca, axis=0) - np.median(cb, axis=0)).sum())
+    q = min(la, lb) / max(la, lb, 1e-6)
+    if dc < 0.035 and q > 0.85:
+        return "same"
+    if dc < 0.05 and q >= 0.25:
+        return "shadow"
+    return "different"
+
+
+def _same_share(samples: np.ndarray, ref: np.ndarray) -> float:
+    """Share of samples (N, 3) of the reference material: same chromaticity, and the same
+    brightness or darker by a shadow (25-100 %)."""
+    if samples.shape[0] == 0:
+        return 0.0
+    L, c = _appearance(samples)
+    Lr, cr = _appearance(ref[None, :])
+    dc = np.abs(c - cr).sum(axis=1)
+    q = L / Lr[0]
+    return float(np.mean((dc < 0.06) & (q > 0.25) & (q < 1.25)))
+
+
+# --------------------------------------------------------------------------- pairs
+
+def _floor_grid(left: FloorEdge, right: FloorEdge, y_lo: float, y_hi: float, fractions: np.ndarray,
+                outward_m: Optional[tuple] = None, n_y: int = 8):
+    """Floor points between the two lines (fractions across) or beyond one of them.
+
+    ``outward_m`` = (side index, near, far): a strip beyond that side's line."""
+    ys = np.linspace(y_lo, y_hi, n_y)
+    xl, xr = left.x_at(ys), right.x_at(ys)
+    if outward_m is None:
+        X = xr[:, None] + (xl - xr)[:, None] * fractions[None, :]
+    else:
+        k, near, far = outward_m
+        d = np.linspace(near, far, fractions.size)
+        X = (xl[:, None] + d[None, :]) if k == 0 else (xr[:, None] - d[None, :])
+    Y = np.repeat(ys[:, None], X.shape[1], axis=1)
+    return X.ravel(), Y.ravel()
+
+
+def _sample(maps: FloorMaps, X: np.ndarray, Y: np.ndarray, floor_z: float):
+    """(inside-ROI mask, depth-valid mask, height, colour) of the maps at floor points."""
+    P = np.stack([X, Y, np.full_like(X, floor_z)], axis=1)
+    u, v, zc = world_to_pixel(P, maps.intr, maps.mount)
+    ri, ci, inside = maps.cell(np.nan_to_num(u, nan=-1.0), np.nan_to_num(v, nan=-1.0))
+    inside &= zc > 0
+    return inside, maps.valid[ri, ci] & inside, maps.height[ri, ci], maps.colour[ri, ci]
+
+
+def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Sequence[FloorEdge], *,
+               width_range: tuple, max_angle_deg: float, block_height_m: float) -> Optional[PairScore]:
+    """The corridor score of a left/right pair, or None where the pair is impossible."""
+    y_lo = max(left.y_lo, right.y_lo)
+    y_hi = min(left.y_hi, right.y_hi)
+    if y_hi - y_lo < 0.4:
+        # little overlap: measure over the union, the lines' extrapolation is exact on a plane
+        y_lo, y_hi = min(left.y_lo, right.y_lo), max(left.y_hi, right.y_hi)
+        if y_hi - y_lo < 0.6:
+            return None
+    dangle = abs(math.degrees(left.angle - right.angle))
+    if dangle > max_angle_deg:
+        return None
+    ym = 0.5 * (y_lo + y_hi)
+    cosm = math.cos(0.5 * (left.angle + right.angle))
+    width = float((left.x_at(ym) - right.x_at(ym)) * cosm)
+    wmin, wmax = width_range
+    if not (wmin <= width <= wmax):
+        return None
+    floor_z = -maps.mount.height_m
+    # inside: on the floor and one material
+    frac = np.linspace(0.12, 0.88, 7)
+    X, Y = _floor_grid(left, right, y_lo, y_hi, frac)
+    inside, dv, h, col = _sample(maps, X, Y, floor_z)
+    if inside.sum() < 12:
+        return None
+    n_dv = int(dv.sum())
+    high = np.abs(h[dv]) > np.float32(block_height_m)
+    in_floor = 1.0 - (float(high.mean()) if n_dv else 0.0)
+    cin = col[inside]
+    ref = np.median(cin, axis=0)
+    uniform = _same_share(cin, ref)
+    # outside, each side: height, appearance or overhead structure differ from the corridor
+    outside = []
+    for k in (0, 1):
+        Xo, Yo = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(k, 0.06, 0.30))
+        ins, dvo, ho, colo = _sample(maps, Xo, Yo, floor_z)
+        if ins.sum() < 6:
+            outside.append(0.5)       # out of view: no evidence either way
+            continue
+        n = int(ins.sum())
+        # what stands there: depth nearer than the floor (above it), or no floor depth at all
+        # where the inside has it (a face, a bench, foliage hiding the floor)
+        stands = float(np.mean((dvo & (ho > np.float32(0.03)))[ins]))
+        rel = appearance_relation(cin, colo[ins])
+        ev = {"different": 1.0, "shadow": 0.35, "same": 0.0}[rel]
+        ev = max(ev, min(1.0, stands / 0.4))
+        outside.append(ev if n else 0.5)
+    out_term = math.sqrt(max(outside[0], 0.05) * max(outside[1], 0.05))
+    # another long floor line running parallel inside the pair: a material boundary inside
+    inner = 1.0
+    for o in others:
+        if o is left or o is right or o.on_floor < 0.6:
+            continue
+        if abs(math.degrees(o.angle - left.angle)) > max_angle_deg or o.canny < 0.6:
+            continue
+        yo_lo, yo_hi = max(o.y_lo, y_lo), min(o.y_hi, y_hi)
+        if yo_hi - yo_lo < 0.6 * (y_hi - y_lo):
+            continue
+        yy = np.linspace(yo_lo, yo_hi, 5)
+        xo, xl, xr = o.x_at(yy), left.x_at(yy), right.x_at(yy)
+        margin = 0.1 * width
+        if np.all((xo < xl - margin) & (xo > xr + margin)):
+            inner = min(inner, 0.3)
+    on_term = min(1.0, left.on_floor / 0.8) * min(1.0, right.on_floor / 0.8)
+    par_term = 1.0 - 0.5 * dangle / max_angle_deg
+    len_term = min(1.0, (y_hi - y_lo) / 1.5)
+    canny_term = 0.5 + 0.5 * min(1.0, 0.5 * (left.canny + right.canny) / 0.6)
+    score = on_term * par_term * len_term * canny_term * in_floor * min(1.0, uniform / 0.75) * out_term * inner
+    terms = {"on_floor": round(on_term, 3), "parallel": round(par_term, 3), "length": round(len_term, 3),
+             "canny": round(canny_term, 3), "inside_floor": round(in_floor, 3), "uniform": round(uniform, 3),
+             "outside": [round(x, 3) for x in outside], "inner_line": inner, "width_m": round(width, 3),
+             "angle_deg": round(dangle, 2)}
+    return PairScore(float(score), terms)
+
+
+def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tuple, max_angle_deg: float,
+                block_height_m: float, min_on_floor: float):
+    """The best-scoring (left, right, PairScore) among all pairs of ``edges``, or None."""
+    usable = [e for e in edges if e.on_floor >= min_on_floor and e.n_depth >= 4]
+    pairs = []
+    for i, a in enumerate(usable):
+        for b in usable[i + 1:]:
+            ym = 0.5 * (max(a.y_lo, b.y_lo) + min(a.y_hi, b.y_hi))
+            if abs(float(a.x_at(ym) - b.x_at(ym))) < 0.05:
+                continue
+            left, right = (a, b) if a.x_at(ym) > b.x_at(ym) else (b, a)
+            ps = score_pair(left, right, maps, usable, width_range=width_range, max_angle_deg=max_angle_deg,
+                            block_height_m=block_height_m)
+            if ps is not None:
+                pairs.append((left, right, ps))
+    if not pairs:
+        return None
+    pairs.sort(key=lambda p: -p[2].score)
+    best = pairs[0]
+    # an ambiguous frame: another verified corridor that steers differently (an adjacent strip of
+    # foil, a side path) takes the margin away; "not detected" beats a wrong steer
+    rival = next((p for p in pairs[1:] if _steers_differently(best, p)), None)
+    if rival is not None:
+        terms = dict(best[2].terms, rival=round(rival[2].score, 3))
+        best = (best[0], best[1], PairScore(best[2].score - rival[2].score, terms))
+    return best
+
+
+def _centre(pair, y: float = 1.0):
+    left, right = pair[0], pair[1]
+    return 0.5 * float(left.x_at(y) + right.x_at(y)), 0.5 * (left.angle + right.angle)
+
+
+def _steers_differently(a, b, offset_m: float = 0.08, heading_deg: float = 4.0) -> bool:
+    (xa, ta), (xb, tb) = _centre(a), _centre(b)
+    return abs(xa - xb) > offset_m or abs(math.degrees(ta - tb)) > heading_deg
+
+
+def effective_mount(plane, mount: Mount) -> Mount:
+    """The mount this frame's floor plane ``Z = a X + b Y + c`` (paper frame of ``mount``) implies."""
+    a, b, c = plane
+    n_world = np.array([-a, -b, 1.0])
+    n_cam = mount.camera_to_world().T @ n_world
+    from kinect_nav.geometry import mount_from_floor_plane
+
+    return mount_from_floor_plane(n_cam, -c)
+
+
+def mount_drift(plane, mount: Mount) -> tuple[float, float, float]:
+    """(tilt, roll, height) of this frame's floor minus the calibrated mount (degrees, degrees, metres)."""
+    m = effective_mount(plane, mount)
+    return (m.tilt_down_deg - mount.tilt_down_deg, m.roll_deg - mount.roll_deg, m.height_m - mount.height_m)

@@ -469,8 +469,8 @@ class Detector:
         lap("bridge")
         verified = None
         if mode == "full" and cfg.verify and height_s is not None:
-            verified = self._verify(sides, plane, height_s, valid, color_q, canny, cand, r0, s, intr, mount, dbg,
-                                    blocking, (h, w))
+            verified = self._verify(sides, plane, height_s, valid, depth_s, color_q, canny, cand, r0, s, intr,
+                                    mount, dbg, blocking, (h, w))
             sides = verified[0]
             lap("verify")
         det = self._finish(edges, sides, hz, n_cand, stage, dbg, lap, blocking if blocking is not None else veto,
@@ -479,7 +479,8 @@ class Detector:
             det.score, det.mount_drift, det.mount, det.pair_terms = verified[1:]
         return det
 
-    def _verify(self, sides, plane, height_s, valid, colour, canny, cand, r0, s, intr, mount, dbg, blocking, shape):
+    def _verify(self, sides, plane, height_s, valid, depth_s, colour, canny, cand, r0, s, intr, mount, dbg, blocking,
+                shape):
         """Beyond the paper, the decision: every proposal (the paper's edges, long floor segments,
         the height steps) is measured on the floor and the best verified pair is the corridor
         (verify.py).  Returns (sides, score, mount drift, mount used, the pair's terms)."""
@@ -498,7 +499,8 @@ class Detector:
         horizon = lambda u: h_a * float(u) + h_b  # noqa: E731
         props = [(line, "paper", (gr, gc)) for gr, gc, _, line in sides if line is not None]
         if cfg.floor_segments:
-            above = valid & (height_s > np.float32(cfg.verify_line_height_m))
+            # structure: any depth reading (nearer than the depth range too) standing above the floor
+            above = (depth_s > 0) & (height_s > np.float32(cfg.verify_line_height_m))
             props += [(l, "segment", None) for l in floor_segments(canny, above, s, r0)]
         props += [(l, "height_step", None) for l in boundary_lines(cand, s, r0)]
         edges = [fe for fe in (floor_edge(l, src, maps, horizon, cfg.verify_line_height_m, pixels=px)

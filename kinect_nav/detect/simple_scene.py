@@ -33,6 +33,9 @@ class SimpleScene:
     shadow_factor: float = 0.35
     gap_rows: tuple | None = None   # image rows (lo, hi) where the left edge contrast vanishes
     obstacle_y_m: float | None = None  # a box filling the corridor at this distance
+    foil_m: float = 0.0             # a strip of ground foil this wide at floor height between path and each row
+    foil_rgb: tuple = (235, 235, 232)
+    stem_spacing_m: float = 0.0     # with foil: plant stems (3 cm) standing on the foil's middle at this spacing
     seed: int = 0
 
 
@@ -58,7 +61,7 @@ def render(scene: SimpleScene, intr: Intrinsics = TUM_DEFAULT_INTRINSICS, mount:
         t_floor = np.where(dz < -1e-9, -h / dz, np.inf)
     dl = d[..., 0] * ch - d[..., 1] * sh           # lateral rate along the ray
     lat0 = lateral(0.0, 0.0)
-    half = scene.width_m / 2
+    half = scene.width_m / 2 + scene.foil_m      # the rows stand beyond the foil
     with np.errstate(divide="ignore", invalid="ignore"):
         t_left = np.where(dl > 1e-12, (half - lat0) / dl, np.inf)
         t_right = np.where(dl < -1e-12, (-half - lat0) / dl, np.inf)
@@ -75,7 +78,18 @@ def render(scene: SimpleScene, intr: Intrinsics = TUM_DEFAULT_INTRINSICS, mount:
         with np.errstate(divide="ignore", invalid="ignore"):
             t_obs = np.where(da > 1e-12, (scene.obstacle_y_m - along(0.0, 0.0)) / da, np.inf)
         t_obs = np.where(dz * t_obs <= -h + 1.0, t_obs, np.inf)
-    t_all = np.stack([t_floor, t_wall, t_end, t_obs])
+    t_stem = np.full(u.shape, np.inf)
+    if scene.foil_m > 0 and scene.stem_spacing_m > 0:
+        for side in (1.0, -1.0):
+            at = side * (scene.width_m / 2 + 0.5 * scene.foil_m)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ts = np.where(np.abs(dl) > 1e-12, (at - lat0) / dl, np.inf)
+            ts = np.where(ts > 0, ts, np.inf)
+            a_ = along(d[..., 0] * ts, d[..., 1] * ts)
+            ok = (np.mod(a_, scene.stem_spacing_m) < 0.03) & (dz * ts <= -h + scene.row_height_m) & \
+                (dz * ts >= -h)
+            t_stem = np.minimum(t_stem, np.where(ok, ts, np.inf))
+    t_all = np.stack([t_floor, t_wall, t_end, t_obs, t_stem])
     what = np.argmin(t_all, axis=0)
     t = np.min(t_all, axis=0)
     rng = np.random.default_rng(scene.seed)
@@ -89,8 +103,12 @@ def render(scene: SimpleScene, intr: Intrinsics = TUM_DEFAULT_INTRINSICS, mount:
     rgb[plant] *= (1 + 0.25 * np.sign(np.sin(u[plant] * 0.7 + v[plant] * 0.3)))[:, None]
     rgb[(what == 2) & np.isfinite(t)] = (120, 120, 125)
     rgb[(what == 3) & np.isfinite(t)] = (40, 60, 160)
+    rgb[(what == 4) & np.isfinite(t)] = (60, 90, 40)
     X = d[..., 0] * t
     Y = d[..., 1] * t
+    path = floor & (np.abs(lateral(X, Y)) < scene.width_m / 2)
+    if scene.foil_m > 0:
+        rgb[floor & ~path] = scene.foil_rgb
     if scene.gap_rows is not None:
         lo, hi = scene.gap_rows
         band = (v >= lo) & (v <= hi) & plant & (lateral(X, Y) > 0)
@@ -105,8 +123,13 @@ def render(scene: SimpleScene, intr: Intrinsics = TUM_DEFAULT_INTRINSICS, mount:
     # truth: floor pixels whose right (left) neighbour is the left (right) row wall
     truth = np.zeros(u.shape, np.uint8)
     lat = lateral(X, Y)
-    is_left_wall = plant & (lat > 0)
-    is_right_wall = plant & (lat < 0)
+    if scene.foil_m > 0:   # the edges are the path's: path pixels next to foil
+        is_left_wall = ~path & (lat > 0)
+        is_right_wall = ~path & (lat < 0)
+        floor = path
+    else:
+        is_left_wall = plant & (lat > 0)
+        is_right_wall = plant & (lat < 0)
     truth[:, 1:][floor[:, 1:] & is_left_wall[:, :-1]] = 1
     truth[:, :-1][floor[:, :-1] & is_right_wall[:, 1:]] = 2
     return rgb, depth, truth

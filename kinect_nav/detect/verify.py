@@ -148,34 +148,35 @@ def _appearance(rgb: np.ndarray):
     return L, x / L[:, None]
 
 
-def appearance_relation(a: np.ndarray, b: np.ndarray) -> str:
-    """How the sample sets ``a`` and ``b`` (N, 3) compare: 'same', 'shadow' or 'different'.
+def appearance_relation(inner: np.ndarray, outer: np.ndarray) -> str:
+    """How the floor beyond a line (``outer`` samples, N x 3) compares with the floor before it.
 
-    'shadow': the darker one keeps the other's chromaticity at 25-85 % of its
-    brightness (a cast shadow on the same material).  Saturated (clipped)
-    samples lose their chromaticity, so the relation is read on medians."""
-    La, ca = _appearance(a)
-    Lb, cb = _appearance(b)
+    'same': one chromaticity and brightness within 20 %; 'shadow': the shadow model,
+    the outer side *darker* by a cast shadow's drop (25-80 % of the brightness, the
+    chromaticity kept: a row's shadow falls on the corridor beside it); 'different'
+    otherwise: another chromaticity, an outer side brighter by more than 20 %
+    (white foil beside grey concrete), or darker than any shadow (black foil).
+    Read on medians, so a few saturated or textured samples do not decide."""
+    La, ca = _appearance(inner)
+    Lb, cb = _appearance(outer)
     la, lb = float(np.median(La)), float(np.median(Lb))
     dc = float(np.abs(np.median(ca, axis=0) - np.median(cb, axis=0)).sum())
-    q = min(la, lb) / max(la, lb, 1e-6)
-    if dc < 0.035 and q > 0.85:
+    q = lb / max(la, 1e-6)
+    if dc < 0.035 and 0.8 <= q <= 1.25:
         return "same"
-    if dc < 0.05 and q >= 0.25:
+    if dc < 0.05 and 0.25 <= q < 0.8:
         return "shadow"
     return "different"
 
 
-def _same_share(samples: np.ndarray, ref: np.ndarray) -> float:
-    """Share of samples (N, 3) of the reference material: same chromaticity, and the same
-    brightness or darker by a shadow (25-100 %)."""
-    if samples.shape[0] == 0:
-        return 0.0
+def _same_mask(samples: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Samples (N, 3) of the reference material: its chromaticity, and its brightness or darker
+    by a shadow (25-125 % of it)."""
     L, c = _appearance(samples)
     Lr, cr = _appearance(ref[None, :])
     dc = np.abs(c - cr).sum(axis=1)
     q = L / Lr[0]
-    return float(np.mean((dc < 0.06) & (q > 0.25) & (q < 1.25)))
+    return (dc < 0.06) & (q > 0.25) & (q < 1.25)
 
 
 # --------------------------------------------------------------------------- pairs
@@ -195,6 +196,14 @@ def _floor_grid(left: FloorEdge, right: FloorEdge, y_lo: float, y_hi: float, fra
         X = (xl[:, None] + d[None, :]) if k == 0 else (xr[:, None] - d[None, :])
     Y = np.repeat(ys[:, None], X.shape[1], axis=1)
     return X.ravel(), Y.ravel()
+
+
+def _strip(edge: FloorEdge, sign: float, y_lo: float, y_hi: float, near: float = 0.04, far: float = 0.15):
+    """Floor points of a strip beside ``edge``, on the side of +X (sign 1) or -X (sign -1)."""
+    ys = np.linspace(y_lo, y_hi, 6)
+    d = np.linspace(near, far, 3)
+    X = edge.x_at(ys)[:, None] + sign * d[None, :]
+    return X.ravel(), np.repeat(ys[:, None], d.size, axis=1).ravel()
 
 
 def _sample(maps: FloorMaps, X: np.ndarray, Y: np.ndarray, floor_z: float):
@@ -225,9 +234,13 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     wmin, wmax = width_range
     if not (wmin <= width <= wmax):
         return None
+    # the robot drives in the corridor: the floor point under the sensor lies between the edges
+    offset = 0.5 * float(left.x_at(0.0) + right.x_at(0.0))
+    if abs(offset) * cosm > 0.5 * width + 0.05:
+        return None
     floor_z = -maps.mount.height_m
     # inside: on the floor and one material
-    frac = np.linspace(0.12, 0.88, 7)
+    frac = np.linspace(0.08, 0.92, 9)
     X, Y = _floor_grid(left, right, y_lo, y_hi, frac)
     inside, dv, h, col = _sample(maps, X, Y, floor_z)
     if inside.sum() < 12:
@@ -237,7 +250,13 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     in_floor = 1.0 - (float(high.mean()) if n_dv else 0.0)
     cin = col[inside]
     ref = np.median(cin, axis=0)
-    uniform = _same_share(cin, ref)
+    # one material: every strip along the corridor (a column of the grid) mostly of the corridor's
+    # material; scattered weeds or debris lower every strip a little, a strip of another material
+    # (foil inside the pair) empties one
+    same = _same_mask(col, ref) & inside
+    per_col = same.reshape(-1, frac.size).sum(axis=0) / np.maximum(inside.reshape(-1, frac.size).sum(axis=0), 1)
+    seen = inside.reshape(-1, frac.size).sum(axis=0) >= 2
+    uniform = float(per_col[seen].min()) if seen.any() else 0.0
     # outside, each side: height, appearance or overhead structure differ from the corridor
     outside = []
     for k in (0, 1):
@@ -268,13 +287,22 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         yy = np.linspace(yo_lo, yo_hi, 5)
         xo, xl, xr = o.x_at(yy), left.x_at(yy), right.x_at(yy)
         margin = 0.1 * width
-        if np.all((xo < xl - margin) & (xo > xr + margin)):
+        if not np.all((xo < xl - margin) & (xo > xr + margin)):
+            continue
+        # a material boundary, not a shadow's: compare the floor either side of it, the side
+        # toward the nearer edge as the outer one
+        k = 0 if float(np.mean(xl - xo)) < float(np.mean(xo - xr)) else 1
+        sgn = 1.0 if k == 0 else -1.0
+        near_s, far_s = _strip(o, sgn, yo_lo, yo_hi), _strip(o, -sgn, yo_lo, yo_hi)
+        a_in, _, _, c_in = _sample(maps, *far_s, floor_z)
+        a_out, _, _, c_out = _sample(maps, *near_s, floor_z)
+        if a_in.sum() >= 4 and a_out.sum() >= 4 and appearance_relation(c_in[a_in], c_out[a_out]) == "different":
             inner = min(inner, 0.3)
     on_term = min(1.0, left.on_floor / 0.8) * min(1.0, right.on_floor / 0.8)
     par_term = 1.0 - 0.5 * dangle / max_angle_deg
     len_term = min(1.0, (y_hi - y_lo) / 1.5)
     canny_term = 0.5 + 0.5 * min(1.0, 0.5 * (left.canny + right.canny) / 0.6)
-    score = on_term * par_term * len_term * canny_term * in_floor * min(1.0, uniform / 0.75) * out_term * inner
+    score = on_term * par_term * len_term * canny_term * in_floor * min(1.0, uniform / 0.6) * out_term * inner
     terms = {"on_floor": round(on_term, 3), "parallel": round(par_term, 3), "length": round(len_term, 3),
              "canny": round(canny_term, 3), "inside_floor": round(in_floor, 3), "uniform": round(uniform, 3),
              "outside": [round(x, 3) for x in outside], "inner_line": inner, "width_m": round(width, 3),

@@ -85,9 +85,10 @@ def render(scene: SimpleScene, intr: Intrinsics = TUM_DEFAULT_INTRINSICS, mount:
             with np.errstate(divide="ignore", invalid="ignore"):
                 ts = np.where(np.abs(dl) > 1e-12, (at - lat0) / dl, np.inf)
             ts = np.where(ts > 0, ts, np.inf)
-            a_ = along(d[..., 0] * ts, d[..., 1] * ts)
-            ok = (np.mod(a_, scene.stem_spacing_m) < 0.03) & (dz * ts <= -h + scene.row_height_m) & \
-                (dz * ts >= -h)
+            with np.errstate(invalid="ignore"):   # rays parallel to the stems' plane: inf * 0
+                a_ = along(d[..., 0] * ts, d[..., 1] * ts)
+                ok = (np.mod(a_, scene.stem_spacing_m) < 0.03) & (dz * ts <= -h + scene.row_height_m) & \
+                    (dz * ts >= -h)
             t_stem = np.minimum(t_stem, np.where(ok, ts, np.inf))
     t_all = np.stack([t_floor, t_wall, t_end, t_obs, t_stem])
     what = np.argmin(t_all, axis=0)

@@ -1,0 +1,157 @@
+"""The verification stage: proposals measured on the floor, pairs scored as corridors."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from kinect_nav.config import load_config
+from kinect_nav.detect import Detector
+from kinect_nav.detect.bridge import ImageLine
+from kinect_nav.detect.simple_scene import SimpleScene, render
+from kinect_nav.detect.verify import (FloorEdge, FloorMaps, appearance_relation, choose_pair, effective_mount,
+                                      floor_edge, mount_drift, score_pair)
+from kinect_nav.evaluate import edge_match_counts
+from kinect_nav.geometry import Mount, pixels_to_floor, world_to_pixel
+from kinect_nav.recordings import default_calibration
+from kinect_nav.steering import Steering
+
+CAL = default_calibration("tum")
+WIDTHS = (0.4, 1.6)
+
+
+def _estimate(scene, mount=Mount(), sets=()):
+    cfg = load_config(None, list(sets))
+    cal = CAL.with_mount(mount)
+    rgb, depth, truth = render(scene, cal.color, mount)
+    det = Detector(cfg.detect, cal, WIDTHS).detect(rgb, depth, debug=True)
+    est = Steering(cfg.steering, cal).measure(det)
+    tp, n_p, tt, n_t = edge_match_counts(det.edges, truth)
+    return det, est, tp / max(n_p, 1), tt / max(n_t, 1)
+
+
+FOIL = SimpleScene(foil_m=0.35, stem_spacing_m=0.4, floor_rgb=(150, 150, 150))
+
+
+@pytest.mark.parametrize("scene", [FOIL, dataclasses.replace(FOIL, heading_rad=0.2, offset_m=0.1),
+                                   dataclasses.replace(FOIL, foil_rgb=(25, 25, 28), heading_rad=-0.1)])
+def test_a_path_on_foil_at_the_same_height_is_found_by_its_material_edge(scene):
+    """White (or black) ground foil at path height with stems standing on it: no height step
+    marks the path's edge, only the change of material; the stems are vertical structure."""
+    det, est, precision, recall = _estimate(scene)
+    assert est.detected, est.reason
+    assert abs(math.degrees(est.heading_rad - scene.heading_rad)) < 1.0
+    assert abs(est.offset_m - scene.offset_m) < 0.03
+    assert precision > 0.9 and recall > 0.9
+    assert det.score > 0.5
+
+
+def test_without_verification_the_foil_scene_is_not_steered_right():
+    """The same scene through the paper's steps alone: the edges are not the path's (the
+    verification is what finds them; this keeps the test above from passing trivially)."""
+    det, est, precision, recall = _estimate(FOIL, sets=["detect.verify=false"])
+    assert not (est.detected and abs(est.offset_m) < 0.03 and recall > 0.9)
+
+
+def test_appearance_keeps_brightness_and_models_shadows():
+    grey = np.full((20, 3), 120, np.uint8)
+    assert appearance_relation(grey, grey + 5) == "same"
+    assert appearance_relation(grey, np.full((20, 3), 230, np.uint8)) == "different"   # white foil
+    assert appearance_relation(grey, np.full((20, 3), 15, np.uint8)) == "different"    # black foil
+    assert appearance_relation(grey, (grey * 0.5).astype(np.uint8)) == "shadow"        # a cast shadow
+    green = np.tile(np.array([[60, 120, 40]], np.uint8), (20, 1))
+    assert appearance_relation(grey, green) == "different"
+
+
+def _maps(scene=SimpleScene(), mount=Mount()):
+    rgb, depth, _ = render(scene, CAL.color, mount)
+    height = np.zeros(depth.shape, np.float32)
+    valid = depth > 0
+    from kinect_nav.geometry import world_heights
+    height = world_heights(depth, CAL.color, mount) + np.float32(mount.height_m)
+    canny = np.zeros(depth.shape, np.uint8)
+    return FloorMaps(height, valid, rgb, canny, 0, 1, CAL.color, mount), depth
+
+
+def _line_through_floor(x0, slope, mount=Mount(), y=(1.2, 3.5)):
+    """The image line of the floor line X = x0 + slope * Y."""
+    Y = np.array(y)
+    P = np.stack([x0 + slope * Y, Y, np.full(2, -mount.height_m)], axis=1)
+    u, v, _ = world_to_pixel(P, CAL.color, mount)
+    a = (u[0] - u[1]) / (v[0] - v[1])
+    return ImageLine(float(a), float(u[0] - a * v[0]), 100, 100, int(min(v)), int(max(v)), 0.5)
+
+
+def test_floor_edge_recovers_the_floor_line_and_rejects_a_line_up_a_row():
+    maps, _ = _maps()
+    horizon = lambda u: 240.0  # noqa: E731  (level mount, cy 239.5)
+    fe = floor_edge(_line_through_floor(0.45, 0.0), "test", maps, horizon, 0.06)
+    assert fe is not None and fe.on_floor > 0.9
+    assert fe.x0 == pytest.approx(0.45, abs=0.01) and fe.slope == pytest.approx(0.0, abs=0.01)
+    # a line on the left row's wall (X = 0.45 is the wall; a line 0.3 m up it)
+    up = _line_through_floor(0.6, 0.0)   # on the floor this is beyond the wall: its pixels see the wall
+    fe_up = floor_edge(up, "test", maps, horizon, 0.06)
+    assert fe_up is None or fe_up.on_floor < 0.3
+
+
+def _edge(x0, slope=0.0, on=1.0):
+    line = ImageLine(0.0, 0.0, 50, 50, 250, 470, 0.5)
+    return FloorEdge(line, "test", x0, slope, 1.0, 4.0, on, 20, 1.0)
+
+
+def test_pairs_must_be_parallel_wide_enough_and_hold_the_sensor():
+    maps, _ = _maps()
+    kw = dict(width_range=WIDTHS, max_angle_deg=5.0, block_height_m=0.05)
+    assert score_pair(_edge(0.45), _edge(-0.45), maps, [], **kw).score > 0.5
+    assert score_pair(_edge(0.45, 0.0), _edge(-0.45, math.tan(math.radians(12))), maps, [], **kw) is None
+    assert score_pair(_edge(0.15), _edge(-0.15), maps, [], **kw) is None            # 0.3 m: too narrow
+    assert score_pair(_edge(-0.5), _edge(-1.4), maps, [], **kw) is None             # the sensor is not in it
+
+
+def test_a_rival_corridor_that_steers_differently_takes_the_margin():
+    maps, _ = _maps(SimpleScene(width_m=1.3))
+    kw = dict(width_range=WIDTHS, max_angle_deg=5.0, block_height_m=0.05, min_on_floor=0.5)
+    alone = choose_pair([_edge(0.65), _edge(-0.65)], maps, **kw)
+    # a second, equally good pair 30 cm to one side (a strip of the same floor beside the corridor)
+    both = choose_pair([_edge(0.65), _edge(-0.65), _edge(0.35), _edge(-0.35)], maps, **kw)
+    assert alone is not None and both is not None
+    assert both[2].score < alone[2].score
+    assert "rival" in both[2].terms
+
+
+@pytest.mark.parametrize("true_mount", [Mount(0.55, 4.0, -2.0), Mount(0.45, 14.0, 3.0)])
+def test_mount_drift_is_measured_and_the_frame_floor_used(true_mount):
+    """The camera was bumped: the calibration says level at 0.5 m, the floor says otherwise."""
+    calibrated = Mount()
+    # the true floor in the calibrated mount's paper frame: three floor points, seen through the truth
+    u = np.array([100.0, 500.0, 320.0])
+    v = np.array([400.0, 420.0, 300.0])
+    X, Y, ok = pixels_to_floor(u, v, CAL.color, true_mount)
+    assert ok.all()
+    # the same rays in the calibrated frame, at the true depths
+    from kinect_nav.geometry import backproject  # noqa: F401  (documentation of the idea)
+    Pt = np.stack([X, Y, np.full(3, -true_mount.height_m)], axis=1)
+    cam = Pt @ true_mount.camera_to_world()          # camera frame
+    Pc = cam @ calibrated.camera_to_world().T        # paper frame of the calibrated mount
+    A = np.stack([Pc[:, 0], Pc[:, 1], np.ones(3)], axis=1)
+    plane = np.linalg.solve(A, Pc[:, 2])
+    m = effective_mount(tuple(plane), calibrated)
+    assert m.height_m == pytest.approx(true_mount.height_m, abs=1e-6)
+    assert m.tilt_down_deg == pytest.approx(true_mount.tilt_down_deg, abs=1e-6)
+    assert m.roll_deg == pytest.approx(true_mount.roll_deg, abs=1e-6)
+    d = mount_drift(tuple(plane), calibrated)
+    assert d[0] == pytest.approx(true_mount.tilt_down_deg) and d[2] == pytest.approx(true_mount.height_m - 0.5)
+
+
+def test_a_bumped_camera_still_steers_right():
+    """Calibrated level, truly tilted 6 deg down and rolled 3 deg: the per-frame floor is used."""
+    true_mount = Mount(0.5, 6.0, 3.0)
+    cfg = load_config(None, [])
+    scene = SimpleScene(heading_rad=0.1, offset_m=0.08)
+    rgb, depth, _ = render(scene, CAL.color, true_mount)
+    det = Detector(cfg.detect, CAL.with_mount(Mount()), WIDTHS).detect(rgb, depth)
+    est = Steering(cfg.steering, CAL.with_mount(Mount())).measure(det)
+    assert det.mount_drift is not None and abs(det.mount_drift[0] - 6.0) < 1.0
+    assert est.detected
+    assert abs(math.degrees(est.heading_rad - 0.1)) < 1.5 and abs(est.offset_m - 0.08) < 0.04

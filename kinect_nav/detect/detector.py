@@ -470,7 +470,7 @@ class Detector:
         verified = None
         if mode == "full" and cfg.verify and height_s is not None:
             verified = self._verify(sides, plane, height_s, valid, depth_s, color_q, canny, cand, r0, s, intr,
-                                    mount, dbg, blocking, (h, w))
+                                    mount, dbg, blocking, (h, w), foot)
             sides = verified[0]
             lap("verify")
         det = self._finish(edges, sides, hz, n_cand, stage, dbg, lap, blocking if blocking is not None else veto,
@@ -480,7 +480,7 @@ class Detector:
         return det
 
     def _verify(self, sides, plane, height_s, valid, depth_s, colour, canny, cand, r0, s, intr, mount, dbg, blocking,
-                shape):
+                shape, foot=None):
         """Beyond the paper, the decision: every proposal (the paper's edges, long floor segments,
         the height steps) is measured on the floor and the best verified pair is the corridor
         (verify.py).  Returns (sides, score, mount drift, mount used, the pair's terms)."""
@@ -503,12 +503,19 @@ class Detector:
             above = (depth_s > 0) & (height_s > np.float32(cfg.verify_line_height_m))
             props += [(l, "segment", None) for l in floor_segments(canny, above, s, r0)]
         props += [(l, "height_step", None) for l in boundary_lines(cand, s, r0)]
+        for fr_, fc_ in (foot or ()):
+            # the feet of the rows' faces (the floor's end under leaves, bags, pots)
+            if fr_.size >= 12:
+                fl = fit_line(fr_, fc_, threshold=cfg.bridge_tolerance_px, iterations=24, max_points=200)
+                if fl is not None and fl.n_inliers >= 0.4 * fr_.size:
+                    props.append((dataclasses.replace(fl, b=fl.b - fl.a * r0, row_min=fl.row_min + r0,
+                                                      row_max=fl.row_max + r0), "foot", None))
         edges = [fe for fe in (floor_edge(l, src, maps, horizon, cfg.verify_line_height_m, pixels=px)
                                for l, src, px in props) if fe is not None]
         best = choose_pair(edges, maps, width_range=self.width_range, max_angle_deg=cfg.verify_max_angle_deg,
                            block_height_m=cfg.block_min_height_m, min_on_floor=cfg.verify_min_on_floor)
         if dbg is not None:
-            dbg["proposals"] = [(fe.source, fe.line, round(fe.on_floor, 2)) for fe in edges]
+            dbg["proposals"] = [(fe.source, fe.line, tuple(round(x, 2) for x in fe.on_floor)) for fe in edges]
         if best is None or best[2].score < cfg.verify_min_score:
             score, terms = (best[2].score, best[2].terms) if best is not None else (0.0, None)
             if sides[0][3] is not None and sides[1][3] is not None and blocking is not None and \

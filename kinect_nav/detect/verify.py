@@ -73,7 +73,8 @@ class FloorEdge:
     slope: float
     y_lo: float               # floor support range along Y (metres)
     y_hi: float
-    on_floor: float           # share of depth-valid samples under the line standing on the floor
+    on_floor: tuple           # share of depth-valid samples where the floor reaches the line, as a
+                              # (left, right) edge: at the line or just inward of it
     n_depth: int              # depth-valid samples
     canny: float              # share of samples with a Canny pixel on the line
     pixels: Optional[tuple] = None   # (rows, cols) of the edge pixels the proposal carried
@@ -115,16 +116,25 @@ def floor_edge(line: ImageLine, source: str, maps: FloorMaps, horizon_at, line_h
     A = np.stack([np.ones_like(Y), Y], axis=1)
     x0, slope = np.linalg.lstsq(A, X, rcond=None)[0]
     ri, ci, inside = maps.cell(u, v)
-    dv = maps.valid[ri, ci] & inside
-    n_depth = int(dv.sum())
-    if n_depth:
-        on = np.abs(maps.height[ri, ci][dv]) <= np.float32(line_height_m)
-        on_floor = float(on.mean())
-    else:
-        on_floor = 0.0
+    # the floor reaches the line: at the line's own cell or the next two inward of it (an edge
+    # on the foot of a face, a rail or a bag has the face's depth on the line itself)
+    on_sides = []
+    n_depth = 0
+    ww = maps.valid.shape[1]
+    for sign in (1, -1):   # inward is +column for a left edge, -column for a right one
+        hits = np.zeros(ri.size, bool)
+        seen = np.zeros(ri.size, bool)
+        for k in (0, 1, 2):
+            cc = np.clip(ci + sign * k, 0, ww - 1)
+            dv = maps.valid[ri, cc] & inside
+            seen |= dv
+            hits |= dv & (np.abs(maps.height[ri, cc]) <= np.float32(line_height_m))
+        n = int(seen.sum())
+        n_depth = max(n_depth, n)
+        on_sides.append(float(hits.sum()) / n if n else 0.0)
     canny = _canny_share(maps.canny, u, v - maps.r0)
-    return FloorEdge(line, source, float(x0), float(slope), float(Y.min()), float(Y.max()), on_floor, n_depth,
-                     canny, pixels)
+    return FloorEdge(line, source, float(x0), float(slope), float(Y.min()), float(Y.max()), tuple(on_sides),
+                     n_depth, canny, pixels)
 
 
 def _canny_share(canny: np.ndarray, u: np.ndarray, v_roi: np.ndarray, tol: int = 2) -> float:
@@ -216,15 +226,17 @@ def _sample(maps: FloorMaps, X: np.ndarray, Y: np.ndarray, floor_z: float):
 
 
 def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Sequence[FloorEdge], *,
-               width_range: tuple, max_angle_deg: float, block_height_m: float) -> Optional[PairScore]:
+               width_range: tuple, max_angle_deg: float, block_height_m: float,
+               min_on_floor: float = 0.6) -> Optional[PairScore]:
     """The corridor score of a left/right pair, or None where the pair is impossible."""
-    y_lo = max(left.y_lo, right.y_lo)
-    y_hi = min(left.y_hi, right.y_hi)
-    if y_hi - y_lo < 0.4:
-        # little overlap: measure over the union, the lines' extrapolation is exact on a plane
-        y_lo, y_hi = min(left.y_lo, right.y_lo), max(left.y_hi, right.y_hi)
-        if y_hi - y_lo < 0.6:
-            return None
+    if left.on_floor[0] < min_on_floor or right.on_floor[1] < min_on_floor:
+        return None
+    # the corridor is verified over the union of the two lines' spans: on a plane their
+    # extrapolation is exact, and the near part, where the robot drives next, must hold too (a
+    # far row's edge seen through a side path has the near row standing inside the pair)
+    y_lo, y_hi = min(left.y_lo, right.y_lo), max(left.y_hi, right.y_hi)
+    if y_hi - y_lo < 0.6:
+        return None
     dangle = abs(math.degrees(left.angle - right.angle))
     if dangle > max_angle_deg:
         return None
@@ -260,7 +272,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     # outside, each side: height, appearance or overhead structure differ from the corridor
     outside = []
     for k in (0, 1):
-        Xo, Yo = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(k, 0.06, 0.30))
+        Xo, Yo = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(k, 0.03, 0.15))
         ins, dvo, ho, colo = _sample(maps, Xo, Yo, floor_z)
         if ins.sum() < 6:
             outside.append(0.5)       # out of view: no evidence either way
@@ -277,7 +289,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     # another long floor line running parallel inside the pair: a material boundary inside
     inner = 1.0
     for o in others:
-        if o is left or o is right or o.on_floor < 0.6:
+        if o is left or o is right or max(o.on_floor) < 0.6:
             continue
         if abs(math.degrees(o.angle - left.angle)) > max_angle_deg or o.canny < 0.6:
             continue
@@ -298,7 +310,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         a_out, _, _, c_out = _sample(maps, *near_s, floor_z)
         if a_in.sum() >= 4 and a_out.sum() >= 4 and appearance_relation(c_in[a_in], c_out[a_out]) == "different":
             inner = min(inner, 0.3)
-    on_term = min(1.0, left.on_floor / 0.8) * min(1.0, right.on_floor / 0.8)
+    on_term = min(1.0, left.on_floor[0] / 0.8) * min(1.0, right.on_floor[1] / 0.8)
     par_term = 1.0 - 0.5 * dangle / max_angle_deg
     len_term = min(1.0, (y_hi - y_lo) / 1.5)
     canny_term = 0.5 + 0.5 * min(1.0, 0.5 * (left.canny + right.canny) / 0.6)
@@ -313,7 +325,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
 def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tuple, max_angle_deg: float,
                 block_height_m: float, min_on_floor: float):
     """The best-scoring (left, right, PairScore) among all pairs of ``edges``, or None."""
-    usable = [e for e in edges if e.on_floor >= min_on_floor and e.n_depth >= 4]
+    usable = [e for e in edges if max(e.on_floor) >= min_on_floor and e.n_depth >= 4]
     pairs = []
     for i, a in enumerate(usable):
         for b in usable[i + 1:]:
@@ -322,7 +334,7 @@ def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tup
                 continue
             left, right = (a, b) if a.x_at(ym) > b.x_at(ym) else (b, a)
             ps = score_pair(left, right, maps, usable, width_range=width_range, max_angle_deg=max_angle_deg,
-                            block_height_m=block_height_m)
+                            block_height_m=block_height_m, min_on_floor=min_on_floor)
             if ps is not None:
                 pairs.append((left, right, ps))
     if not pairs:
@@ -331,11 +343,27 @@ def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tup
     best = pairs[0]
     # an ambiguous frame: another verified corridor that steers differently (an adjacent strip of
     # foil, a side path) takes the margin away; "not detected" beats a wrong steer
-    rival = next((p for p in pairs[1:] if _steers_differently(best, p)), None)
+    rival = next((p for p in pairs[1:] if _steers_differently(best, p) and not _nested(best, p)), None)
     if rival is not None:
         terms = dict(best[2].terms, rival=round(rival[2].score, 3))
         best = (best[0], best[1], PairScore(best[2].score - rival[2].score, terms))
     return best
+
+
+def _same_line(a: FloorEdge, b: FloorEdge, dx_m: float = 0.04) -> bool:
+    ys = np.array([1.0, 3.0])
+    return a is b or bool(np.all(np.abs(a.x_at(ys) - b.x_at(ys)) <= dx_m))
+
+
+def _nested(a, b) -> bool:
+    """One pair inside the other, sharing an edge: the inner line is a shadow, a seam or a
+    material boundary, which the inner-line rule of :func:`score_pair` has already weighed."""
+    ys = np.array([1.0, 3.0])
+    if _same_line(a[0], b[0]):
+        return True   # same left edge: one right edge lies inside the other pair
+    if _same_line(a[1], b[1]):
+        return True
+    return False
 
 
 def _centre(pair, y: float = 1.0):

@@ -87,17 +87,17 @@ def test_floor_edge_recovers_the_floor_line_and_rejects_a_line_up_a_row():
     maps, _ = _maps()
     horizon = lambda u: 240.0  # noqa: E731  (level mount, cy 239.5)
     fe = floor_edge(_line_through_floor(0.45, 0.0), "test", maps, horizon, 0.06)
-    assert fe is not None and fe.on_floor > 0.9
+    assert fe is not None and fe.on_floor[0] > 0.9
     assert fe.x0 == pytest.approx(0.45, abs=0.01) and fe.slope == pytest.approx(0.0, abs=0.01)
     # a line on the left row's wall (X = 0.45 is the wall; a line 0.3 m up it)
     up = _line_through_floor(0.6, 0.0)   # on the floor this is beyond the wall: its pixels see the wall
     fe_up = floor_edge(up, "test", maps, horizon, 0.06)
-    assert fe_up is None or fe_up.on_floor < 0.3
+    assert fe_up is None or max(fe_up.on_floor) < 0.3
 
 
 def _edge(x0, slope=0.0, on=1.0):
     line = ImageLine(0.0, 0.0, 50, 50, 250, 470, 0.5)
-    return FloorEdge(line, "test", x0, slope, 1.0, 4.0, on, 20, 1.0)
+    return FloorEdge(line, "test", x0, slope, 1.0, 4.0, (on, on), 20, 1.0)
 
 
 def test_pairs_must_be_parallel_wide_enough_and_hold_the_sensor():

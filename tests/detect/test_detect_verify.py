@@ -111,13 +111,18 @@ def test_pairs_must_be_parallel_wide_enough_and_hold_the_sensor():
 
 def test_a_rival_corridor_that_steers_differently_takes_the_margin():
     maps, _ = _maps(SimpleScene(width_m=1.3))
-    kw = dict(width_range=WIDTHS, max_angle_deg=5.0, block_height_m=0.05, min_on_floor=0.5)
-    alone = choose_pair([_edge(0.65), _edge(-0.65)], maps, **kw)
-    # a second, equally good pair 30 cm to one side (a strip of the same floor beside the corridor)
-    both = choose_pair([_edge(0.65), _edge(-0.65), _edge(0.35), _edge(-0.35)], maps, **kw)
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05, min_on_floor=0.5)
+    slope = math.tan(math.radians(3.0))
+    alone = choose_pair([_edge(0.45), _edge(-0.45)], maps, **kw)
+    # a second, equally good pair, turned 3 degrees and 20 cm to one side, sharing no edge
+    # with the first (only the two pairs are parallel enough to be corridors)
+    both = choose_pair([_edge(0.45), _edge(-0.45), _edge(0.62, slope), _edge(-0.25, slope)], maps, **kw)
     assert alone is not None and both is not None
-    assert both[2].score < alone[2].score
+    assert both[2].score < 0.5 * alone[2].score
     assert "rival" in both[2].terms
+    # one pair nested in the other (sharing its left edge): no rival, the inner-line rule decides
+    nested = choose_pair([_edge(0.45), _edge(-0.45), _edge(-0.25)], maps, **kw)
+    assert nested is not None and "rival" not in nested[2].terms
 
 
 @pytest.mark.parametrize("true_mount", [Mount(0.55, 4.0, -2.0), Mount(0.45, 14.0, 3.0)])

@@ -173,25 +173,12 @@ class DetectConfig:
                                     "points alone (depth), when they are straight enough")
     foot_fallback_inliers: float = opt(0.5, "full mode: foot_fallback needs this share of the side's foot points "
                                             "on one line", min=0.0, max=1.0)
-    inner_row_line: bool = opt(True, "full mode: an edge with a row's faces standing inward of it (floor seen "
-                                     "through a gap in the row) moves onto their line")
-    inner_line_inliers: float = opt(0.5, "full mode: inner_row_line needs this share of the inward foot points on "
-                                          "one line", min=0.0, max=1.0)
-    inner_line_horizon_px: float = opt(25.0, "full mode: the inner line and the edge must meet this close to the "
-                                             "horizon (parallel on the floor)", unit="px", min=1.0, max=500.0)
     extend_edges: bool = opt(True, "full mode: each edge takes the Canny pixels right on its line beyond the "
                                    "pixels found, up to the horizon and down to the image's bottom")
     extend_tolerance_px: float = opt(1.5, "full mode: extend_edges takes Canny pixels this close to the line",
                                      unit="px", min=0.0, max=10.0)
     extend_horizon_gap_px: float = opt(12.0, "full mode: extend_edges stops this far below the horizon (both edges "
                                              "meet there)", unit="px", min=0.0, max=200.0)
-    foot_on_boundary: bool = opt(True, "full mode: the inner row line ignores foot points with floor just outward "
-                                       "of them (under something hanging over visible floor, not a face's foot)")
-    vanishing_rescue: bool = opt(True, "full mode: when the two edge lines do not meet on the horizon (or one is "
-                                       "missing), the weaker side is refitted through the stronger one's "
-                                       "vanishing point")
-    foot_line_candidate: bool = opt(True, "full mode: with no faces inward of an edge, the line of all its foot "
-                                          "points is the inner-row-line candidate when it differs from the edge")
     foot_band_px: float = opt(12.0, "full mode: foot points within this of the edge line are its candidates",
                               unit="px", min=1.0, max=100.0)
     refine_edges: bool = opt(True, "full mode: move each edge, row by row, onto the colour step where the floor "

@@ -63,29 +63,3 @@ def face_foot_points(depth: np.ndarray, height: np.ndarray, boundary: np.ndarray
     good = (zc > 0) & np.isfinite(u) & np.isfinite(v)
     return v[good], u[good]
 
-
-def on_floor_boundary(v: np.ndarray, u: np.ndarray, floor_region: np.ndarray, side: str,
-                      outward_px: int = 5, beyond_px: int = 24) -> np.ndarray:
-    """Which foot points (``floor_region``'s grid) are feet of faces that end the floor.
-
-    A face stands on the floor, so the floor ends at its foot.  A "foot" with a strip of
-    visible floor just outward of it (``outward_px``) and no floor again further out
-    (``beyond_px``) is the vertical shadow of something hanging over the floor's edge (a
-    pipe-rail on its brackets): it is not where the corridor ends, and is dropped.  A post
-    with floor all around it (a bench leg, floor beneath the bench) is kept.  ``outward_px`` (5
-    reduced pixels) steps over the floor-height band that runs up a face (2 cm: up to 4-5
-    reduced pixels at the near end of the depth range), which belongs to the face.
-    """
-    h, w = floor_region.shape
-    step = -1 if side == "left" else 1
-    vo = np.clip(np.rint(v).astype(np.intp), 0, h - 1)
-    u0 = np.rint(u).astype(np.intp)
-
-    def floor_at(k: int) -> np.ndarray:
-        uo = u0 + step * k
-        inside = (uo >= 0) & (uo < w)
-        out = np.zeros(v.size, bool)
-        out[inside] = floor_region[vo[inside], uo[inside]]
-        return out
-
-    return ~(floor_at(outward_px) & ~floor_at(beyond_px))

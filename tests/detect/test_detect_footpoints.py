@@ -115,24 +115,3 @@ def test_depth_holes_that_split_the_floor_do_not_lose_an_edge():
     assert not (off.left_seen and off.right_seen)
 
 
-
-def test_on_floor_boundary_keeps_faces_and_posts_drops_overhang_shadows():
-    from kinect_nav.detect.footpoints import on_floor_boundary
-
-    floor = np.zeros((40, 100), bool)
-    floor[:, 30:] = True                         # floor from column 30 rightwards (a left edge at 30)
-    floor[20:, 5:28] = True                      # rows 20+: floor again out to column 5 (under a bench)
-    floor[:20, 14:28] = True                     # rows < 20: a strip of floor, then the rail at 13
-    v = np.array([10.0, 10.0, 30.0])
-    u = np.array([30.0, 29.0, 29.0])
-    # 0: a face's foot at the floor's end: no floor outward -> kept
-    # 1: the shadow of a rail over the strip (floor 2 px out, none 24 px out) -> dropped
-    # 2: a post with floor all around (a bench leg) -> kept
-    keep = on_floor_boundary(v, u, floor, "left", outward_px=2, beyond_px=24)
-    assert keep.tolist() == [True, False, True]
-    # the right side looks the other way (towards larger columns)
-    right = np.zeros((40, 100), bool)
-    right[:, :60] = True                         # the corridor's floor up to column 59
-    right[:, 61:70] = True                       # a strip beyond a rail's shadow at column 60
-    keep_r = on_floor_boundary(np.array([5.0, 5.0]), np.array([59.0, 75.0]), right, "right", outward_px=2, beyond_px=24)
-    assert keep_r.tolist() == [False, True]      # 59: floor 2 px out, none 24 px out; 75: nothing out

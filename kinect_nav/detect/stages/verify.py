@@ -1,0 +1,135 @@
+"""Beyond the paper, the decision: the proposals verified in the floor plane.
+
+Proposals come from every source: the paper's edges (the bridge stage's lines,
+with their grown pixels), long Canny segments on the floor, the height steps of
+the floor-height region, and the lines of the rows' foot points
+(:mod:`kinect_nav.detect.proposals`).  Each is measured on this frame's floor
+and the best verified pair is the corridor (:mod:`kinect_nav.detect.verify`).
+Where this frame's floor disagrees with the calibrated mount by more than
+``mount_drift_deg`` / ``mount_drift_m`` (a bumped camera), the edges are measured
+on this frame's floor.  No verified pair: no edges, whatever the paper's steps
+proposed (the frame is then not steered by); the paper's pair is kept, unverified
+and at score 0, only where it runs into an obstacle ahead, so the obstacle is
+reported.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from kinect_nav.config import DetectConfig
+from kinect_nav.detect.bridge import fit_line
+from kinect_nav.detect.proposals import boundary_lines, floor_segments
+from kinect_nav.detect.stages.bridge import canny_on_line
+from kinect_nav.detect.state import EMPTY, FrameState
+from kinect_nav.detect.verify import FloorMaps, choose_pair, effective_mount, floor_edge, mount_drift, score_pair
+from kinect_nav.geometry import horizon_row
+
+
+def same_floor_line(a, b, dx_m: float = 0.04, dangle_deg: float = 1.5) -> bool:
+    """Two verified edges on the same floor line (at 1-3 m ahead)."""
+    ys = np.array([1.0, 3.0])
+    return bool(np.all(np.abs(a.x_at(ys) - b.x_at(ys)) <= dx_m)) and \
+        abs(math.degrees(a.angle - b.angle)) <= dangle_deg
+
+
+class Verify:
+    name = "verify"
+
+    def __init__(self, cfg: DetectConfig, width_range: tuple, obstacle_ahead):
+        self.cfg = cfg
+        self.width_range = width_range
+        self.obstacle_ahead = obstacle_ahead   # (off_floor, left, right, geom, shape) -> metres or None
+
+    def __call__(self, st: FrameState) -> bool:
+        cfg, g = self.cfg, st.geom
+        intr, mount, r0, s = g.intr, g.mount, g.r0, g.s
+        drift = mount_drift(st.plane, mount)
+        use = mount
+        if max(abs(drift[0]), abs(drift[1])) > cfg.mount_drift_deg or abs(drift[2]) > cfg.mount_drift_m:
+            use = effective_mount(st.plane, mount)
+        st.mount_drift, st.mount_used = drift, use
+        maps = FloorMaps(st.height, st.valid, st.color_q, st.canny, r0, s, intr, use)
+        if use is mount:
+            h_a, h_b = g.horizon_line
+        else:
+            h0, h1 = horizon_row(intr, use, 0.0), horizon_row(intr, use, float(intr.width - 1))
+            h_a, h_b = ((h1 - h0) / max(intr.width - 1, 1), h0) if math.isfinite(h0) and math.isfinite(h1) \
+                else (0.0, -math.inf)
+        horizon = lambda u: h_a * float(u) + h_b  # noqa: E731  (full-image rows)
+        edges = [fe for fe in (floor_edge(line, src, maps, horizon, cfg.verify_line_height_m, pixels=px)
+                               for line, src, px in self._proposals(st)) if fe is not None]
+        best = choose_pair(edges, maps, width_range=self.width_range, max_angle_deg=cfg.verify_max_angle_deg,
+                           block_height_m=cfg.block_min_height_m, min_on_floor=cfg.verify_min_on_floor)
+        st.put_debug(proposals=[(fe.source, fe.line, tuple(round(x, 2) for x in fe.on_floor)) for fe in edges])
+        if best is None or best[2].score < cfg.verify_min_score:
+            st.score, st.pair_terms = (best[2].score, best[2].terms) if best is not None else (0.0, None)
+            left, right = st.sides[0].line, st.sides[1].line
+            if left is not None and right is not None and st.blocking is not None and \
+                    self.obstacle_ahead(st.blocking, left, right, g, st.color.shape[:2]) is not None:
+                st.score = 0.0            # the paper's pair runs into an obstacle: say so
+            else:
+                for work in st.sides:
+                    work.rows, work.cols, work.n_root, work.line = EMPTY, EMPTY, 0, None
+            st.lap(self.name)
+            return True
+        far_lo = int(math.ceil(max(min(horizon(0.0), horizon(float(intr.width - 1))) - r0, 0.0)
+                               + cfg.extend_horizon_gap_px))
+        pair = list(best[:2])
+        for k in (0, 1):
+            if pair[k].pixels is None:
+                # the paper's own edge where it is nearly the same line and verifies nearly as
+                # well: its grown pixels are the edge (the paper's output, edge by edge)
+                pair[k] = self._paper_twin(pair, k, edges, maps, best[2].score)
+        for work, fe in zip(st.sides, pair):
+            if fe.pixels is not None:
+                rows, cols = fe.pixels
+                line = fe.line
+            else:
+                roi_line = dataclasses.replace(fe.line, b=fe.line.b + fe.line.a * r0)
+                rr, cc = canny_on_line(st.canny, roi_line, far_lo, st.canny.shape[0] - 1, cfg.bridge_tolerance_px)
+                rows, cols = rr + r0, cc
+                lo, hi = (int(rows.min()), int(rows.max())) if rows.size else (fe.line.row_min, fe.line.row_max)
+                line = dataclasses.replace(fe.line, n=int(rows.size), n_inliers=int(rows.size),
+                                           row_min=min(lo, fe.line.row_min), row_max=max(hi, fe.line.row_max))
+            work.rows, work.cols, work.n_root, work.line = rows, cols, max(cfg.min_root_pixels, 1), line
+        st.score, st.pair_terms = best[2].score, best[2].terms
+        st.lap(self.name)
+        return True
+
+    def _paper_twin(self, pair, k, edges, maps, score):
+        cfg = self.cfg
+        for e in edges:
+            if e.pixels is None or not same_floor_line(e, pair[k], dx_m=0.08, dangle_deg=2.0):
+                continue
+            if same_floor_line(e, pair[k]):
+                return e
+            trial = list(pair)
+            trial[k] = e
+            ps = score_pair(trial[0], trial[1], maps, edges, width_range=self.width_range,
+                            max_angle_deg=cfg.verify_max_angle_deg, block_height_m=cfg.block_min_height_m,
+                            min_on_floor=cfg.verify_min_on_floor)
+            if ps is not None and ps.score >= 0.9 * score:
+                return e
+        return pair[k]
+
+    def _proposals(self, st: FrameState):
+        """(image line, source, pixels or None) of every proposal, full-image coordinates."""
+        cfg, g = self.cfg, st.geom
+        props = [(w.line, "paper", (w.rows, w.cols)) for w in st.sides if w.line is not None]
+        if cfg.floor_segments:
+            # structure: any depth reading (nearer than the depth range too) standing above the floor
+            above = (st.depth_s > 0) & (st.height > np.float32(cfg.verify_line_height_m))
+            props += [(line, "segment", None) for line in floor_segments(st.canny, above, g.s, g.r0)]
+        props += [(line, "height_step", None) for line in boundary_lines(st.cand, g.s, g.r0)]
+        for work in st.sides:
+            # the feet of the rows' faces (the floor's end under leaves, bags, pots)
+            if work.foot is not None and work.foot[0].size >= 12:
+                fr_, fc_ = work.foot
+                fl = fit_line(fr_, fc_, threshold=cfg.bridge_tolerance_px, iterations=24, max_points=200)
+                if fl is not None and fl.n_inliers >= 0.4 * fr_.size:
+                    props.append((fl, "foot", None))
+        return props

@@ -343,10 +343,21 @@ def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tup
     best = pairs[0]
     # an ambiguous frame: another verified corridor that steers differently (an adjacent strip of
     # foil, a side path) takes the margin away; "not detected" beats a wrong steer
-    rival = next((p for p in pairs[1:] if _steers_differently(best, p) and not _nested(best, p)), None)
+    # a rival nested in the best pair (sharing an edge: the other edge on a seam, a leaf's line, a
+    # shadow) was weighed by the inner-line rule; it takes the margin only as it comes close
+    s1 = best[2].score
+    margin = s1
+    rival = None
+    for p in pairs[1:]:
+        if not _steers_differently(best, p):
+            continue
+        s2 = p[2].score
+        m = s1 * (1.0 - (s2 / s1) ** 4) if _nested(best, p) else s1 - s2
+        if m < margin:
+            margin, rival = m, p
     if rival is not None:
         terms = dict(best[2].terms, rival=round(rival[2].score, 3))
-        best = (best[0], best[1], PairScore(best[2].score - rival[2].score, terms))
+        best = (best[0], best[1], PairScore(margin, terms))
     return best
 
 
@@ -356,9 +367,8 @@ def _same_line(a: FloorEdge, b: FloorEdge, dx_m: float = 0.04) -> bool:
 
 
 def _nested(a, b) -> bool:
-    """One pair inside the other, sharing an edge: the inner line is a shadow, a seam or a
-    material boundary, which the inner-line rule of :func:`score_pair` has already weighed."""
-    ys = np.array([1.0, 3.0])
+    """The two pairs share an edge: the other edges differ by a shadow, a seam or a material
+    boundary, which the inner-line rule of :func:`score_pair` has already weighed."""
     if _same_line(a[0], b[0]):
         return True   # same left edge: one right edge lies inside the other pair
     if _same_line(a[1], b[1]):
@@ -366,14 +376,19 @@ def _nested(a, b) -> bool:
     return False
 
 
-def _centre(pair, y: float = 1.0):
+def _centre(pair, y: float):
     left, right = pair[0], pair[1]
     return 0.5 * float(left.x_at(y) + right.x_at(y)), 0.5 * (left.angle + right.angle)
 
 
-def _steers_differently(a, b, offset_m: float = 0.08, heading_deg: float = 4.0) -> bool:
-    (xa, ta), (xb, tb) = _centre(a), _centre(b)
-    return abs(xa - xb) > offset_m or abs(math.degrees(ta - tb)) > heading_deg
+def _steers_differently(a, b, offset_m: float = 0.06, heading_deg: float = 3.0) -> bool:
+    """The two pairs' centre lines differ by more than ``offset_m`` at the sensor (Y = 0, the
+    spec's offset) or 2 m ahead, or by more than ``heading_deg``."""
+    for y in (0.0, 2.0):
+        (xa, ta), (xb, tb) = _centre(a, y), _centre(b, y)
+        if abs(xa - xb) > offset_m or abs(math.degrees(ta - tb)) > heading_deg:
+            return True
+    return False
 
 
 def effective_mount(plane, mount: Mount) -> Mount:

@@ -5,7 +5,9 @@ SUITE_DIR is ``kinect-nav synth OUTDIR --suite`` output.  Writes
 ``detect_broken_before_after.png`` (a broken-edge frame: the paper's growth,
 which stops at the break, next to the bridged edges) and
 ``detect_lighting_before_after.png`` (a hard-sunlight frame: the dominant-colour
-map of the paper's RGB octree next to the chromaticity octree).
+map of the paper's RGB octree next to the chromaticity octree) and
+``detect_verify.png`` (the proposals and the verified pair on a path between
+strips of ground foil at the same height, stems standing on the foil).
 """
 
 from __future__ import annotations
@@ -52,6 +54,52 @@ def _process(rec, frame, sets=(), debug=True):
     return Pipeline(cfg, rec.calibration).process(frame, debug=debug)
 
 
+#: proposal sources and their colours (RGB) in :func:`proposals_over`
+SOURCE_COLOURS = {"paper": (255, 220, 0), "segment": (255, 0, 255), "height_step": (0, 230, 0),
+                  "foot": (0, 220, 255)}
+
+
+def proposals_over(color: np.ndarray, det) -> np.ndarray:
+    """The verification stage's proposals (thin, coloured by source) and the verified pair
+    (thick: left red, right blue) over the darkened colour image; needs ``debug=True``."""
+    out = (color.astype(np.float32) * 0.45).astype(np.uint8)
+    for src, line, _on in (det.debug or {}).get("proposals", []):
+        p0 = (int(round(line.col(line.row_min))), int(line.row_min))
+        p1 = (int(round(line.col(line.row_max))), int(line.row_max))
+        cv2.line(out, p0, p1, SOURCE_COLOURS.get(src, (200, 200, 200)), 1, cv2.LINE_AA)
+    for side, rgb in ((det.left, (255, 60, 60)), (det.right, (60, 140, 255))):
+        if side.line is not None:
+            lo, hi = side.line.row_min, side.line.row_max
+            cv2.line(out, (int(round(side.line.col(lo))), lo), (int(round(side.line.col(hi))), hi), rgb, 3,
+                     cv2.LINE_AA)
+    y = 40
+    for src, rgb in SOURCE_COLOURS.items():
+        cv2.putText(out, src, (8, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, rgb, 1, cv2.LINE_AA)
+        y += 16
+    return out
+
+
+def verify_figure() -> np.ndarray:
+    """The proposals and the pair the verification keeps, on the analytic foil scene, beside the
+    paper's steps alone on the same frame."""
+    from kinect_nav.detect import Detector
+    from kinect_nav.detect.simple_scene import SimpleScene, render
+    from kinect_nav.geometry import Mount
+    from kinect_nav.recordings import default_calibration
+
+    cal = default_calibration("tum")
+    scene = SimpleScene(foil_m=0.35, stem_spacing_m=0.4, floor_rgb=(150, 150, 150), heading_rad=0.12,
+                        offset_m=0.06)
+    rgb, depth, truth = render(scene, cal.color, Mount())
+    tiles = []
+    for sets, name in ((["detect.verify=false"], "the paper's steps alone"),
+                       ([], "proposals; the verified pair (thick)")):
+        det = Detector(load_config(None, sets).detect, cal).detect(rgb, depth, debug=True)
+        img = proposals_over(rgb, det) if not sets else _edges_over(rgb, det.edges, truth)
+        tiles.append(_label(img, name + (f", score {det.score:.2f}" if not sets else "")))
+    return np.hstack(tiles)
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 2:
@@ -60,6 +108,8 @@ def main(argv=None) -> int:
     suite, out = Path(argv[0]), Path(argv[1])
     out.mkdir(parents=True, exist_ok=True)
     from kinect_nav.replay import montage
+
+    cv2.imwrite(str(out / "detect_verify.png"), cv2.cvtColor(verify_figure(), cv2.COLOR_RGB2BGR))
 
     rec, f = _frame(suite / "paper_concrete", 3)
     pipe = Pipeline(load_config(None), rec.calibration)

@@ -30,6 +30,28 @@ def _line_from_segment(x1, y1, x2, y2) -> ImageLine | None:
     return ImageLine(a, b, 0, 0, int(min(y1, y2)), int(max(y1, y2)), 0.0)
 
 
+def _refit(seg: ImageLine, rows: np.ndarray, cols: np.ndarray, tolerance: float) -> ImageLine | None:
+    """Least squares on the pixels within ``tolerance`` of ``seg``, twice (the second round on the
+    refitted line's own band): the segment is a good start, so no random sampling is needed."""
+    line = seg
+    for _ in range(2):
+        near = np.abs(cols - line.col(rows)) <= tolerance
+        n = int(near.sum())
+        if n < 8:
+            return None
+        r = rows[near].astype(np.float64)
+        c = cols[near].astype(np.float64)
+        rm, cm = r.mean(), c.mean()
+        dr = r - rm
+        den = float(np.dot(dr, dr))
+        if den < 1e-9:
+            return None
+        a = float(np.dot(dr, c - cm)) / den
+        line = ImageLine(a, cm - a * rm, n, n, int(r.min()), int(r.max()),
+                         float(np.sqrt(np.mean((c - (a * r + cm - a * rm)) ** 2))))
+    return line
+
+
 def floor_segments(canny: np.ndarray, above_floor: np.ndarray, s: int, r0: int, *, max_lines: int = 10,
                    min_length: int = 40, tolerance: float = 2.0) -> list[ImageLine]:
     """Long Canny lines on the floor (full-image coordinates).
@@ -58,13 +80,10 @@ def floor_segments(canny: np.ndarray, above_floor: np.ndarray, s: int, r0: int, 
     for k in order[: 4 * max_lines]:
         x1, y1, x2, y2 = (float(x) for x in segs[k])
         seg = _line_from_segment(x1, y1, x2, y2)
-        if seg is None:
-            continue
-        near = np.abs(cols - seg.col(rows)) <= tolerance
-        if int(near.sum()) < min_length // 2:
-            continue
-        line = fit_line(rows[near], cols[near], threshold=tolerance, iterations=16, max_points=200)
-        if line is None or abs(line.a) > 6.0:
+        if seg is None or any(np.all(np.abs(seg.col(probe) - o.col(probe)) < 4.0) for o in out):
+            continue    # near-horizontal, or a piece of a line already found
+        line = _refit(seg, rows, cols, tolerance)
+        if line is None or line.n < min_length // 2 or abs(line.a) > 6.0:
             continue
         if any(np.all(np.abs(line.col(probe) - o.col(probe)) < 4.0) for o in out):
             continue

@@ -100,53 +100,78 @@ class PairScore:
 def floor_edge(line: ImageLine, source: str, maps: FloorMaps, horizon_at, line_height_m: float,
                samples: int = 32, pixels=None) -> Optional[FloorEdge]:
     """Measure one image line against the floor; None where it does not reach the floor."""
-    lo = float(line.row_min)
-    hi = float(line.row_max)
-    hz = horizon_at(line.col((lo + hi) * 0.5)) + 4.0
-    lo = max(lo, hz, float(maps.r0))
-    if hi - lo < 6:
-        return None
-    v = np.linspace(lo, hi, samples)
-    u = line.col(v)
+    return floor_edges([(line, source, pixels)], maps, horizon_at, line_height_m, samples)[0]
+
+
+def floor_edges(proposals, maps: FloorMaps, horizon_at, line_height_m: float, samples: int = 32) -> list:
+    """:func:`floor_edge` of every (line, source, pixels) proposal, all lines in one pass of array
+    operations (the per-call cost of numpy, not the arithmetic, is what a line costs)."""
+    n = len(proposals)
+    if n == 0:
+        return []
+    a = np.array([p[0].a for p in proposals])
+    b = np.array([p[0].b for p in proposals])
+    hi = np.array([float(p[0].row_max) for p in proposals])
+    lo = np.array([max(float(p[0].row_min), horizon_at(p[0].col((p[0].row_min + p[0].row_max) * 0.5)) + 4.0,
+                       float(maps.r0)) for p in proposals])
+    t = np.linspace(0.0, 1.0, samples)
+    v = lo[:, None] + (hi - lo)[:, None] * t[None, :]
+    u = a[:, None] * v + b[:, None]
     X, Y, ok = pixels_to_floor(u, v, maps.intr, maps.mount)
-    ok &= (Y > 0.05) & (Y < MAX_Y_M) & (u >= 0) & (u < maps.intr.width)
-    if int(ok.sum()) < 4:
-        return None
-    X, Y, u, v = X[ok], Y[ok], u[ok], v[ok]
-    A = np.stack([np.ones_like(Y), Y], axis=1)
-    x0, slope = np.linalg.lstsq(A, X, rcond=None)[0]
-    ri, ci, inside = maps.cell(u, v)
+    ok &= (Y > 0.05) & (Y < MAX_Y_M) & (u >= 0) & (u < maps.intr.width) & ((hi - lo) >= 6)[:, None]
+    cnt = ok.sum(axis=1)
+    w = ok.astype(np.float64)
+    Xz, Yz = np.where(ok, X, 0.0), np.where(ok, Y, 0.0)
+    den = np.maximum(cnt, 1)
+    ym, xm = Yz.sum(axis=1) / den, Xz.sum(axis=1) / den
+    dy = (Yz - ym[:, None]) * w
+    slope = (dy * (Xz - xm[:, None])).sum(axis=1) / np.maximum((dy * dy).sum(axis=1), 1e-12)
+    x0 = xm - slope * ym
+    ri, ci, inside = maps.cell(np.where(ok, u, -1.0), np.where(ok, v, -1.0))
+    inside &= ok
     # the floor reaches the line: at the line's own cell or the next two inward of it (an edge
-    # on the foot of a face, a rail or a bag has the face's depth on the line itself)
-    on_sides = []
-    n_depth = 0
+    # on the foot of a face, a rail or a bag has the face's depth on the line itself); inward is
+    # +column for a left edge, -column for a right one.  One gather for the five columns.
     ww = maps.valid.shape[1]
-    for sign in (1, -1):   # inward is +column for a left edge, -column for a right one
-        hits = np.zeros(ri.size, bool)
-        seen = np.zeros(ri.size, bool)
-        for k in (0, 1, 2):
-            cc = np.clip(ci + sign * k, 0, ww - 1)
-            dv = maps.valid[ri, cc] & inside
-            seen |= dv
-            hits |= dv & (np.abs(maps.height[ri, cc]) <= np.float32(line_height_m))
-        n = int(seen.sum())
-        n_depth = max(n_depth, n)
-        on_sides.append(float(hits.sum()) / n if n else 0.0)
-    canny = _canny_share(maps.canny, u, v - maps.r0)
-    return FloorEdge(line, source, float(x0), float(slope), float(Y.min()), float(Y.max()), tuple(on_sides),
-                     n_depth, canny, pixels)
+    cc = np.clip(ci[..., None] + _OFFSETS, 0, ww - 1)
+    rr = ri[..., None]
+    dv = maps.valid[rr, cc] & inside[..., None]
+    hit = dv & (np.abs(maps.height[rr, cc]) <= np.float32(line_height_m))
+    on, n_depth = [], np.zeros(n, np.int64)
+    for cols in (_INWARD_LEFT, _INWARD_RIGHT):
+        seen = dv[..., cols].any(axis=2).sum(axis=1)
+        got = hit[..., cols].any(axis=2).sum(axis=1)
+        n_depth = np.maximum(n_depth, seen)
+        on.append(np.where(seen > 0, got / np.maximum(seen, 1), 0.0))
+    canny = _canny_shares(maps.canny, u, v - maps.r0, ok)
+    Ymin = np.where(ok, Y, np.inf).min(axis=1)
+    Ymax = np.where(ok, Y, -np.inf).max(axis=1)
+    out = []
+    for k, (line, source, pixels) in enumerate(proposals):
+        if cnt[k] < 4:
+            out.append(None)
+            continue
+        out.append(FloorEdge(line, source, float(x0[k]), float(slope[k]), float(Ymin[k]), float(Ymax[k]),
+                             (float(on[0][k]), float(on[1][k])), int(n_depth[k]), float(canny[k]), pixels))
+    return out
 
 
-def _canny_share(canny: np.ndarray, u: np.ndarray, v_roi: np.ndarray, tol: int = 2) -> float:
+def _canny_shares(canny: np.ndarray, u: np.ndarray, v_roi: np.ndarray, ok: np.ndarray, tol: int = 2) -> np.ndarray:
+    """Per line (row of ``u``/``v_roi``): the share of its samples with a Canny pixel within ``tol``."""
     hh, ww = canny.shape
     r = np.rint(v_roi).astype(np.intp)
     c = np.rint(u).astype(np.intp)
-    ok = (r >= 0) & (r < hh)
-    if not ok.any():
-        return 0.0
-    r, c = r[ok], c[ok]
-    cols = np.clip(c[:, None] + np.arange(-tol, tol + 1)[None, :], 0, ww - 1)
-    return float(np.mean(canny[r[:, None], cols].max(axis=1) > 0))
+    good = ok & (r >= 0) & (r < hh)
+    r = np.clip(r, 0, hh - 1)
+    cols = np.clip(c[..., None] + np.arange(-tol, tol + 1), 0, ww - 1)
+    hitc = (canny[r[..., None], cols].max(axis=-1) > 0) & good
+    return np.where(good.sum(axis=1) > 0, hitc.sum(axis=1) / np.maximum(good.sum(axis=1), 1), 0.0)
+
+
+#: the columns read around a line's cell, and which of them are "at or inward" for each side
+_OFFSETS = np.array([0, 1, 2, -1, -2])
+_INWARD_LEFT = [0, 1, 2]
+_INWARD_RIGHT = [0, 3, 4]
 
 
 # --------------------------------------------------------------------------- appearance
@@ -251,12 +276,18 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     if abs(offset) * cosm > 0.5 * width + 0.05:
         return None
     floor_z = -maps.mount.height_m
-    # inside: on the floor and one material
+    # the floor points read: the grid inside the pair and a strip beyond each edge, in one gather
     frac = np.linspace(0.08, 0.92, 9)
     X, Y = _floor_grid(left, right, y_lo, y_hi, frac)
-    inside, dv, h, col = _sample(maps, X, Y, floor_z)
+    Xl, Yl = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(0, 0.03, 0.15))
+    Xr, Yr = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(1, 0.03, 0.15))
+    n_in, n_out = X.size, Xl.size
+    ins_all, dv_all, h_all, col_all = _sample(maps, np.concatenate([X, Xl, Xr]), np.concatenate([Y, Yl, Yr]),
+                                              floor_z)
+    inside, dv, h, col = ins_all[:n_in], dv_all[:n_in], h_all[:n_in], col_all[:n_in]
     if inside.sum() < 12:
         return None
+    # inside: on the floor and one material
     n_dv = int(dv.sum())
     high = np.abs(h[dv]) > np.float32(block_height_m)
     in_floor = 1.0 - (float(high.mean()) if n_dv else 0.0)
@@ -272,19 +303,16 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     # outside, each side: height, appearance or overhead structure differ from the corridor
     outside = []
     for k in (0, 1):
-        Xo, Yo = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(k, 0.03, 0.15))
-        ins, dvo, ho, colo = _sample(maps, Xo, Yo, floor_z)
+        sl = slice(n_in + k * n_out, n_in + (k + 1) * n_out)
+        ins, dvo, ho, colo = ins_all[sl], dv_all[sl], h_all[sl], col_all[sl]
         if ins.sum() < 6:
             outside.append(0.5)       # out of view: no evidence either way
             continue
-        n = int(ins.sum())
-        # what stands there: depth nearer than the floor (above it), or no floor depth at all
-        # where the inside has it (a face, a bench, foliage hiding the floor)
+        # what stands there: depth above the floor (a face, a bench, foliage hiding the floor)
         stands = float(np.mean((dvo & (ho > np.float32(0.03)))[ins]))
         rel = appearance_relation(cin, colo[ins])
         ev = {"different": 1.0, "shadow": 0.35, "same": 0.0}[rel]
-        ev = max(ev, min(1.0, stands / 0.4))
-        outside.append(ev if n else 0.5)
+        outside.append(max(ev, min(1.0, stands / 0.4)))
     out_term = math.sqrt(max(outside[0], 0.05) * max(outside[1], 0.05))
     # another long floor line running parallel inside the pair: a material boundary inside
     inner = 1.0

@@ -120,9 +120,14 @@ def test_a_rival_corridor_that_steers_differently_takes_the_margin():
     assert alone is not None and both is not None
     assert both[2].score < 0.5 * alone[2].score
     assert "rival" in both[2].terms
-    # one pair nested in the other (sharing its left edge): no rival, the inner-line rule decides
-    nested = choose_pair([_edge(0.45), _edge(-0.45), _edge(-0.25)], maps, **kw)
-    assert nested is not None and "rival" not in nested[2].terms
+    # a pair sharing an edge with the best one, whose other edge has the corridor's own floor
+    # beyond it (a seam, a leaf line): it costs the best pair almost nothing
+    maps9, _ = _maps(SimpleScene(width_m=0.9))      # the rows stand at +-0.45 m
+    true = choose_pair([_edge(0.45), _edge(-0.45)], maps9, **kw)
+    nested = choose_pair([_edge(0.45), _edge(-0.45), _edge(-0.25)], maps9, **kw)
+    assert true is not None and true[2].score > 0.5
+    assert nested is not None and nested[2].score >= 0.9 * true[2].score
+    assert nested[0].x0 == 0.45 and nested[1].x0 == -0.45
 
 
 @pytest.mark.parametrize("true_mount", [Mount(0.55, 4.0, -2.0), Mount(0.45, 14.0, 3.0)])

@@ -25,7 +25,8 @@ from kinect_nav.detect.bridge import fit_line
 from kinect_nav.detect.proposals import boundary_lines, floor_segments
 from kinect_nav.detect.stages.bridge import canny_on_line
 from kinect_nav.detect.state import EMPTY, FrameState
-from kinect_nav.detect.verify import FloorMaps, choose_pair, effective_mount, floor_edge, mount_drift, score_pair
+from kinect_nav.detect.verify import (FloorMaps, choose_pair, effective_mount, floor_edges, mount_drift,
+                                      score_pair)
 from kinect_nav.geometry import horizon_row
 
 
@@ -34,6 +35,18 @@ def same_floor_line(a, b, dx_m: float = 0.04, dangle_deg: float = 1.5) -> bool:
     ys = np.array([1.0, 3.0])
     return bool(np.all(np.abs(a.x_at(ys) - b.x_at(ys)) <= dx_m)) and \
         abs(math.degrees(a.angle - b.angle)) <= dangle_deg
+
+
+def _distinct(props, g, tol_px: float = 3.0):
+    """The proposals without repeats: a line within ``tol_px`` of an earlier one at two rows of the
+    floor (the first proposal wins: the paper's edges, which carry their pixels, come first)."""
+    probe = np.array([g.r0 + 0.3 * (g.intr.height - g.r0), g.intr.height - 1.0])
+    out = []
+    for p in props:
+        c = p[0].col(probe)
+        if not any(np.all(np.abs(c - q[0].col(probe)) < tol_px) for q in out):
+            out.append(p)
+    return out
 
 
 class Verify:
@@ -60,8 +73,8 @@ class Verify:
             h_a, h_b = ((h1 - h0) / max(intr.width - 1, 1), h0) if math.isfinite(h0) and math.isfinite(h1) \
                 else (0.0, -math.inf)
         horizon = lambda u: h_a * float(u) + h_b  # noqa: E731  (full-image rows)
-        edges = [fe for fe in (floor_edge(line, src, maps, horizon, cfg.verify_line_height_m, pixels=px)
-                               for line, src, px in self._proposals(st)) if fe is not None]
+        edges = [fe for fe in floor_edges(_distinct(self._proposals(st), g), maps, horizon,
+                                          cfg.verify_line_height_m) if fe is not None]
         best = choose_pair(edges, maps, width_range=self.width_range, max_angle_deg=cfg.verify_max_angle_deg,
                            block_height_m=cfg.block_min_height_m, min_on_floor=cfg.verify_min_on_floor)
         st.put_debug(proposals=[(fe.source, fe.line, tuple(round(x, 2) for x in fe.on_floor)) for fe in edges])
@@ -120,11 +133,6 @@ class Verify:
         """(image line, source, pixels or None) of every proposal, full-image coordinates."""
         cfg, g = self.cfg, st.geom
         props = [(w.line, "paper", (w.rows, w.cols)) for w in st.sides if w.line is not None]
-        if cfg.floor_segments:
-            # structure: any depth reading (nearer than the depth range too) standing above the floor
-            above = (st.depth_s > 0) & (st.height > np.float32(cfg.verify_line_height_m))
-            props += [(line, "segment", None) for line in floor_segments(st.canny, above, g.s, g.r0)]
-        props += [(line, "height_step", None) for line in boundary_lines(st.cand, g.s, g.r0)]
         for work in st.sides:
             # the feet of the rows' faces (the floor's end under leaves, bags, pots)
             if work.foot is not None and work.foot[0].size >= 12:
@@ -132,4 +140,9 @@ class Verify:
                 fl = fit_line(fr_, fc_, threshold=cfg.bridge_tolerance_px, iterations=24, max_points=200)
                 if fl is not None and fl.n_inliers >= 0.4 * fr_.size:
                     props.append((fl, "foot", None))
+        props += [(line, "height_step", None) for line in boundary_lines(st.cand, g.s, g.r0)]
+        if cfg.floor_segments:
+            # structure: any depth reading (nearer than the depth range too) standing above the floor
+            above = (st.depth_s > 0) & (st.height > np.float32(cfg.verify_line_height_m))
+            props += [(line, "segment", None) for line in floor_segments(st.canny, above, g.s, g.r0)]
         return props

@@ -68,10 +68,14 @@ def floor_segments(canny: np.ndarray, above_floor: np.ndarray, s: int, r0: int, 
         block = cv2.copyMakeBorder(block, 0, max(0, hh - block.shape[0]), 0, max(0, ww - block.shape[1]),
                                    cv2.BORDER_REPLICATE)[:hh, :ww]
     on_floor = cv2.bitwise_and(canny, canny, mask=(1 - block).astype(np.uint8))
-    segs = cv2.HoughLinesP(on_floor, 1, np.pi / 180, threshold=30, minLineLength=min_length, maxLineGap=10)
+    # the Hough transform on the map max-pooled 2x (a quarter of the pixels to vote; the lines are
+    # refitted on the full-resolution pixels below)
+    hh2, ww2 = hh // 2, ww // 2
+    pooled = on_floor[: 2 * hh2, : 2 * ww2].reshape(hh2, 2, ww2, 2).max(axis=(1, 3))
+    segs = cv2.HoughLinesP(pooled, 1, np.pi / 180, threshold=15, minLineLength=min_length // 2, maxLineGap=5)
     if segs is None:
         return []
-    segs = np.asarray(segs).reshape(-1, 4)
+    segs = np.asarray(segs).reshape(-1, 4).astype(np.float64) * 2.0 + 0.5
     length = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
     order = np.argsort(-length)
     rows, cols = np.nonzero(on_floor)

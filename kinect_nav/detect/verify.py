@@ -250,10 +250,22 @@ def _sample(maps: FloorMaps, X: np.ndarray, Y: np.ndarray, floor_z: float):
     return inside, maps.valid[ri, ci] & inside, maps.height[ri, ci], maps.colour[ri, ci]
 
 
-def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Sequence[FloorEdge], *,
-               width_range: tuple, max_angle_deg: float, block_height_m: float,
-               min_on_floor: float = 0.6) -> Optional[PairScore]:
-    """The corridor score of a left/right pair, or None where the pair is impossible."""
+@dataclass(frozen=True)
+class PairGeometry:
+    """The image-free part of a pair's score: what the lines alone say (see :func:`pair_geometry`)."""
+
+    y_lo: float
+    y_hi: float
+    width: float
+    dangle: float
+    bound: float          # the product of the geometric terms: an upper bound of the pair's score
+
+
+def pair_geometry(left: FloorEdge, right: FloorEdge, *, width_range: tuple, max_angle_deg: float,
+                  min_on_floor: float = 0.6) -> Optional[PairGeometry]:
+    """The geometric tests of a left/right pair (no image read), or None where it is impossible:
+    both edges on the floor as that side's edge, at least 0.6 m of span, near-parallel, the
+    width in range, and the floor point under the sensor between the edges."""
     if left.on_floor[0] < min_on_floor or right.on_floor[1] < min_on_floor:
         return None
     # the corridor is verified over the union of the two lines' spans: on a plane their
@@ -275,6 +287,22 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     offset = 0.5 * float(left.x_at(0.0) + right.x_at(0.0))
     if abs(offset) * cosm > 0.5 * width + 0.05:
         return None
+    on_term = min(1.0, left.on_floor[0] / 0.8) * min(1.0, right.on_floor[1] / 0.8)
+    par_term = 1.0 - 0.5 * dangle / max_angle_deg
+    len_term = min(1.0, (y_hi - y_lo) / 1.5)
+    canny_term = 0.5 + 0.5 * min(1.0, 0.5 * (left.canny + right.canny) / 0.6)
+    return PairGeometry(y_lo, y_hi, width, dangle, on_term * par_term * len_term * canny_term)
+
+
+def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Sequence[FloorEdge], *,
+               width_range: tuple, max_angle_deg: float, block_height_m: float,
+               min_on_floor: float = 0.6, geometry: Optional[PairGeometry] = None) -> Optional[PairScore]:
+    """The corridor score of a left/right pair, or None where the pair is impossible."""
+    geo = geometry or pair_geometry(left, right, width_range=width_range, max_angle_deg=max_angle_deg,
+                                    min_on_floor=min_on_floor)
+    if geo is None:
+        return None
+    y_lo, y_hi, width, dangle = geo.y_lo, geo.y_hi, geo.width, geo.dangle
     floor_z = -maps.mount.height_m
     # the floor points read: the grid inside the pair and a strip beyond each edge, in one gather
     frac = np.linspace(0.08, 0.92, 9)
@@ -338,13 +366,8 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         a_out, _, _, c_out = _sample(maps, *near_s, floor_z)
         if a_in.sum() >= 4 and a_out.sum() >= 4 and appearance_relation(c_in[a_in], c_out[a_out]) == "different":
             inner = min(inner, 0.3)
-    on_term = min(1.0, left.on_floor[0] / 0.8) * min(1.0, right.on_floor[1] / 0.8)
-    par_term = 1.0 - 0.5 * dangle / max_angle_deg
-    len_term = min(1.0, (y_hi - y_lo) / 1.5)
-    canny_term = 0.5 + 0.5 * min(1.0, 0.5 * (left.canny + right.canny) / 0.6)
-    score = on_term * par_term * len_term * canny_term * in_floor * min(1.0, uniform / 0.6) * out_term * inner
-    terms = {"on_floor": round(on_term, 3), "parallel": round(par_term, 3), "length": round(len_term, 3),
-             "canny": round(canny_term, 3), "inside_floor": round(in_floor, 3), "uniform": round(uniform, 3),
+    score = geo.bound * in_floor * min(1.0, uniform / 0.6) * out_term * inner
+    terms = {"geometry": round(geo.bound, 3), "inside_floor": round(in_floor, 3), "uniform": round(uniform, 3),
              "outside": [round(x, 3) for x in outside], "inner_line": inner, "width_m": round(width, 3),
              "angle_deg": round(dangle, 2)}
     return PairScore(float(score), terms)
@@ -354,17 +377,30 @@ def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tup
                 block_height_m: float, min_on_floor: float):
     """The best-scoring (left, right, PairScore) among all pairs of ``edges``, or None."""
     usable = [e for e in edges if max(e.on_floor) >= min_on_floor and e.n_depth >= 4]
-    pairs = []
+    geos = []
     for i, a in enumerate(usable):
         for b in usable[i + 1:]:
             ym = 0.5 * (max(a.y_lo, b.y_lo) + min(a.y_hi, b.y_hi))
             if abs(float(a.x_at(ym) - b.x_at(ym))) < 0.05:
                 continue
             left, right = (a, b) if a.x_at(ym) > b.x_at(ym) else (b, a)
-            ps = score_pair(left, right, maps, usable, width_range=width_range, max_angle_deg=max_angle_deg,
-                            block_height_m=block_height_m, min_on_floor=min_on_floor)
-            if ps is not None:
-                pairs.append((left, right, ps))
+            geo = pair_geometry(left, right, width_range=width_range, max_angle_deg=max_angle_deg,
+                                min_on_floor=min_on_floor)
+            if geo is not None:
+                geos.append((geo.bound, left, right, geo))
+    # the image is read for the most promising pairs first; a pair whose geometric bound is below
+    # 30 % of the best score so far can be neither the best nor a rival that matters
+    geos.sort(key=lambda g: -g[0])
+    pairs = []
+    best_score = 0.0
+    for bound, left, right, geo in geos:
+        if bound < 0.3 * best_score:
+            break
+        ps = score_pair(left, right, maps, usable, width_range=width_range, max_angle_deg=max_angle_deg,
+                        block_height_m=block_height_m, min_on_floor=min_on_floor, geometry=geo)
+        if ps is not None:
+            pairs.append((left, right, ps))
+            best_score = max(best_score, ps.score)
     if not pairs:
         return None
     pairs.sort(key=lambda p: -p[2].score)

@@ -23,11 +23,14 @@ import logging
 import threading
 import time
 from dataclasses import dataclass
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 from kinect_nav.errors import CaptureError, CaptureTimeout, EndOfStream
 from kinect_nav.recordings.calibration import Calibration
 from kinect_nav.recordings.frame import Frame
+
+if TYPE_CHECKING:
+    from kinect_nav.config import Config
 
 log = logging.getLogger(__name__)
 
@@ -78,6 +81,14 @@ class CaptureSource:
         self._is_open = False
 
     # ----------------------------------------------------------------- interface
+    @classmethod
+    def from_config(cls, config: "Config", keep_all: bool = False) -> "CaptureSource":
+        """The source the configuration describes, not yet opened (the one constructor
+        :func:`kinect_nav.capture.open_capture` calls).  ``keep_all``: queue every frame
+        instead of keeping only the newest.  Raises :class:`~kinect_nav.errors.ConfigError`
+        for a setting the backend cannot use."""
+        raise NotImplementedError  # pragma: no cover - abstract
+
     @property
     def calibration(self) -> Calibration:  # pragma: no cover - abstract
         raise NotImplementedError

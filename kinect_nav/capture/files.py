@@ -25,8 +25,10 @@ import time
 from pathlib import Path
 from typing import Iterator, Optional
 
+from kinect_nav.capture import config_mount
 from kinect_nav.capture.base import CaptureSource, LatestSlot
-from kinect_nav.errors import EndOfStream, RecordingError, RecordingUnavailable
+from kinect_nav.config import Config
+from kinect_nav.errors import ConfigError, EndOfStream, RecordingError, RecordingUnavailable
 from kinect_nav.geometry import Mount
 from kinect_nav.recordings import Recording, open_recording
 from kinect_nav.recordings.calibration import Calibration
@@ -54,6 +56,14 @@ class FilesSource(CaptureSource):
         self._thread: Optional[threading.Thread] = None
         self._stop = threading.Event()
         self._slot = LatestSlot(self._count_dropped, keep_all=keep_all, max_queue=64)
+
+    @classmethod
+    def from_config(cls, config: Config, keep_all: bool = False) -> "FilesSource":
+        """``capture.path``, ``realtime`` and ``loop``; ``sensor.mount`` is the fallback mount."""
+        c = config.capture
+        if not c.path:
+            raise ConfigError("<config>", "capture.path", "is empty: the files backend needs a recording directory")
+        return cls(c.path, mount=config_mount(config), realtime=c.realtime, loop=c.loop, keep_all=keep_all)
 
     # ----------------------------------------------------------------- recording
     def _recording(self) -> Recording:

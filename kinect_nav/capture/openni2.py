@@ -14,8 +14,10 @@ Debian's libOpenNI2.
 * depth in mm (or 100 um) becomes float32 metres, 0 = no reading;
 * intrinsics come from ``capture.calibration`` when given, else from the
   streams' field of view, else the Kinect v1 defaults scaled to the resolution;
-* pairing: a colour frame with the newest depth frame within 20 ms by the
-  device's timestamps (one clock for both streams);
+* pairing: :mod:`kinect_nav.capture.pairing`'s rule (nearest depth within
+  20 ms, ties to the earlier) on the device's timestamps (one clock for both
+  streams); a colour frame waits until its partner is certain by the newest
+  timestamp read from either stream, or until the streams pause for 0.1 s;
 * timestamps: ``Frame.timestamp`` is the wall clock at arrival, ``arrival`` is
   ``time.monotonic()``; the device's microsecond stamp is in ``Frame.source``;
 * streams are stopped, then ~0.1 s later destroyed (closing at once may crash).
@@ -34,14 +36,15 @@ from typing import Optional
 
 import numpy as np
 
+from kinect_nav.capture import live_calibration
 from kinect_nav.capture.base import CaptureSource, LatestSlot
+from kinect_nav.capture.pairing import StreamPairer
 from kinect_nav.config import Config
 from kinect_nav.errors import BackendUnavailable, CaptureTimeout, DeviceLost
 from kinect_nav.geometry import KINECT_COLOR_INTRINSICS, KINECT_DEPTH_INTRINSICS, KINECT_DEPTH_TO_COLOR, \
     Intrinsics, register_depth
 from kinect_nav.recordings.calibration import Calibration
 from kinect_nav.recordings.frame import Frame
-from kinect_nav.recordings.reader import PAIR_TOLERANCE_S
 
 log = logging.getLogger(__name__)
 
@@ -67,21 +70,27 @@ def intrinsics_from_fov(width: int, height: int, hfov: float, vfov: float) -> In
 
 
 @dataclass
-class _Pair:
+class _Colour:
     t_mono: float
     t_wall: float
     index: int
-    stamp: int
+    stamp: int  # device microseconds
     rgb: np.ndarray
-    depth: Optional[np.ndarray]  # raw uint16 in device units, in the depth stream's grid
+    depth: Optional[np.ndarray] = None  # the partner: raw uint16 in device units, in the depth stream's grid
 
 
 class OpenNI2Source(CaptureSource):
+    """``calibration``: the live calibration (:func:`~kinect_nav.capture.live_calibration`);
+    ``from_file``: it came from ``capture.calibration`` (its intrinsics are used, scaled to the
+    device's resolution) rather than the defaults (replaced by the streams' field of view)."""
+
     backend = "openni2"
 
-    def __init__(self, config: Config, device: str = "", keep_all: bool = False):
+    def __init__(self, calibration: Calibration, device: str = "", keep_all: bool = False,
+                 from_file: bool = False):
         super().__init__()
-        self.config = config
+        self._base_calibration = calibration
+        self._from_file = from_file
         self.uri = device.encode() if device else None
         self.keep_all = keep_all
         self._slot = LatestSlot(self._count_dropped, keep_all=keep_all, max_queue=90)
@@ -93,20 +102,22 @@ class OpenNI2Source(CaptureSource):
         self._depth_scale = 0.001
         self._colour_count = 0
 
+    @classmethod
+    def from_config(cls, config: Config, keep_all: bool = False) -> "OpenNI2Source":
+        """``capture.device`` (a URI; empty: the first device) and ``capture.calibration``."""
+        return cls(live_calibration(config), device=config.capture.device, keep_all=keep_all,
+                   from_file=bool(config.capture.calibration))
+
     # ----------------------------------------------------------------- calibration
     @property
     def calibration(self) -> Calibration:
         if self._calibration is None:
-            from kinect_nav.capture import live_calibration
-
-            return live_calibration(self.config)  # until open() knows the device's resolution
+            return self._base_calibration  # until open() knows the device's resolution
         return self._calibration
 
     def _make_calibration(self, cw: int, ch: int, dw: int, dh: int) -> Calibration:
-        from kinect_nav.capture import live_calibration
-
-        base = live_calibration(self.config)
-        if self.config.capture.calibration:
+        base = self._base_calibration
+        if self._from_file:
             color = base.color if (base.color.width, base.color.height) == (cw, ch) else base.color.scaled(cw, ch)
             depth = base.depth or KINECT_DEPTH_INTRINSICS
             depth = depth if (depth.width, depth.height) == (dw, dh) else depth.scaled(dw, dh)
@@ -240,56 +251,38 @@ class OpenNI2Source(CaptureSource):
 
     # ----------------------------------------------------------------- producer
     def _produce(self) -> None:
-        """Read both streams; pair each colour frame with the depth frame nearest by
-        device timestamp within 20 ms.  The streams' queues may run a frame apart,
-        so the last few depth frames are kept, and a colour frame whose depth has not
-        been read yet waits for the next frame of either stream (or 0.1 s)."""
-        from collections import deque
-
+        """Read both streams and pair them with :class:`~kinect_nav.capture.pairing.StreamPairer`
+        on the device's timestamps (seconds); the stream clock is the newest timestamp read
+        from either stream.  A pause of 0.1 s releases a colour frame still waiting."""
         openni2 = self._openni2
         streams = [self._ds, self._cs]
-        depths: deque = deque(maxlen=4)
-        pending: Optional[_Pair] = None
-        tol_us = PAIR_TOLERANCE_S * 1e6
+        pairer: StreamPairer[_Colour, np.ndarray] = StreamPairer()
+        clock = float("-inf")
 
-        def pair(p: _Pair) -> bool:
-            near = [d for d in depths if abs(d[0] - p.stamp) <= tol_us]
-            if near:
-                p.depth = min(near, key=lambda d: (abs(d[0] - p.stamp), d[0]))[1]
-            return bool(near)
-
-        def release(p: _Pair) -> None:
-            self._slot.put(p)
+        def release(done) -> None:
+            for p in done:
+                p.colour.depth = p.depth
+                self._slot.put(p.colour)
 
         try:
             while not self._stop.is_set():
                 ready = openni2.wait_for_any_stream(streams, timeout=0.1)
                 if ready is None:
-                    if pending is not None:
-                        release(pending)
-                        pending = None
+                    release(pairer.flush())
                     continue
                 f = ready.read_frame()
                 t_mono, t_wall = time.monotonic(), time.time()
+                t = int(f.timestamp) * 1e-6
+                clock = max(clock, t)
                 if ready is self._ds:
-                    depths.append(self._grab_depth(f))
-                    if pending is not None and (pair(pending) or depths[-1][0] > pending.stamp):
-                        release(pending)
-                        pending = None
-                    continue
-                if pending is not None:
-                    release(pending)
-                    pending = None
-                h, w = f.height, f.width
-                rgb = np.frombuffer(f.get_buffer_as_uint8(), np.uint8, count=h * w * 3).reshape(h, w, 3).copy()
-                p = _Pair(t_mono, t_wall, self._colour_count, int(f.timestamp), rgb, None)
-                self._colour_count += 1
-                if pair(p) or (depths and depths[-1][0] > p.stamp):
-                    release(p)
+                    release(pairer.depth(t, self._grab_depth(f)))
                 else:
-                    pending = p
-            if pending is not None:
-                release(pending)
+                    h, w = f.height, f.width
+                    rgb = np.frombuffer(f.get_buffer_as_uint8(), np.uint8, count=h * w * 3).reshape(h, w, 3).copy()
+                    release(pairer.colour(t, _Colour(t_mono, t_wall, self._colour_count, int(f.timestamp), rgb)))
+                    self._colour_count += 1
+                release(pairer.release_due(clock))
+            release(pairer.flush())
         except self._err as exc:
             log.warning("openni2 capture: device lost: %s", exc)
             self._slot.finish(DeviceLost(f"openni2 capture: device lost ({exc}); it can be reopened"))
@@ -298,9 +291,9 @@ class OpenNI2Source(CaptureSource):
             self._slot.finish(DeviceLost(f"openni2 capture: producer failed ({exc})"))
 
     @staticmethod
-    def _grab_depth(f) -> tuple[int, np.ndarray]:
+    def _grab_depth(f) -> np.ndarray:
         h, w = f.height, f.width
-        return int(f.timestamp), np.frombuffer(f.get_buffer_as_uint16(), np.uint16, count=h * w).reshape(h, w).copy()
+        return np.frombuffer(f.get_buffer_as_uint16(), np.uint16, count=h * w).reshape(h, w).copy()
 
     def _read(self, timeout_s: float) -> Frame:
         try:

@@ -12,6 +12,7 @@ from typing import Iterator, Optional
 import cv2
 import numpy as np
 
+from kinect_nav.capture.pairing import PAIR_TOLERANCE_S, nearest, pair_times
 from kinect_nav.errors import RecordingError
 from kinect_nav.geometry import Mount, raw_to_metres, register_depth
 from kinect_nav.recordings.calibration import Calibration, default_calibration, load_calibration
@@ -20,8 +21,6 @@ from kinect_nav.recordings.pnm import read_pgm16_le, read_ppm
 
 log = logging.getLogger(__name__)
 
-#: colour and depth more than this apart are not a pair (spec: 20 ms)
-PAIR_TOLERANCE_S = 0.020
 #: accelerometer samples further than this from a frame are not used
 ACCEL_TOLERANCE_S = 0.5
 #: libfreenect's accelerometer scale
@@ -29,16 +28,6 @@ COUNTS_PER_G = 819.0
 GRAVITY = 9.80665
 #: struct freenect_raw_tilt_state: int16 x, y, z; int8 tilt_angle; (pad); int32 tilt_status
 TILT_STATE = struct.Struct("<3hbxi")
-
-
-def nearest(sorted_times: list[float], t: float) -> int:
-    """Index of the value nearest to t in a sorted list (ties: the earlier)."""
-    i = bisect.bisect_left(sorted_times, t)
-    if i == 0:
-        return 0
-    if i == len(sorted_times):
-        return i - 1
-    return i if sorted_times[i] - t < t - sorted_times[i - 1] else i - 1
 
 
 class Recording:
@@ -80,17 +69,10 @@ class Recording:
         return [t for t, _ in self._rgb]
 
     def _pair(self) -> list[Optional[int]]:
-        """For each colour frame, the index of its depth partner (nearest, within 20 ms) or None."""
-        dts = [t for t, _ in self._depth]
-        pairs: list[Optional[int]] = []
-        used = set()
-        for t, _ in self._rgb:
-            j = nearest(dts, t) if dts else None
-            if j is not None and abs(dts[j] - t) <= PAIR_TOLERANCE_S:
-                pairs.append(j)
-                used.add(j)
-            else:
-                pairs.append(None)
+        """For each colour frame, the index of its depth partner (:mod:`kinect_nav.capture.pairing`'s
+        rule: nearest within 20 ms, ties to the earlier) or None; unused depth images are reported."""
+        pairs = pair_times([t for t, _ in self._rgb], [t for t, _ in self._depth])
+        used = set(pairs)
         for j, (t, name) in enumerate(self._depth):
             if j not in used:
                 self._problem(f"depth {name}", f"no colour image within {PAIR_TOLERANCE_S * 1000:.0f} ms "
@@ -231,7 +213,8 @@ class TumRecording(Recording):
         return img.astype(np.float32) * np.float32(1.0 / cls.DEPTH_SCALE)
 
 
-_FAKENECT_NAME = re.compile(r"^([rda])-(\d+(?:\.\d*)?)-(\d+)\.(ppm|pgm|dump)$")
+#: a fakenect file name: kind (r, d, a), TIME, STAMP, extension
+FAKENECT_NAME = re.compile(r"^([rda])-(\d+(?:\.\d*)?)-(\d+)\.(ppm|pgm|dump)$")
 
 
 def parse_tilt_state(data: bytes) -> tuple[tuple[float, float, float], int, int]:
@@ -267,7 +250,7 @@ class FakenectRecording(Recording):
             s = line.strip()
             if not s:
                 continue
-            m = _FAKENECT_NAME.match(s)
+            m = FAKENECT_NAME.match(s)
             if not m:
                 self._problem(f"INDEX.txt line {n}", f"unreadable index line {s[:60]!r}")
                 continue

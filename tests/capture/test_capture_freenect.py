@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from kinect_nav.capture.freenect import Pairer, _Colour, fakenect_env, fakenect_library_dir
+from kinect_nav.capture.freenect import ArrivalPairer, PlaybackPairer, fakenect_env, fakenect_library_dir
+from kinect_nav.capture.freenect.source import ColourImage, DepthImage
 from kinect_nav.capture.files import FilesSource
 from kinect_nav.geometry import Extrinsics, Intrinsics, Mount, metres_to_raw
 from kinect_nav.recordings import Calibration, FakenectWriter
@@ -178,51 +179,40 @@ print("OPENED"); sys.exit(3)
     assert ("apt-get install libfreenect0.5" in msg) or ("60-kinect-nav.rules" in msg)
 
 
-# --------------------------------------------------------------------------- pairing rule, no library
+# --------------------------------------------------------------------------- the pairers, no library
+# (the rule itself: tests/capture/test_capture_pairing.py)
 
 
-def _c(t: float, i: int) -> _Colour:
-    return _Colour(t, 1000 + t, i, 0, np.zeros((1, 1, 3), np.uint8), None, None)
+def _c(t: float, i: int) -> ColourImage:
+    return ColourImage(t, 1000 + t, i, 0, np.zeros((1, 1, 3), np.uint8))
 
 
-def _d(name: str):
-    return np.full((1, 1), ord(name[0]), np.uint16)
+def _d(name: str, t: float = 0.0) -> DepthImage:
+    return DepthImage(t, 0.0, np.full((1, 1), ord(name[0]), np.uint16))
 
 
-def test_pairer_depth_just_before_colour_is_released_at_once():
+def test_arrival_pairer_releases_due_frames_only_when_the_queue_has_room():
     out = []
-    p = Pairer(out.append)
-    p.depth(10.000, 0, _d("a"))
+    room = [False]
+    p = ArrivalPairer(out.append, has_room=lambda: room[0])
+    p.depth(_d("a", 10.000))
     p.colour(_c(10.0005, 0))
     assert out == []
     assert p.deadline() == pytest.approx(10.001)  # no nearer depth can come after 0.5 ms
     p.flush_due(10.0011)
-    assert len(out) == 1 and out[0].depth[2][0, 0] == ord("a")
-
-
-def test_pairer_prefers_a_nearer_later_depth_and_drops_far_ones():
-    out = []
-    p = Pairer(out.append)
-    p.depth(1.000, 0, _d("a"))
-    p.colour(_c(1.015, 0))           # 'a' is 15 ms before
-    p.depth(1.023, 0, _d("b"))       # 8 ms after: nearer
-    assert out[0].depth[2][0, 0] == ord("b")
-    p.colour(_c(1.060, 1))           # 'b' is 37 ms before: too far, maybe a later one
-    p.depth(1.085, 0, _d("c"))       # 25 ms after: too far as well
-    assert out[1].depth is None
-    p.colour(_c(1.095, 2))           # 'c' 10 ms before
-    p.depth(1.106, 0, _d("d"))       # 11 ms after: not nearer (ties and worse keep the earlier)
-    assert out[2].depth[2][0, 0] == ord("c")
-    p.colour(_c(1.200, 3))
-    p.flush_due(1.2199)              # 'd' is 94 ms before: nothing to wait for but the 20 ms window
-    assert len(out) == 3
-    p.flush_due(1.2201)
-    assert out[3].depth is None and [c.index for c in out] == [0, 1, 2, 3]
+    assert out == []                               # full queue: the consumer never blocks, nor drops
+    room[0] = True
+    p.flush_due(10.0011)
+    assert len(out) == 1 and out[0].depth.raw[0, 0] == ord("a")
+    p.colour(_c(10.100, 1))
+    p.depth(_d("b", 10.108))                       # 8 ms after: released at once by the event thread
+    assert out[-1].index == 1 and out[-1].depth.raw[0, 0] == ord("b")
+    p.colour(_c(10.200, 2))
+    p.flush()
+    assert out[-1].index == 2 and out[-1].depth is None
 
 
 def test_playback_pairer_follows_the_readers_rule_whatever_the_arrival_times():
-    from kinect_nav.capture.freenect import PlaybackPairer
-
     out = []
     # recorded TIMEs: r0 with d0 (same), r1 with d1 8 ms LATER, r2 none within 20 ms, r3 with d2 (tie: earlier)
     rgb = [1.000, 1.100, 1.200, 1.300]
@@ -230,18 +220,18 @@ def test_playback_pairer_follows_the_readers_rule_whatever_the_arrival_times():
     p = PlaybackPairer(out.append, rgb, dep)
     assert p.partner == [0, 1, None, 2]
     # playback order d0 r0 r1 d1 r2 d2 r3 d3, with arbitrary (load-distorted) arrival times
-    p.depth(5.0, 0, _d("a"))
+    p.depth(_d("a", 5.0))
     p.colour(_c(9.0, 0))
-    assert out[-1].depth[2][0, 0] == ord("a")
+    assert out[-1].depth.raw[0, 0] == ord("a")
     p.colour(_c(9.1, 1))
     assert len(out) == 1                       # waits for d1, which plays after it
-    p.depth(9.9, 0, _d("b"))
-    assert out[-1].index == 1 and out[-1].depth[2][0, 0] == ord("b")
+    p.depth(_d("b", 9.9))
+    assert out[-1].index == 1 and out[-1].depth.raw[0, 0] == ord("b")
     p.colour(_c(10.0, 2))
     assert out[-1].index == 2 and out[-1].depth is None
-    p.depth(10.5, 0, _d("c"))
+    p.depth(_d("c", 10.5))
     p.colour(_c(10.6, 3))
-    assert out[-1].index == 3 and out[-1].depth[2][0, 0] == ord("c")
+    assert out[-1].index == 3 and out[-1].depth.raw[0, 0] == ord("c")
     p.flush()
     assert [c.index for c in out] == [0, 1, 2, 3]
 
@@ -263,7 +253,7 @@ def test_fakenect_playback_of_a_synth_recording_equals_files_backend(tmp_path):
 
 LOST = r"""
 import sys
-import kinect_nav.capture.freenect as fm
+import kinect_nav.capture.freenect.source as fm
 from kinect_nav.recordings import default_calibration
 from kinect_nav.errors import DeviceLost
 fm.is_fakenect = lambda lib: False  # the library's end of data, seen as a real Kinect's USB failure

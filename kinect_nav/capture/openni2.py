@@ -11,7 +11,8 @@ Debian's libOpenNI2.
 * the device's depth-to-colour registration (``IMAGE_REGISTRATION_DEPTH_TO_COLOR``)
   is switched on where supported; otherwise depth is registered in software
   with :func:`kinect_nav.geometry.register_depth` and the calibration;
-* depth in mm (or 100 um) becomes float32 metres, 0 = no reading;
+* depth in mm (or 100 um) becomes float32 metres, 0 = no reading, in the
+  producer thread (``read`` returns decoded frames);
 * intrinsics come from ``capture.calibration`` when given, else from the
   streams' field of view, else the Kinect v1 defaults scaled to the resolution;
 * pairing: :mod:`kinect_nav.capture.pairing`'s rule (nearest depth within
@@ -262,7 +263,7 @@ class OpenNI2Source(CaptureSource):
         def release(done) -> None:
             for p in done:
                 p.colour.depth = p.depth
-                self._slot.put(p.colour)
+                self._slot.put(self._to_frame(p.colour))
 
         try:
             while not self._stop.is_set():
@@ -297,9 +298,13 @@ class OpenNI2Source(CaptureSource):
 
     def _read(self, timeout_s: float) -> Frame:
         try:
-            p = self._slot.get(timeout_s)
+            return self._slot.get(timeout_s)
         except CaptureTimeout:
             raise CaptureTimeout(f"openni2 capture: no frame within {timeout_s:.3f} s") from None
+
+    def _to_frame(self, p: _Colour) -> Frame:
+        """Depth to metres, registered to colour (in software unless the device does it); in the
+        producer thread, so that ``read`` only takes decoded frames."""
         cal = self._calibration
         depth = None
         if p.depth is not None:

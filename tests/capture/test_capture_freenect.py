@@ -200,7 +200,7 @@ def test_arrival_pairer_releases_due_frames_only_when_the_queue_has_room():
     assert out == []
     assert p.deadline() == pytest.approx(10.001)  # no nearer depth can come after 0.5 ms
     p.flush_due(10.0011)
-    assert out == []                               # full queue: the consumer never blocks, nor drops
+    assert out == []                               # a full queue: the due frame waits (nothing dropped)
     room[0] = True
     p.flush_due(10.0011)
     assert len(out) == 1 and out[0].depth.raw[0, 0] == ord("a")

@@ -40,7 +40,8 @@ it is the colour frame's index in the recording.  The 32-bit sensor stamp is in
 
 Depth is converted with libfreenect's disparity formula and registered to the
 colour image with :func:`kinect_nav.geometry.register_depth` and the
-calibration, in ``read()`` (only frames the consumer takes cost the work).
+calibration in the event thread, as each pair is released: ``read()`` only
+takes the newest decoded frame, so the consumer never decodes.
 """
 
 from __future__ import annotations
@@ -84,6 +85,9 @@ from kinect_nav.recordings.reader import COUNTS_PER_G, GRAVITY
 
 log = logging.getLogger(__name__)
 
+#: longest libusb event round of the event thread (it checks for close() between rounds)
+EVENT_ROUND_S = 0.1
+
 
 @dataclass(frozen=True)
 class DepthImage:
@@ -108,18 +112,16 @@ class ColourImage:
 
 
 class ArrivalPairer:
-    """:class:`~kinect_nav.capture.pairing.StreamPairer` on arrival times, shared by two threads.
+    """:class:`~kinect_nav.capture.pairing.StreamPairer` on arrival (monotonic) times, emitting
+    each released colour image with its partner set.
 
-    ``colour()``/``depth()``/``flush()`` are called by the event thread in arrival
-    order and may block in ``emit`` (back-pressure); ``flush_due()`` is called by
-    the consumer and never blocks: it releases a due colour image only when the
-    emission lock is free and ``has_room()`` says the queue can take it.
+    Called by the event thread only: ``colour()``/``depth()`` from the callbacks,
+    ``flush_due()`` between event rounds (which releases a due colour image only
+    when ``has_room()`` says the queue can take it), ``flush()`` at the end.
     """
 
     def __init__(self, emit: Callable[[ColourImage], None], tolerance_s: float = PAIR_TOLERANCE_S,
                  has_room: Optional[Callable[[], bool]] = None):
-        self.lock = threading.Lock()       # the pairing state
-        self.emit_lock = threading.Lock()  # one emitter at a time: frames leave in order
         self.emit = emit
         self.has_room = has_room or (lambda: True)
         self._rule: StreamPairer[ColourImage, DepthImage] = StreamPairer(tolerance_s, keep=1)
@@ -131,42 +133,23 @@ class ArrivalPairer:
 
     def deadline(self) -> Optional[float]:
         """Monotonic time after which the waiting colour image can be released."""
-        with self.lock:
-            return self._rule.deadline()
+        return self._rule.deadline()
 
     def colour(self, c: ColourImage) -> None:
-        with self.emit_lock:
-            with self.lock:
-                done = self._rule.colour(c.t_mono, c)
-            self._emit(done)
+        self._emit(self._rule.colour(c.t_mono, c))
 
     def depth(self, d: DepthImage) -> None:
-        with self.emit_lock:
-            with self.lock:
-                done = self._rule.depth(d.t_mono, d)
-            self._emit(done)
+        self._emit(self._rule.depth(d.t_mono, d))
 
     def flush_due(self, now: float) -> None:
-        if not self.emit_lock.acquire(blocking=False):
-            return  # the event thread is emitting (maybe waiting for room): let it
-        try:
-            if not self.has_room():
-                return
-            with self.lock:
-                done = self._rule.release_due(now)
-            self._emit(done)
-        finally:
-            self.emit_lock.release()
+        if self.has_room():
+            self._emit(self._rule.release_due(now))
 
     def flush(self) -> None:
-        with self.emit_lock:
-            with self.lock:
-                done = self._rule.flush()
-            self._emit(done)
+        self._emit(self._rule.flush())
 
     def reset(self) -> None:
-        with self.lock:
-            self._rule.reset()
+        self._rule.reset()
 
 
 class PlaybackPairer:
@@ -259,7 +242,7 @@ class FreenectSource(CaptureSource):
                 from exc
         self.keep_all = keep_all
         self._slot = LatestSlot(self._count_dropped, keep_all=keep_all, max_queue=90)
-        self._pairer: ArrivalPairer | PlaybackPairer = ArrivalPairer(self._slot.put, has_room=self._slot.has_room)
+        self._pairer: ArrivalPairer | PlaybackPairer = ArrivalPairer(self._deliver, has_room=self._slot.has_room)
         self._lib: Optional[ctypes.CDLL] = None
         self._ctx = ctypes.c_void_p()
         self._dev = ctypes.c_void_p()
@@ -329,10 +312,10 @@ class FreenectSource(CaptureSource):
             if self._playback is not None:
                 self._played = fakenect.played_times(self._playback)
                 fakenect.check_playable(self._playback)
-                self._pairer = PlaybackPairer(self._slot.put, *self._played)
+                self._pairer = PlaybackPairer(self._deliver, *self._played)
             else:
                 self._played = None
-                self._pairer = ArrivalPairer(self._slot.put, has_room=self._slot.has_room)
+                self._pairer = ArrivalPairer(self._deliver, has_room=self._slot.has_room)
             self._accel = None
             if lib.freenect_start_depth(self._dev) < 0 or lib.freenect_start_video(self._dev) < 0:
                 raise BackendUnavailable(f"freenect capture: cannot start the streams; {UDEV_HINT}")
@@ -380,15 +363,20 @@ class FreenectSource(CaptureSource):
 
     # ----------------------------------------------------------------- event thread
     def _events(self) -> None:
+        """Process libusb events (at most 100 ms per round, less when a colour image waits
+        for its pairing deadline, which this thread then releases itself)."""
         lib = self._lib
-        tv = Timeval(0, 100_000)
         end: BaseException
         while True:
             if self._stop.is_set():
                 self._pairer.flush()
                 return
+            due = self._pairer.deadline()
+            wait = EVENT_ROUND_S if due is None else min(EVENT_ROUND_S, max(0.0005, due - time.monotonic()))
+            tv = Timeval(0, int(wait * 1e6))
             r = lib.freenect_process_events_timeout(self._ctx, ctypes.byref(tv))
             if r >= 0 or r == LIBUSB_ERROR_INTERRUPTED:
+                self._pairer.flush_due(time.monotonic())
                 self._poll_accel()
                 continue
             if self._fakenect:
@@ -453,21 +441,16 @@ class FreenectSource(CaptureSource):
         except Exception:
             log.exception("freenect capture: depth callback failed")
 
-    # ----------------------------------------------------------------- consumer
+    # ----------------------------------------------------------------- delivery
+    def _deliver(self, c: ColourImage) -> None:
+        """Called by the pairer in the event thread: decode, then hand the frame to ``read``."""
+        self._slot.put(self._to_frame(c))
+
     def _read(self, timeout_s: float) -> Frame:
-        deadline = time.monotonic() + timeout_s
-        while True:
-            self._pairer.flush_due(time.monotonic())
-            due = self._pairer.deadline()
-            left = deadline - time.monotonic()
-            step = left if due is None else min(left, max(0.0, due - time.monotonic()) + 1e-4)
-            try:
-                c = self._slot.get(max(0.0, step))
-            except CaptureTimeout:
-                if time.monotonic() < deadline:
-                    continue  # a pending colour frame became due: release it and look again
-                raise CaptureTimeout(f"freenect capture: no frame within {timeout_s:.3f} s") from None
-            return self._to_frame(c)
+        try:
+            return self._slot.get(timeout_s)
+        except CaptureTimeout:
+            raise CaptureTimeout(f"freenect capture: no frame within {timeout_s:.3f} s") from None
 
     def _to_frame(self, c: ColourImage) -> Frame:
         cal = self._calibration

@@ -160,9 +160,10 @@ class LatestSlot:
     it queues instead (up to ``max_queue``, beyond which the oldest is dropped),
     for consumers that must see every frame (``kinect-nav record``).
     ``finish(exc)`` marks the end: ``get`` raises ``exc`` once the slot is empty.
+    ``who`` prefixes ``get``'s :class:`CaptureTimeout` message (``"freenect capture"``).
     """
 
-    def __init__(self, on_drop, keep_all: bool = False, max_queue: int = 256):
+    def __init__(self, on_drop, keep_all: bool = False, max_queue: int = 256, who: str = ""):
         self._cond = threading.Condition()
         self._items: list = []
         self._end: Optional[BaseException] = None
@@ -171,6 +172,7 @@ class LatestSlot:
         self.max_queue = max_queue
         self.block_when_full = False  # keep_all: wait for room instead of dropping the oldest
         self._aborted = False
+        self.who = who
 
     def has_room(self) -> bool:
         with self._cond:
@@ -218,7 +220,7 @@ class LatestSlot:
                     raise self._end
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise CaptureTimeout(f"no {what} within {timeout_s:.3f} s")
+                    raise CaptureTimeout(f"{self.who + ': ' if self.who else ''}no {what} within {timeout_s:.3f} s")
                 self._cond.wait(left)
             item = self._items.pop(0)
             self._cond.notify_all()

@@ -55,7 +55,7 @@ class FilesSource(CaptureSource):
         self._iter: Optional[Iterator[Frame]] = None
         self._thread: Optional[threading.Thread] = None
         self._stop = threading.Event()
-        self._slot = LatestSlot(self._count_dropped, keep_all=keep_all, max_queue=64)
+        self._slot = LatestSlot(self._count_dropped, keep_all=keep_all, max_queue=64, who="files capture")
 
     @classmethod
     def from_config(cls, config: Config, keep_all: bool = False) -> "FilesSource":

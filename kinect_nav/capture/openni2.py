@@ -41,7 +41,7 @@ from kinect_nav.capture import live_calibration
 from kinect_nav.capture.base import CaptureSource, LatestSlot
 from kinect_nav.capture.pairing import StreamPairer
 from kinect_nav.config import Config
-from kinect_nav.errors import BackendUnavailable, CaptureTimeout, DeviceLost
+from kinect_nav.errors import BackendUnavailable, DeviceLost
 from kinect_nav.geometry import KINECT_COLOR_INTRINSICS, KINECT_DEPTH_INTRINSICS, KINECT_DEPTH_TO_COLOR, \
     Intrinsics, register_depth
 from kinect_nav.recordings.calibration import Calibration
@@ -94,7 +94,7 @@ class OpenNI2Source(CaptureSource):
         self._from_file = from_file
         self.uri = device.encode() if device else None
         self.keep_all = keep_all
-        self._slot = LatestSlot(self._count_dropped, keep_all=keep_all, max_queue=90)
+        self._slot = LatestSlot(self._count_dropped, keep_all=keep_all, max_queue=90, who="openni2 capture")
         self._calibration: Optional[Calibration] = None
         self._thread: Optional[threading.Thread] = None
         self._stop = threading.Event()
@@ -297,10 +297,7 @@ class OpenNI2Source(CaptureSource):
         return np.frombuffer(f.get_buffer_as_uint16(), np.uint16, count=h * w).reshape(h, w).copy()
 
     def _read(self, timeout_s: float) -> Frame:
-        try:
-            return self._slot.get(timeout_s)
-        except CaptureTimeout:
-            raise CaptureTimeout(f"openni2 capture: no frame within {timeout_s:.3f} s") from None
+        return self._slot.get(timeout_s)
 
     def _to_frame(self, p: _Colour) -> Frame:
         """Depth to metres, registered to colour (in software unless the device does it); in the

@@ -77,7 +77,7 @@ from kinect_nav.capture.freenect.bindings import (
 )
 from kinect_nav.capture.pairing import PAIR_TOLERANCE_S, StreamPairer, pair_times
 from kinect_nav.config import Config
-from kinect_nav.errors import BackendUnavailable, CaptureTimeout, DeviceLost, EndOfStream
+from kinect_nav.errors import BackendUnavailable, DeviceLost, EndOfStream
 from kinect_nav.geometry import raw_to_metres, register_depth
 from kinect_nav.recordings.calibration import Calibration
 from kinect_nav.recordings.frame import Frame
@@ -241,7 +241,7 @@ class FreenectSource(CaptureSource):
             raise BackendUnavailable(f"freenect capture: capture.device must be a device index, got {device!r}") \
                 from exc
         self.keep_all = keep_all
-        self._slot = LatestSlot(self._count_dropped, keep_all=keep_all, max_queue=90)
+        self._slot = LatestSlot(self._count_dropped, keep_all=keep_all, max_queue=90, who="freenect capture")
         self._pairer: ArrivalPairer | PlaybackPairer = ArrivalPairer(self._deliver, has_room=self._slot.has_room)
         self._lib: Optional[ctypes.CDLL] = None
         self._ctx = ctypes.c_void_p()
@@ -447,10 +447,7 @@ class FreenectSource(CaptureSource):
         self._slot.put(self._to_frame(c))
 
     def _read(self, timeout_s: float) -> Frame:
-        try:
-            return self._slot.get(timeout_s)
-        except CaptureTimeout:
-            raise CaptureTimeout(f"freenect capture: no frame within {timeout_s:.3f} s") from None
+        return self._slot.get(timeout_s)
 
     def _to_frame(self, c: ColourImage) -> Frame:
         cal = self._calibration

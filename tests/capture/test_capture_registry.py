@@ -52,6 +52,12 @@ def test_open_capture_builds_each_backend_from_the_config(tmp_path):
     assert isinstance(xtion, OpenNI2Source) and xtion.uri == b"Dummy" and not xtion.is_open
 
 
+def test_a_setting_the_backend_cannot_use_is_a_config_error():
+    # (the files backend's empty capture.path: tests/capture/test_capture_files.py)
+    with pytest.raises(ConfigError, match="capture.device.*device index.*'Dummy'"):
+        open_capture(load_config(None, ["capture.backend=freenect", "capture.device=Dummy"]))
+
+
 def test_unknown_backend_is_a_config_error_listing_the_names():
     with pytest.raises(ConfigError, match="capture.backend") as exc:
         open_capture(with_backend("kinect2"))

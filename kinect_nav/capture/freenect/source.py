@@ -77,7 +77,7 @@ from kinect_nav.capture.freenect.bindings import (
 )
 from kinect_nav.capture.pairing import PAIR_TOLERANCE_S, StreamPairer, pair_times
 from kinect_nav.config import Config
-from kinect_nav.errors import BackendUnavailable, DeviceLost, EndOfStream
+from kinect_nav.errors import BackendUnavailable, ConfigError, DeviceLost, EndOfStream
 from kinect_nav.geometry import raw_to_metres, register_depth
 from kinect_nav.recordings.calibration import Calibration
 from kinect_nav.recordings.frame import Frame
@@ -262,10 +262,14 @@ class FreenectSource(CaptureSource):
     def from_config(cls, config: Config, keep_all: bool = False) -> "FreenectSource":
         """``capture.device`` and the live calibration; under fakenect with ``capture.calibration``
         empty, the played recording's own ``calibration.yaml`` (as the files backend reads it)."""
+        device = config.capture.device.strip()
+        if device and not device.isdigit():
+            raise ConfigError("<config>", "capture.device", f"the freenect backend takes a device index "
+                                                            f"(0, 1, ...), got {device!r}")
         calib = live_calibration(config)
         if not config.capture.calibration:
             calib = fakenect.playback_calibration(calib)
-        return cls(calib, device=config.capture.device, keep_all=keep_all)
+        return cls(calib, device=device, keep_all=keep_all)
 
     @property
     def calibration(self) -> Calibration:

@@ -23,9 +23,9 @@ import logging
 import threading
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Optional
+from typing import TYPE_CHECKING, Callable, Optional
 
-from kinect_nav.errors import CaptureError, CaptureTimeout, EndOfStream
+from kinect_nav.errors import CaptureError, CaptureTimeout, DeviceLost, EndOfStream
 from kinect_nav.recordings.calibration import Calibration
 from kinect_nav.recordings.frame import Frame
 
@@ -231,3 +231,91 @@ class LatestSlot:
         with self._cond:
             while self.keep_all and len(self._items) >= self.max_queue and not stop.is_set():
                 self._cond.wait(poll_s)
+
+
+class DecodingSlot:
+    """Raw captures in, decoded frames out, with the source's decoding thread between.
+
+    The device's thread ``put``\\s raw captures (copied buffers) and never waits
+    for decoding; the decoding thread takes the newest raw capture, ``decode``\\s
+    it into a :class:`Frame` (disparity to metres, registration) and puts it in
+    the frame mailbox; the consumer's ``get`` only takes the newest decoded frame.
+    A capture overtaken before it was decoded, or a frame before it was read,
+    is dropped and counted (``on_drop``), as with one :class:`LatestSlot`.  With
+    ``keep_all`` both queue; the decoder then waits for room, and the raw queue
+    drops its oldest beyond ``max_queue`` (or, with ``block_when_full``, makes
+    ``put`` wait: fakenect playback just plays later).  ``finish(exc)`` ends the
+    stream after what was put; ``get`` raises ``exc`` then.  A decoding failure
+    (a bug) is logged and ends the stream with :class:`DeviceLost`, so the
+    source can be reopened.
+    """
+
+    def __init__(self, decode: Callable[[object], Frame], on_drop, keep_all: bool = False,
+                 max_queue: int = 90, who: str = ""):
+        self._decode = decode
+        self.raw = LatestSlot(on_drop, keep_all=keep_all, max_queue=max_queue, who=who)
+        self.frames = LatestSlot(on_drop, keep_all=keep_all, max_queue=4, who=who)
+        self.frames.block_when_full = keep_all
+        self.who = who
+        self._stop = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+
+    @property
+    def block_when_full(self) -> bool:
+        return self.raw.block_when_full
+
+    @block_when_full.setter
+    def block_when_full(self, value: bool) -> None:
+        self.raw.block_when_full = value
+
+    def start(self) -> None:
+        """Empty both mailboxes and start the decoding thread (on open)."""
+        self.raw.reset()
+        self.frames.reset()
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name=f"{self.who or 'capture'}-decode", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """Stop the decoding thread and wake whoever waits for room (on close)."""
+        self._stop.set()
+        self.raw.abort()
+        self.frames.abort()
+        if self._thread is not None:
+            self._thread.join(timeout=timeout_s)
+            if self._thread.is_alive():
+                log.warning("%s: decoding thread did not stop within %.0f s", self.who, timeout_s)
+            self._thread = None
+
+    def put(self, raw) -> None:
+        self.raw.put(raw)
+
+    def has_room(self) -> bool:
+        return self.raw.has_room()
+
+    def finish(self, exc: BaseException) -> None:
+        self.raw.finish(exc)
+
+    def abort(self) -> None:
+        """Wake a producer blocked in ``put`` (closing)."""
+        self.raw.abort()
+
+    def get(self, timeout_s: float) -> Frame:
+        return self.frames.get(timeout_s)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                raw = self.raw.get(0.1)
+            except CaptureTimeout:
+                continue
+            except CaptureError as end:  # the end the producer set with finish()
+                self.frames.finish(end)
+                return
+            try:
+                frame = self._decode(raw)
+            except Exception as exc:  # a bug: end the stream (reopenable), never hang the consumer
+                log.exception("%s: decoding failed", self.who)
+                self.frames.finish(DeviceLost(f"{self.who}: decoding failed ({exc})"))
+                return
+            self.frames.put(frame)

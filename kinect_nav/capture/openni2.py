@@ -12,7 +12,8 @@ Debian's libOpenNI2.
   is switched on where supported; otherwise depth is registered in software
   with :func:`kinect_nav.geometry.register_depth` and the calibration;
 * depth in mm (or 100 um) becomes float32 metres, 0 = no reading, in the
-  producer thread (``read`` returns decoded frames);
+  source's decoding thread (:class:`~kinect_nav.capture.base.DecodingSlot`:
+  the stream reader never waits for it, ``read`` returns decoded frames);
 * intrinsics come from ``capture.calibration`` when given, else from the
   streams' field of view, else the Kinect v1 defaults scaled to the resolution;
 * pairing: :mod:`kinect_nav.capture.pairing`'s rule (nearest depth within
@@ -38,7 +39,7 @@ from typing import Optional
 import numpy as np
 
 from kinect_nav.capture import live_calibration
-from kinect_nav.capture.base import CaptureSource, LatestSlot
+from kinect_nav.capture.base import CaptureSource, DecodingSlot
 from kinect_nav.capture.pairing import StreamPairer
 from kinect_nav.config import Config
 from kinect_nav.errors import BackendUnavailable, DeviceLost
@@ -94,7 +95,8 @@ class OpenNI2Source(CaptureSource):
         self._from_file = from_file
         self.uri = device.encode() if device else None
         self.keep_all = keep_all
-        self._slot = LatestSlot(self._count_dropped, keep_all=keep_all, max_queue=90, who="openni2 capture")
+        self._slot = DecodingSlot(self._to_frame, self._count_dropped, keep_all=keep_all, max_queue=90,
+                                  who="openni2 capture")
         self._calibration: Optional[Calibration] = None
         self._thread: Optional[threading.Thread] = None
         self._stop = threading.Event()
@@ -195,7 +197,7 @@ class OpenNI2Source(CaptureSource):
         except BaseException:
             self._teardown()
             raise
-        self._slot.reset()
+        self._slot.start()
         self._colour_count = 0
         self._stop.clear()
         self._thread = threading.Thread(target=self._produce, name="capture-openni2", daemon=True)
@@ -222,9 +224,11 @@ class OpenNI2Source(CaptureSource):
 
     def _close(self) -> None:
         self._stop.set()
+        self._slot.abort()  # wake a producer waiting for room (keep_all)
         if self._thread is not None:
             self._thread.join(timeout=5.0)
             self._thread = None
+        self._slot.stop()
         self._teardown()
 
     def _teardown(self) -> None:
@@ -263,7 +267,7 @@ class OpenNI2Source(CaptureSource):
         def release(done) -> None:
             for p in done:
                 p.colour.depth = p.depth
-                self._slot.put(self._to_frame(p.colour))
+                self._slot.put(p.colour)
 
         try:
             while not self._stop.is_set():
@@ -301,7 +305,7 @@ class OpenNI2Source(CaptureSource):
 
     def _to_frame(self, p: _Colour) -> Frame:
         """Depth to metres, registered to colour (in software unless the device does it); in the
-        producer thread, so that ``read`` only takes decoded frames."""
+        decoding thread (``DecodingSlot``), so that ``read`` only takes decoded frames."""
         cal = self._calibration
         depth = None
         if p.depth is not None:

@@ -40,8 +40,10 @@ it is the colour frame's index in the recording.  The 32-bit sensor stamp is in
 
 Depth is converted with libfreenect's disparity formula and registered to the
 colour image with :func:`kinect_nav.geometry.register_depth` and the
-calibration in the event thread, as each pair is released: ``read()`` only
-takes the newest decoded frame, so the consumer never decodes.
+calibration in the source's decoding thread
+(:class:`~kinect_nav.capture.base.DecodingSlot`), which takes the newest pair
+the event thread released: the libusb thread never waits for decoding, and
+``read()`` only takes the newest decoded frame, so the consumer never decodes.
 """
 
 from __future__ import annotations
@@ -57,7 +59,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from kinect_nav.capture import live_calibration
-from kinect_nav.capture.base import CaptureSource, LatestSlot
+from kinect_nav.capture.base import CaptureSource, DecodingSlot
 from kinect_nav.capture.freenect import fakenect
 from kinect_nav.capture.freenect.bindings import (
     CALLBACK,
@@ -241,8 +243,9 @@ class FreenectSource(CaptureSource):
             raise BackendUnavailable(f"freenect capture: capture.device must be a device index, got {device!r}") \
                 from exc
         self.keep_all = keep_all
-        self._slot = LatestSlot(self._count_dropped, keep_all=keep_all, max_queue=90, who="freenect capture")
-        self._pairer: ArrivalPairer | PlaybackPairer = ArrivalPairer(self._deliver, has_room=self._slot.has_room)
+        self._slot = DecodingSlot(self._to_frame, self._count_dropped, keep_all=keep_all, max_queue=90,
+                                  who="freenect capture")
+        self._pairer: ArrivalPairer | PlaybackPairer = ArrivalPairer(self._slot.put, has_room=self._slot.has_room)
         self._lib: Optional[ctypes.CDLL] = None
         self._ctx = ctypes.c_void_p()
         self._dev = ctypes.c_void_p()
@@ -309,17 +312,16 @@ class FreenectSource(CaptureSource):
             self._callbacks = (CALLBACK(self._on_video), CALLBACK(self._on_depth))
             lib.freenect_set_video_callback(self._dev, self._callbacks[0])
             lib.freenect_set_depth_callback(self._dev, self._callbacks[1])
-            self._slot.reset()
             self._pairer.reset()
             self._colour_count = 0
             self._depth_count = 0
             if self._playback is not None:
                 self._played = fakenect.played_times(self._playback)
                 fakenect.check_playable(self._playback)
-                self._pairer = PlaybackPairer(self._deliver, *self._played)
+                self._pairer = PlaybackPairer(self._slot.put, *self._played)
             else:
                 self._played = None
-                self._pairer = ArrivalPairer(self._deliver, has_room=self._slot.has_room)
+                self._pairer = ArrivalPairer(self._slot.put, has_room=self._slot.has_room)
             self._accel = None
             if lib.freenect_start_depth(self._dev) < 0 or lib.freenect_start_video(self._dev) < 0:
                 raise BackendUnavailable(f"freenect capture: cannot start the streams; {UDEV_HINT}")
@@ -327,6 +329,7 @@ class FreenectSource(CaptureSource):
             self._teardown()
             raise
         self._stop.clear()
+        self._slot.start()
         self._thread = threading.Thread(target=self._events, name="capture-freenect", daemon=True)
         self._thread.start()
         log.info("freenect capture: device %d open%s", self.device_index,
@@ -350,6 +353,7 @@ class FreenectSource(CaptureSource):
             if self._thread.is_alive():
                 log.warning("freenect capture: event thread did not stop within 5 s")
             self._thread = None
+        self._slot.stop()
         self._teardown()
 
     def _teardown(self) -> None:
@@ -445,15 +449,12 @@ class FreenectSource(CaptureSource):
         except Exception:
             log.exception("freenect capture: depth callback failed")
 
-    # ----------------------------------------------------------------- delivery
-    def _deliver(self, c: ColourImage) -> None:
-        """Called by the pairer in the event thread: decode, then hand the frame to ``read``."""
-        self._slot.put(self._to_frame(c))
-
+    # ----------------------------------------------------------------- consumer
     def _read(self, timeout_s: float) -> Frame:
         return self._slot.get(timeout_s)
 
     def _to_frame(self, c: ColourImage) -> Frame:
+        """Disparity to metres, registered to colour: in the decoding thread (``DecodingSlot``)."""
         cal = self._calibration
         depth = None
         depth_t = None

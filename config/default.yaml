@@ -24,6 +24,12 @@ capture:
   reopen_max_s: 5.0
   # calibration.yaml for a live sensor (intrinsics, depth_to_color, mount); empty = the default Kinect v1 calibration and sensor.mount
   calibration: ''
+  # files backend, ROS bag: the colour topic (empty = chosen by type)
+  rgb_topic: ''
+  # files backend, ROS bag: the depth topic (empty = chosen by type, registered depth preferred)
+  depth_topic: ''
+  # files backend, ROS bag: the colour camera's CameraInfo topic (empty = chosen automatically)
+  info_topic: ''
 
 # the Kinect and its mount
 sensor:
@@ -227,3 +233,24 @@ daemon:
 logging:
   # log level of the daemon [one of DEBUG, INFO, WARNING, ERROR]
   level: INFO
+
+# MCAP log and live Foxglove view of a run
+telemetry:
+  # write the run's channels to this MCAP file (empty = no file)
+  mcap: ''
+  # the daemon starts a new MCAP file (NAME-001.mcap, ...) past this size [MB; range 1.0..1000000.0]
+  mcap_max_mb: 500.0
+  # MCAP logging stops (with a warning) when the disk has less free space than this; the robot never stops for it [MB; range 0.0..1000000.0]
+  mcap_min_free_mb: 100.0
+  # serve the channels live to Foxglove on [HOST:]PORT (empty = off; host default 127.0.0.1, anything else is an explicit choice)
+  live: ''
+  # JPEG quality of /camera/color/compressed [range 10..100]
+  jpeg_quality: 80
+  # also publish /camera/depth (16UC1 millimetres; large)
+  depth: false
+  # also publish /corridor/floor (the edges in the floor frame, for the 3D panel)
+  floor: true
+  # frames waiting for the telemetry encoder; more are dropped (and counted) [range 1..1000]
+  queue_frames: 4
+  # messages buffered per live client; the oldest are dropped for a slow client [range 4..100000]
+  client_backlog: 64

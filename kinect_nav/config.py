@@ -57,6 +57,12 @@ class CaptureConfig:
                               unit="s", min=0.01, max=600.0)
     calibration: str = opt("", "calibration.yaml for a live sensor (intrinsics, depth_to_color, mount); "
                                "empty = the default Kinect v1 calibration and sensor.mount")
+    # ROS bags as recordings (shared/specs/telemetry.md): empty = chosen automatically by type
+    rgb_topic: str = opt("", "files backend, ROS bag: the colour topic (empty = chosen by type)")
+    depth_topic: str = opt("", "files backend, ROS bag: the depth topic (empty = chosen by type, registered "
+                               "depth preferred)")
+    info_topic: str = opt("", "files backend, ROS bag: the colour camera's CameraInfo topic (empty = chosen "
+                              "automatically)")
 
 
 @dataclass(frozen=True)
@@ -252,6 +258,27 @@ class LoggingConfig:
 
 
 @dataclass(frozen=True)
+class TelemetryConfig:
+    """What a run publishes for Foxglove (shared/specs/telemetry.md, section 2; docs/telemetry.md)."""
+
+    mcap: str = opt("", "write the run's channels to this MCAP file (empty = no file)")
+    mcap_max_mb: float = opt(500.0, "the daemon starts a new MCAP file (NAME-001.mcap, ...) past this size",
+                             unit="MB", min=1.0, max=1_000_000.0)
+    mcap_min_free_mb: float = opt(100.0, "MCAP logging stops (with a warning) when the disk has less free space "
+                                         "than this; the robot never stops for it", unit="MB", min=0.0,
+                                  max=1_000_000.0)
+    live: str = opt("", "serve the channels live to Foxglove on [HOST:]PORT (empty = off; host default "
+                        "127.0.0.1, anything else is an explicit choice)")
+    jpeg_quality: int = opt(80, "JPEG quality of /camera/color/compressed", min=10, max=100)
+    depth: bool = opt(False, "also publish /camera/depth (16UC1 millimetres; large)")
+    floor: bool = opt(True, "also publish /corridor/floor (the edges in the floor frame, for the 3D panel)")
+    queue_frames: int = opt(4, "frames waiting for the telemetry encoder; more are dropped (and counted)",
+                            min=1, max=1000)
+    client_backlog: int = opt(64, "messages buffered per live client; the oldest are dropped for a slow client",
+                              min=4, max=100_000)
+
+
+@dataclass(frozen=True)
 class Config:
     capture: CaptureConfig = section(CaptureConfig, "where RGB-D frames come from")
     sensor: SensorConfig = section(SensorConfig, "the Kinect and its mount")
@@ -260,6 +287,7 @@ class Config:
     steering: SteeringConfig = section(SteeringConfig, "heading/offset estimate, confidence, temporal filter")
     daemon: DaemonConfig = section(DaemonConfig, "the navigation loop's safety policy")
     logging: LoggingConfig = section(LoggingConfig, "logging")
+    telemetry: TelemetryConfig = section(TelemetryConfig, "MCAP log and live Foxglove view of a run")
 
     def replace(self, **changes: Any) -> "Config":
         return dataclasses.replace(self, **changes)

@@ -25,7 +25,7 @@ from kinect_nav.config import Config
 from kinect_nav.errors import RecordingError, UsageError
 from kinect_nav.geometry import Mount, world_to_pixel
 from kinect_nav.pipeline import Pipeline, Result
-from kinect_nav.recordings import open_recording
+from kinect_nav.recordings import BagOptions, open_recording
 
 log = logging.getLogger(__name__)
 
@@ -80,9 +80,15 @@ class _Progress:
 
 def replay(recording: str | Path, config: Config, jsonl: str | Path, edges_dir: str | Path | None = None,
            debug_dir: str | Path | None = None, progress: bool | None = None,
-           on_result: Optional[Callable[[Result], None]] = None) -> ReplaySummary:
-    """Replay one recording; returns the summary (the JSONL and images are written as it goes)."""
-    rec = open_recording(recording, mount=_mount_from_config(config))
+           on_result: Optional[Callable[[Result], None]] = None,
+           bag: Optional[BagOptions] = None) -> ReplaySummary:
+    """Replay one recording; returns the summary (the JSONL and images are written as it goes).
+
+    ``bag``: topic overrides and calibration file of a ROS bag (default: the configuration's
+    ``capture.*_topic`` keys).
+    """
+    rec = open_recording(recording, mount=_mount_from_config(config),
+                         bag=bag if bag is not None else BagOptions.from_config(config))
     calib = rec.calibration
     pipe = Pipeline(config, calib)
     out_path = Path(jsonl)

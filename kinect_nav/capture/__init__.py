@@ -59,8 +59,10 @@ def open_capture(config: Config, keep_all: bool = False) -> CaptureSource:
 
         if not c.path:
             raise ConfigError("<config>", "capture.path", "is empty: the files backend needs a recording directory")
+        from kinect_nav.recordings import BagOptions
+
         return FilesSource(c.path, mount=config_mount(config), realtime=c.realtime, loop=c.loop,
-                           keep_all=keep_all)
+                           keep_all=keep_all, bag=BagOptions.from_config(config))
     if c.backend == "freenect":
         from kinect_nav.capture.freenect import FreenectSource
 

@@ -42,8 +42,9 @@ class FilesSource(CaptureSource):
     backend = "files"
 
     def __init__(self, path: str | Path, mount: Optional[Mount] = None, realtime: bool = True,
-                 loop: bool = False, keep_all: bool = False):
+                 loop: bool = False, keep_all: bool = False, bag=None):
         super().__init__()
+        self.bag = bag  # ROS bag topic overrides (kinect_nav.recordings.BagOptions), None = automatic
         self.path = Path(path)
         self.mount = mount
         self.realtime = realtime
@@ -59,7 +60,7 @@ class FilesSource(CaptureSource):
     def _recording(self) -> Recording:
         if self._rec is None:
             try:
-                self._rec = open_recording(self.path, mount=self.mount)
+                self._rec = open_recording(self.path, mount=self.mount, bag=self.bag)
             except RecordingError as exc:
                 raise RecordingUnavailable(f"files capture: {exc}") from exc
         return self._rec

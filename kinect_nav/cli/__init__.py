@@ -24,6 +24,7 @@ from kinect_nav import __version__
 COMMANDS = [
     "synth",
     "replay",
+    "convert",
     "eval",
     "run",
     "record",

@@ -9,10 +9,12 @@ frame (the paper's figures 6 and 7: the intermediate maps, labelled).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,9 +25,10 @@ import numpy as np
 
 from kinect_nav.config import Config
 from kinect_nav.errors import RecordingError, UsageError
-from kinect_nav.geometry import Mount, world_to_pixel
+from kinect_nav.geometry import Mount
 from kinect_nav.pipeline import Pipeline, Result
 from kinect_nav.recordings import BagOptions, open_recording
+from kinect_nav.telemetry.overlay import centre_line_pixels
 
 log = logging.getLogger(__name__)
 
@@ -78,21 +81,26 @@ class _Progress:
         self.stream.flush()
 
 
-def replay(recording: str | Path, config: Config, jsonl: str | Path, edges_dir: str | Path | None = None,
+def replay(recording: str | Path, config: Config, jsonl: str | Path | None, edges_dir: str | Path | None = None,
            debug_dir: str | Path | None = None, progress: bool | None = None,
            on_result: Optional[Callable[[Result], None]] = None,
-           bag: Optional[BagOptions] = None) -> ReplaySummary:
+           bag: Optional[BagOptions] = None, telemetry=None, realtime: bool = False, loop: bool = False,
+           stop: Optional[threading.Event] = None) -> ReplaySummary:
     """Replay one recording; returns the summary (the JSONL and images are written as it goes).
 
     ``bag``: topic overrides and calibration file of a ROS bag (default: the configuration's
-    ``capture.*_topic`` keys).
+    ``capture.*_topic`` keys).  ``telemetry`` (kinect_nav.telemetry): every frame is also
+    published, with its timestamp as log time.  ``realtime``: frames paced by their
+    timestamps; ``loop``: start again at the end (a new drive: the filter is reset; log
+    times keep increasing by one recording's span per pass); ``stop`` (an Event, set by a
+    signal handler): end after the current frame.  ``jsonl`` None: no JSONL file.
     """
     rec = open_recording(recording, mount=_mount_from_config(config),
                          bag=bag if bag is not None else BagOptions.from_config(config))
     calib = rec.calibration
     pipe = Pipeline(config, calib)
-    out_path = Path(jsonl)
-    if out_path.is_dir():
+    out_path = Path(jsonl) if jsonl is not None else None
+    if out_path is not None and out_path.is_dir():
         raise UsageError(f"{out_path}: is a directory (--jsonl names the output file)")
     for d in (edges_dir, debug_dir):
         if d is not None:
@@ -101,45 +109,71 @@ def replay(recording: str | Path, config: Config, jsonl: str | Path, edges_dir: 
             except OSError as exc:
                 raise UsageError(f"{d}: cannot create directory ({exc.strerror})") from exc
     if progress is None:
-        progress = sys.stderr.isatty()
+        progress = sys.stderr.isatty() and not loop
     bar = _Progress(len(rec), sys.stderr) if progress else None
     summary = ReplaySummary()
+    stop = stop or threading.Event()
+    times = rec.timestamps()
+    span = (times[-1] - times[0] + _frame_interval(times)) if times else 0.0
     t0 = time.monotonic()
     try:
-        fh = open(out_path, "w", encoding="utf-8")
+        fh = open(out_path, "w", encoding="utf-8") if out_path is not None else contextlib.nullcontext()
     except OSError as exc:
         raise UsageError(f"{out_path}: cannot write ({exc.strerror})") from exc
+    passes = 0
     with fh:
-        for frame in rec:
-            res = pipe.process(frame, debug=debug_dir is not None)
-            summary.frames += 1
-            summary.detected += int(res.detected)
-            if res.error is not None:
-                summary.bad += 1
-                log.warning("frame %d: %s", res.index, res.error)
-            else:
-                summary.ms.append(res.ms)
-            fh.write(json.dumps(res.to_json(), allow_nan=False) + "\n")
-            if edges_dir is not None:
-                edges = res.edges
-                if edges is None:
-                    shape = (frame.color.shape[:2] if frame.color is not None
-                             else (calib.color.height, calib.color.width))
-                    edges = np.zeros(shape, np.uint8)
-                _imwrite(Path(edges_dir) / f"{res.index:06d}.png", edges)
-            if debug_dir is not None:
-                _imwrite(Path(debug_dir) / f"{res.index:06d}.png",
-                         cv2.cvtColor(montage(frame.color, res, pipe), cv2.COLOR_RGB2BGR))
-            if on_result is not None:
-                on_result(res)
-            if bar:
-                bar.update(summary.frames, summary.detected)
+        while not stop.is_set():
+            if passes:
+                pipe.reset()
+            for frame in rec:
+                if realtime and times:
+                    due = t0 + passes * span + (frame.timestamp - times[0])
+                    if stop.wait(max(0.0, due - time.monotonic())):
+                        break
+                res = pipe.process(frame, debug=debug_dir is not None)
+                summary.frames += 1
+                summary.detected += int(res.detected)
+                if res.error is not None:
+                    summary.bad += 1
+                    log.warning("frame %d: %s", res.index, res.error)
+                else:
+                    summary.ms.append(res.ms)
+                if out_path is not None:
+                    fh.write(json.dumps(res.to_json(), allow_nan=False) + "\n")
+                if telemetry is not None:
+                    telemetry.frame(frame, res, calib, log_time_ns=int(round((res.timestamp + passes * span) * 1e9)))
+                if edges_dir is not None:
+                    edges = res.edges
+                    if edges is None:
+                        shape = (frame.color.shape[:2] if frame.color is not None
+                                 else (calib.color.height, calib.color.width))
+                        edges = np.zeros(shape, np.uint8)
+                    _imwrite(Path(edges_dir) / f"{res.index:06d}.png", edges)
+                if debug_dir is not None:
+                    _imwrite(Path(debug_dir) / f"{res.index:06d}.png",
+                             cv2.cvtColor(montage(frame.color, res, pipe), cv2.COLOR_RGB2BGR))
+                if on_result is not None:
+                    on_result(res)
+                if bar:
+                    bar.update(summary.frames, summary.detected)
+                if stop.is_set():
+                    break
+            passes += 1
+            if not loop or len(rec) == 0:
+                break
     if bar:
         bar.close()
     summary.wall_s = time.monotonic() - t0
-    if summary.frames == 0:
+    if summary.frames == 0 and not stop.is_set():
         raise RecordingError(f"{recording}: the recording has no colour frames")
     return summary
+
+
+def _frame_interval(times: list[float]) -> float:
+    """The median gap between frames (1/30 s for a single frame): the pause before a loop restarts."""
+    gaps = np.diff(times)
+    gaps = gaps[gaps > 0]
+    return float(np.median(gaps)) if gaps.size else 1.0 / 30.0
 
 
 def _imwrite(path: Path, img: np.ndarray) -> None:
@@ -179,12 +213,7 @@ def _overlay(color: np.ndarray, mask: np.ndarray, rgb: tuple, alpha: float = 0.5
 
 
 def _floor_line_pixels(line, calib, y0: float, y1: float):
-    ys = np.linspace(y0, y1, 24)
-    xs = line.x0 + line.slope * ys
-    pts = np.stack([xs, ys, np.full_like(ys, -calib.mount.height_m)], axis=1)
-    u, v, z = world_to_pixel(pts, calib.color, calib.mount)
-    ok = (z > 0.05) & np.isfinite(u) & np.isfinite(v)
-    return np.stack([u[ok], v[ok]], axis=1)
+    return centre_line_pixels(line.x0, line.slope, calib, y0, y1)
 
 
 def montage(color: Optional[np.ndarray], res: Result, pipe: Pipeline) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from kinect_nav.cli import add_config_options, load_config_from_args
+from kinect_nav.cli.replay import add_telemetry_options, telemetry_config_from_args
 
 
 def register(subparsers) -> None:
@@ -16,11 +17,12 @@ def register(subparsers) -> None:
                     "exit 0. SIGHUP: reload the configuration. Under systemd: Type=notify with watchdog.",
     )
     add_config_options(p)
+    add_telemetry_options(p)
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    cfg = load_config_from_args(args)  # ConfigError -> one line, exit 2
+    cfg = telemetry_config_from_args(args, load_config_from_args(args))  # ConfigError -> one line, exit 2
 
     from kinect_nav.daemon.logsetup import setup_logging
     from kinect_nav.daemon.loop import Daemon
@@ -32,7 +34,7 @@ def _run(args: argparse.Namespace) -> int:
     setup_logging(level)
 
     def reload_config():
-        return load_config_from_args(args)
+        return telemetry_config_from_args(args, load_config_from_args(args))
 
     daemon = Daemon(cfg, config_loader=reload_config if args.config or args.overrides else None,
                     notifier=Notifier.from_environment(unset=True))

@@ -53,6 +53,7 @@ from kinect_nav.daemon.policy import (
 from kinect_nav.daemon.sdnotify import Notifier
 from kinect_nav.daemon.stats import LoopStats
 from kinect_nav.errors import CaptureError, ConfigError, EndOfStream, KinectNavError, RecordingError
+from kinect_nav.telemetry import NullTelemetry, open_telemetry  # telemetry
 
 log = logging.getLogger(__name__)
 status_log = logging.getLogger("kinect_nav.daemon.status")
@@ -128,6 +129,7 @@ class Daemon:
         self._progress = False
         self._bad_logged = 0
         self._last_index: Optional[int] = None
+        self.telemetry = NullTelemetry()  # telemetry: MCAP/live outputs, started in run()
 
     # ------------------------------------------------------------------ control (signal-safe)
     def request_stop(self, reason: str = "requested") -> None:
@@ -154,6 +156,7 @@ class Daemon:
         """Run until stopped; returns the exit status (0 for every planned end)."""
         log.info("starting: capture %s %s, motor link %s", self.config.capture.backend,
                  self.config.capture.path or self.config.capture.device or "", self.config.serial.port)
+        self.telemetry = open_telemetry(self.config.telemetry, daemon=True)  # telemetry (UsageError: exit 2)
         self._start_link()
         try:
             # a source that cannot be built (ConfigError) or a recording that cannot be read
@@ -221,6 +224,7 @@ class Daemon:
         self.stats.count_frame(detected=detected, bad=bad)
         command = self.policy.decide(result)
         self._send(command, arrival)
+        self.telemetry.frame(frame, result, self._calibration)  # telemetry: queued for its thread, never blocks
         self._progress = True
 
     def _check_slow(self, t_start: float, t_read: float, t_done: float) -> None:
@@ -261,6 +265,7 @@ class Daemon:
             return
         latency = None if arrival is None else time.monotonic() - arrival
         self.stats.count_command(kind, latency)
+        self.telemetry.command(command)  # telemetry: every DRIVE/STOP queued on the link
 
     # ------------------------------------------------------------------ camera
     def _try_open_camera(self, first: bool = False) -> bool:
@@ -412,6 +417,7 @@ class Daemon:
             pass
         line = self.stats.status_line(link_stats, self._link_up, cap_stats, self._camera_text(), now)
         status_log.info("%s", line)
+        self.telemetry.status(line)  # telemetry: the status line's fields
         self.notifier.status(self.stats.short_status(bool(self._link_up), self._camera_text()))
         self._next_status = now + self.config.daemon.status_interval_s
 
@@ -488,5 +494,6 @@ class Daemon:
             except Exception as exc:
                 log.error("closing the motor link: %s", exc)
         self._close_capture()
+        self.telemetry.close()  # telemetry: flush the queue, close the MCAP file, stop the server
         log.info("stopped: %d frames, %d DRIVE, STOP %s", self.stats.frames, self.stats.drives,
                  ", ".join(f"{k} {v}" for k, v in sorted(self.stats.stops.items())) or "none")

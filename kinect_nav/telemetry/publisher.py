@@ -310,6 +310,8 @@ class Telemetry:
     # ---------------------------------------------------------------- caller's side (never blocks unless lossless)
     def frame(self, frame: Any, result: Any, calibration: Any = None, log_time_ns: Optional[int] = None) -> None:
         """Queue one processed frame; dropped (and counted) when the encoder is behind."""
+        if result is None:  # the detector failed on this frame: nothing to show
+            return
         if log_time_ns is None:
             arrival = getattr(frame, "arrival", 0.0)
             if self.daemon and arrival:

@@ -13,7 +13,7 @@ SUITE_SEED ?= 29
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,openni2]'
+	$(PY) -m pip install --quiet -e '.[test,openni2,ros,foxglove]'
 	touch $(STAMP)
 
 ## The bench demo: a synthetic greenhouse drive, the daemon against a mock controller.

@@ -1,6 +1,6 @@
 """The corridor as polylines: in colour-image pixels (the overlay) and on the floor (the 3D scene).
 
-Pure numpy; no Foxglove types.  Per side, the edge label map's pixels (1 = left,
+numpy and OpenCV; no Foxglove types.  Per side, the edge label map's pixels (1 = left,
 2 = right) are fitted with one straight line ``u = a + b v`` (image) and, dropped
 onto the floor plane, ``X = x0 + s Y`` (floor); the centre line is the frame's
 estimate, ``X = offset + tan(heading) Y``, between :data:`CENTRE_NEAR_M` and
@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional
 
+import cv2
 import numpy as np
 
 from kinect_nav.geometry import pixels_to_floor, world_to_pixel
@@ -49,17 +50,26 @@ def centre_line_pixels(x0: float, slope: float, calib: Calibration, y0: float, y
     return np.stack([u[ok], v[ok]], axis=1)
 
 
-def _side_lines(edges: np.ndarray, label: int, calib: Calibration):
-    vs, us = np.nonzero(edges == label)
+def _fit(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """Least-squares y = a + b x (x not constant)."""
+    xm, ym = x.mean(), y.mean()
+    dx = x - xm
+    b = float((dx * (y - ym)).sum() / (dx * dx).sum())
+    return float(ym - b * xm), b
+
+
+def _side_lines(vs: np.ndarray, us: np.ndarray, calib: Calibration):
+    """The image line (two end points) and the floor line of one side's edge pixels."""
     if vs.size < MIN_PIXELS or np.ptp(vs) < 2:
         return None, None
-    b, a = np.polyfit(vs.astype(np.float64), us.astype(np.float64), 1)
-    v = np.array([vs.min(), vs.max()], dtype=np.float64)
-    px = np.stack([a + b * v, v], axis=1)
+    v = vs.astype(np.float64)
+    a, b = _fit(v, us.astype(np.float64))
+    ends = np.array([v.min(), v.max()])
+    px = np.stack([a + b * ends, ends], axis=1)
     X, Y, ok = pixels_to_floor(us, vs, calib.color, calib.mount)
     floor = None
     if ok.sum() >= MIN_PIXELS and np.ptp(Y[ok]) > 0.05:
-        s, x0 = np.polyfit(Y[ok], X[ok], 1)
+        x0, s = _fit(Y[ok], X[ok])
         yy = np.array([Y[ok].min(), Y[ok].max()])
         floor = np.stack([yy, x0 + s * yy], axis=1)
     return px, floor
@@ -70,8 +80,13 @@ def corridor_lines(edges: Optional[np.ndarray], heading_rad: Optional[float], of
     """The two edges (from the label map) and the centre line (from the estimate) of one frame."""
     out: dict = {}
     if edges is not None:
+        nz = cv2.findNonZero(edges)  # the edge pixels are few: one pass over the map for both sides
+        pts = nz.reshape(-1, 2) if nz is not None else np.zeros((0, 2), np.int32)
+        us_all, vs_all = pts[:, 0], pts[:, 1]
+        labels = edges[vs_all, us_all]
         for side in SIDES:
-            px, floor = _side_lines(edges, side.label, calib)
+            mine = labels == side.label
+            px, floor = _side_lines(vs_all[mine], us_all[mine], calib)
             out[f"{side.value}_px"], out[f"{side.value}_floor"] = px, floor
     if heading_rad is not None and offset_m is not None:
         slope = math.tan(heading_rad)

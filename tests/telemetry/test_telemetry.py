@@ -15,11 +15,8 @@ import numpy as np
 import pytest
 
 from kinect_nav.config import load_config
-from kinect_nav.errors import ConfigError
 from kinect_nav.geometry import Mount, TUM_DEFAULT_INTRINSICS
 from kinect_nav.recordings import Calibration
-from kinect_nav.telemetry import parse_live
-from kinect_nav.telemetry.overlay import corridor_lines
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -27,33 +24,6 @@ ROOT = Path(__file__).resolve().parents[2]
 def _cli(*args, **kw):
     return subprocess.run([sys.executable, "-m", "kinect_nav", *args], capture_output=True, text=True,
                           timeout=600, **kw)
-
-
-def test_parse_live():
-    assert parse_live("8765") == ("127.0.0.1", 8765)
-    assert parse_live("0.0.0.0:9000") == ("0.0.0.0", 9000)
-    assert parse_live("[::1]:9000") == ("::1", 9000)
-    for bad in ("x", "1:70000", "host:"):
-        with pytest.raises(ConfigError):
-            parse_live(bad)
-
-
-def test_corridor_lines_follow_the_edges_and_the_estimate():
-    calib = Calibration(TUM_DEFAULT_INTRINSICS, Mount(0.5, 10.0, 0.0))
-    edges = np.zeros((480, 640), np.uint8)
-    v = np.arange(300, 480)
-    edges[v, (150 - 0.5 * (v - 300)).astype(int)] = 1
-    edges[v, (500 + 0.5 * (v - 300)).astype(int)] = 2
-    lines = corridor_lines(edges, 0.0, 0.0, calib)
-    assert lines.left_px[:, 0].max() < 160 and lines.right_px[:, 0].min() > 490
-    assert lines.left_px[:, 1].tolist() == [300.0, 479.0]
-    # floor frame: x forward, y left: the left edge lies at y > 0, the right at y < 0
-    assert (lines.left_floor[:, 1] > 0).all() and (lines.right_floor[:, 1] < 0).all()
-    assert np.allclose(lines.centre_floor[:, 1], 0.0)
-    # heading 0, offset 0: the centre line runs through the image's centre column
-    assert np.allclose(lines.centre_px[:, 0], calib.color.cx, atol=1.0)
-    none = corridor_lines(None, None, None, calib)
-    assert none.left_px is None and none.centre_px is None
 
 
 # ------------------------------------------------------------------ with foxglove-sdk

@@ -2,38 +2,44 @@
 
 from __future__ import annotations
 
-import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from kinect_nav.cli import main
 from kinect_nav.recordings import open_recording
 
 pytest.importorskip("rosbags")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "daemon"))
+
+from daemon_e2e_helpers import simple_drive  # noqa: E402
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "kinect_nav", *args], capture_output=True, text=True, timeout=600)
+@pytest.fixture
+def cli(capsys):
+    def run(*args: str):
+        rc = main(list(args))
+        out = capsys.readouterr()
+        return SimpleNamespace(returncode=rc, stdout=out.out, stderr=out.err)
+    return run
 
 
 @pytest.fixture(scope="module")
 def tum(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("conv") / "tum"
-    proc = _cli("synth", str(out), "--frames", "3", "--layout", "tum")
-    assert proc.returncode == 0, proc.stderr
-    return out
+    return simple_drive(tmp_path_factory.mktemp("conv") / "tum", frames=3)
 
 
 @pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
-def test_tum_to_rosbag2_and_back(tum, tmp_path, storage):
+def test_tum_to_rosbag2_and_back(cli, tum, tmp_path, storage):
     bag, back = tmp_path / "bag", tmp_path / "back"
-    proc = _cli("convert", str(tum), str(bag), "--to", "rosbag2", "--storage", storage)
+    proc = cli("convert", str(tum), str(bag), "--to", "rosbag2", "--storage", storage)
     assert proc.returncode == 0, proc.stderr
     assert "3 frames written" in proc.stderr
     assert (bag / "metadata.yaml").is_file() and (bag / "calibration.yaml").is_file()
-    proc = _cli("convert", str(bag), str(back), "--to", "tum")
+    proc = cli("convert", str(bag), str(back), "--to", "tum")
     assert proc.returncode == 0, proc.stderr
     a, b = open_recording(tum), open_recording(back)
     assert b.layout == "tum" and len(b) == len(a) == 3
@@ -44,9 +50,9 @@ def test_tum_to_rosbag2_and_back(tum, tmp_path, storage):
         assert np.abs(fa.depth - fb.depth).max() <= 0.0007  # via millimetres
 
 
-def test_to_fakenect(tum, tmp_path):
+def test_to_fakenect(cli, tum, tmp_path):
     out = tmp_path / "fk"
-    proc = _cli("convert", str(tum), str(out), "--to", "fakenect")
+    proc = cli("convert", str(tum), str(out), "--to", "fakenect")
     assert proc.returncode == 0, proc.stderr
     a, b = open_recording(tum), open_recording(out)
     assert b.layout == "fakenect" and len(b) == 3
@@ -59,7 +65,7 @@ def test_to_fakenect(tum, tmp_path):
         assert np.median(rel) < 0.01
 
 
-def test_existing_bag_directory_is_refused(tum, tmp_path):
+def test_existing_bag_directory_is_refused(cli, tum, tmp_path):
     (tmp_path / "bag").mkdir()
-    proc = _cli("convert", str(tum), str(tmp_path / "bag"), "--to", "rosbag2")
+    proc = cli("convert", str(tum), str(tmp_path / "bag"), "--to", "rosbag2")
     assert proc.returncode == 1 and "exists already" in proc.stderr and "Traceback" not in proc.stderr

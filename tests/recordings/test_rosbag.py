@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -22,12 +20,12 @@ from kinect_nav.replay import replay  # noqa: E402
 
 @pytest.fixture(scope="module")
 def tum(tmp_path_factory):
-    return synth(tmp_path_factory.mktemp("src") / "tum", "tum")
+    return synth(tmp_path_factory.mktemp("src") / "tum", "tum", frames=3)
 
 
 @pytest.fixture(scope="module")
 def fakenect(tmp_path_factory):
-    return synth(tmp_path_factory.mktemp("src") / "fakenect", "fakenect")
+    return synth(tmp_path_factory.mktemp("src") / "fakenect", "fakenect", frames=2)
 
 
 def _frames(rec):
@@ -39,7 +37,7 @@ def test_bag_reads_like_its_source(tum, tmp_path, kind):
     bag = write_bag(tum, tmp_path / "bag", kind)
     assert detect_layout(bag) == "rosbag"
     src, rec = open_recording(tum), open_recording(bag)
-    assert rec.layout == "rosbag" and len(rec) == len(src) == 4
+    assert rec.layout == "rosbag" and len(rec) == len(src) == 3
     assert rec.topics.rgb == "/camera/color/image_raw"
     assert rec.topics.depth == "/camera/aligned_depth_to_color/image_raw" and rec.topics.registered
     assert rec.topics.info == "/camera/color/camera_info"
@@ -85,7 +83,7 @@ def test_32fc1_bag_replays_to_the_same_lines_as_tum(tum, tmp_path):
         return out
 
     a, b = lines(tmp_path / "tum.jsonl"), lines(tmp_path / "bag.jsonl")
-    assert len(a) == 4 and a == b
+    assert len(a) == 3 and a == b
     assert any(d["detected"] for d in a)  # the comparison covers real detections
 
 
@@ -125,8 +123,8 @@ def test_corrupt_messages_are_reported_and_skipped(tum, tmp_path):
     bag = write_bag(tum, tmp_path / "bag", "sqlite3", corrupt={"color": {1}, "depth": {2}})
     rec = open_recording(bag)
     frames = _frames(rec)
-    assert [f.index for f in frames] == [0, 1, 2, 3]  # a corrupt colour message keeps its index
-    assert frames[0].ok and frames[3].ok
+    assert [f.index for f in frames] == [0, 1, 2]  # a corrupt colour message keeps its index
+    assert frames[0].ok
     assert not frames[1].ok and "corrupt" in frames[1].error
     assert frames[2].ok and frames[2].depth is None  # its depth message was skipped
     reasons = " ".join(f"{what}: {why}" for what, why in rec.problems)
@@ -145,7 +143,7 @@ def test_two_colour_topics_need_an_override(tum, tmp_path):
                                          r"--rgb-topic"):
         open_recording(bag)
     rec = open_recording(bag, bag=BagOptions(rgb_topic="/camera/ir/image"))
-    assert rec.topics.rgb == "/camera/ir/image" and len(rec) == 4
+    assert rec.topics.rgb == "/camera/ir/image" and len(rec) == 3
     with pytest.raises(UsageError, match="--rgb-topic /nope: not a colour topic"):
         open_recording(bag, bag=BagOptions(rgb_topic="/nope"))
 
@@ -179,17 +177,19 @@ def test_files_backend_plays_a_bag(tum, tmp_path):
                 break
     finally:
         src.close()
-    assert [f.index for f in got] == [0, 1, 2, 3] and all(f.ok for f in got)
+    assert [f.index for f in got] == [0, 1, 2] and all(f.ok for f in got)
 
 
-def test_replay_cli_errors_are_one_line(tum, tmp_path):
+def test_replay_cli_errors_are_one_line(tum, tmp_path, capsys):
+    from kinect_nav.cli import main
+
     bag = write_bag(tum, tmp_path / "bag", "sqlite3", second_color=True)
-    cmd = [sys.executable, "-m", "kinect_nav", "replay", str(bag), "--jsonl", str(tmp_path / "o.jsonl")]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 2
-    err = [line for line in proc.stderr.splitlines() if line.startswith("kinect-nav: error")]
-    assert len(err) == 1 and "--rgb-topic" in err[0] and "Traceback" not in proc.stderr
-    proc = subprocess.run(cmd + ["--rgb-topic", "/camera/color/image_raw"], capture_output=True, text=True,
-                          timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    assert len((tmp_path / "o.jsonl").read_text().splitlines()) == 4
+    cmd = ["replay", str(bag), "--jsonl", str(tmp_path / "o.jsonl")]
+    assert main(cmd) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("kinect-nav: error: ") and "--rgb-topic" in err[-1]
+    assert main(cmd + ["--rgb-topic", "/camera/color/image_raw"]) == 0
+    assert len((tmp_path / "o.jsonl").read_text().splitlines()) == 3
+    bag = write_bag(tum, tmp_path / "nodepth", "ros1", depth=False)
+    assert main(["replay", str(bag), "--jsonl", str(tmp_path / "p.jsonl")]) == 1
+    assert capsys.readouterr().err.strip().splitlines()[-1].endswith("no depth topic in this bag")

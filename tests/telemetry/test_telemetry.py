@@ -21,11 +21,6 @@ from kinect_nav.recordings import Calibration
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _cli(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "kinect_nav", *args], capture_output=True, text=True,
-                          timeout=600, **kw)
-
-
 # ------------------------------------------------------------------ with foxglove-sdk
 
 foxglove = pytest.importorskip("foxglove")
@@ -36,13 +31,13 @@ from kinect_nav.recordings.frame import Frame  # noqa: E402
 from kinect_nav.telemetry.publisher import Telemetry, command_fields, status_fields  # noqa: E402
 from ws_client import SUBPROTOCOL, FoxgloveClient  # noqa: E402
 
+sys.path.insert(0, str(ROOT / "tests" / "daemon"))
+from daemon_e2e_helpers import simple_drive  # noqa: E402
+
 
 @pytest.fixture(scope="module")
 def tum(tmp_path_factory):
-    out = tmp_path_factory.mktemp("tele") / "tum"
-    proc = _cli("synth", str(out), "--frames", "3", "--layout", "tum")
-    assert proc.returncode == 0, proc.stderr
-    return out
+    return simple_drive(tmp_path_factory.mktemp("tele") / "tum", frames=3)
 
 
 def _read_mcap(path: Path):
@@ -56,9 +51,10 @@ def _read_mcap(path: Path):
 
 
 def test_replay_mcap_holds_the_spec_channels(tum, tmp_path):
+    from kinect_nav.cli import main
+
     out, jl = tmp_path / "run.mcap", tmp_path / "run.jsonl"
-    proc = _cli("replay", str(tum), "--jsonl", str(jl), "--mcap", str(out), "--set", "telemetry.depth=true")
-    assert proc.returncode == 0, proc.stderr
+    assert main(["replay", str(tum), "--jsonl", str(jl), "--mcap", str(out), "--set", "telemetry.depth=true"]) == 0
     chans, msgs = _read_mcap(out)
     assert chans == {"/camera/color/compressed": ("foxglove.CompressedImage", "protobuf"),
                      "/camera/depth": ("foxglove.RawImage", "protobuf"),

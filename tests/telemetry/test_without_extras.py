@@ -11,9 +11,21 @@ import pytest
 BLOCK = "import sys; sys.modules['foxglove'] = None; sys.modules['rosbags'] = None; "
 
 
-def _main(*args: str) -> subprocess.CompletedProcess:
-    code = BLOCK + f"from kinect_nav.cli import main; sys.exit(main({list(args)!r}))"
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+def _main_calls(*calls: list[str]) -> list[tuple[int, str]]:
+    """Run ``main(args)`` for each call in one child without the extras: (exit status, stderr) each."""
+    code = BLOCK + (
+        "import io, json, contextlib\n"
+        "from kinect_nav.cli import main\n"
+        "out = []\n"
+        f"for args in {[list(c) for c in calls]!r}:\n"
+        "    err = io.StringIO()\n"
+        "    with contextlib.redirect_stderr(err):\n"
+        "        rc = main(args)\n"
+        "    out.append((rc, err.getvalue()))\n"
+        "print(json.dumps(out))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return [tuple(x) for x in __import__("json").loads(proc.stdout.strip().splitlines()[-1])]
 
 
 @pytest.fixture(scope="module")
@@ -32,14 +44,16 @@ def tum(tmp_path_factory):
 
 
 def test_core_replay_runs_and_flags_name_their_extra(tum, tmp_path):
-    p = _main("replay", str(tum), "--jsonl", str(tmp_path / "a.jsonl"))
-    assert p.returncode == 0, p.stderr
-    for flag in (["--mcap", str(tmp_path / "a.mcap")], ["--live", "0"]):
-        p = _main("replay", str(tum), "--jsonl", str(tmp_path / "b.jsonl"), *flag)
-        assert p.returncode == 2
-        assert p.stderr.strip().splitlines()[-1] == \
-            f"kinect-nav: error: {flag[0]} needs the 'foxglove' extra: pip install 'kinect-nav[foxglove]'"
     bag = tmp_path / "x.bag"
     bag.write_bytes(b"#ROSBAG V2.0\n")
-    p = _main("replay", str(bag), "--jsonl", str(tmp_path / "c.jsonl"))
-    assert p.returncode == 2 and "pip install 'kinect-nav[ros]'" in p.stderr and "Traceback" not in p.stderr
+    plain, mcap, live, rosbag = _main_calls(
+        ["replay", str(tum), "--jsonl", str(tmp_path / "a.jsonl")],
+        ["replay", str(tum), "--jsonl", str(tmp_path / "b.jsonl"), "--mcap", str(tmp_path / "a.mcap")],
+        ["replay", str(tum), "--jsonl", str(tmp_path / "b.jsonl"), "--live", "0"],
+        ["replay", str(bag), "--jsonl", str(tmp_path / "c.jsonl")])
+    assert plain[0] == 0, plain[1]
+    for (rc, err), flag in ((mcap, "--mcap"), (live, "--live")):
+        assert rc == 2
+        assert err.strip().splitlines()[-1] == \
+            f"kinect-nav: error: {flag} needs the 'foxglove' extra: pip install 'kinect-nav[foxglove]'"
+    assert rosbag[0] == 2 and "pip install 'kinect-nav[ros]'" in rosbag[1] and "Traceback" not in rosbag[1]

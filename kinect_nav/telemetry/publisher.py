@@ -8,6 +8,9 @@ and/or the WebSocket server.  More than ``telemetry.queue_frames`` frames waitin
 the new one is dropped and counted (commands and status lines, a few bytes each,
 are never dropped).  The server itself drops the oldest messages of a client whose
 backlog (``telemetry.client_backlog``) is full, so a slow client slows nothing.
+The queued arrays are not copied: every source yields fresh arrays per frame
+(recording readers decode anew, the capture backends copy out of the driver's
+buffer), and nothing modifies a frame after it was processed.
 
 MCAP (:class:`McapSink`): the daemon starts ``NAME-001.mcap``, ``NAME-002.mcap`` ...
 past ``telemetry.mcap_max_mb`` and never overwrites an earlier file; a write error

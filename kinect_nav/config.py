@@ -315,6 +315,10 @@ def _cross_checks(cfg: Config, source: str) -> None:
         raise ConfigError(source, "capture.reopen_initial_s", "must not exceed capture.reopen_max_s")
     if cfg.serial.reconnect_initial_s > cfg.serial.reconnect_max_s:
         raise ConfigError(source, "serial.reconnect_initial_s", "must not exceed serial.reconnect_max_s")
+    if cfg.telemetry.live:
+        from kinect_nav.telemetry import parse_live
+
+        parse_live(cfg.telemetry.live, source, "telemetry.live")
 
 
 # --------------------------------------------------------------------------- validation

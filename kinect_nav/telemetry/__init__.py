@@ -24,8 +24,11 @@ EXTRA_HINT = "needs the 'foxglove' extra: pip install 'kinect-nav[foxglove]'"
 DEFAULT_HOST = "127.0.0.1"
 
 
-def parse_live(text: str, source: str = "--live") -> tuple[str, int]:
-    """``[HOST:]PORT`` to (host, port); the host defaults to loopback. Port 0: any free port."""
+def parse_live(text: str, source: str = "--live", key: str = "") -> tuple[str, int]:
+    """``[HOST:]PORT`` to (host, port); the host defaults to loopback. Port 0: any free port.
+
+    A malformed value is a ConfigError naming ``source`` (the flag, or the file) and ``key``.
+    """
     host, sep, port = str(text).rpartition(":")
     if not sep:
         host = DEFAULT_HOST
@@ -35,8 +38,7 @@ def parse_live(text: str, source: str = "--live") -> tuple[str, int]:
     except ValueError:
         p = -1
     if not 0 <= p <= 65535:
-        raise ConfigError(source, "telemetry.live" if source != "--live" else "",
-                          f"{text!r} is not [HOST:]PORT (a port 0..65535)")
+        raise ConfigError(source, key, f"{text!r} is not [HOST:]PORT (a port 0..65535)")
     return host, p
 
 

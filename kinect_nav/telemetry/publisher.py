@@ -299,7 +299,7 @@ class Telemetry:
     def _start_server(self, url_stream: Any) -> None:
         import foxglove
 
-        host, port = parse_live(self.cfg.live, "telemetry.live")
+        host, port = parse_live(self.cfg.live, "<config>", "telemetry.live")
         try:
             self.server = foxglove.start_server(name="kinect-nav", host=host, port=port, context=self.context,
                                                 message_backlog_size=self.cfg.client_backlog)

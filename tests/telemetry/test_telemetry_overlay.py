@@ -56,3 +56,12 @@ def test_shipped_layout_is_the_generated_one():
                   "/corridor/estimate.offset_m", "/corridor/estimate.confidence", "/motor/command",
                   "/daemon/status"):
         assert topic in text
+
+
+def test_a_malformed_live_address_in_the_configuration_names_file_and_key(tmp_path):
+    from kinect_nav.config import load_config
+
+    cfg = tmp_path / "robot.yaml"
+    cfg.write_text("telemetry:\n  live: 'robot:http'\n")
+    with pytest.raises(ConfigError, match=r"robot.yaml: telemetry.live: 'robot:http' is not \[HOST:\]PORT"):
+        load_config(cfg)

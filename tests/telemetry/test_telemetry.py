@@ -176,3 +176,16 @@ def test_command_and_status_fields():
     assert s["type"] == "STOP" and s["reason"] == "sensor_fault" and s["reason_code"] == STOP_SENSOR_FAULT
     f = status_fields("status fps=29.8 frames=120 detected=97.5% drive=118 latency_p50_ms=na link=up")
     assert f == {"fps": 29.8, "frames": 120, "detected": 97.5, "drive": 118, "latency_p50_ms": None, "link": "up"}
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full (every write: ENOSPC)")
+def test_a_full_disk_stops_mcap_logging_with_a_warning(caplog):
+    calib = Calibration(TUM_DEFAULT_INTRINSICS, Mount())
+    rng = np.random.default_rng(4)
+    tele = Telemetry(_tcfg(mcap="/dev/full", mcap_min_free_mb=0.0), daemon=False, calibration=calib, lossless=True)
+    for i in range(4):
+        tele.frame(*_noise_frame(i, rng))
+    tele.close()
+    assert tele.stats()["mcap_stopped"] == "the disk is full"
+    assert caplog.text.count("MCAP logging stopped: the disk is full") == 1
+    assert tele.stats()["published"] == 4

@@ -8,7 +8,8 @@ and/or the WebSocket server.  More than ``telemetry.queue_frames`` frames waitin
 the new one is dropped and counted (commands and status lines, a few bytes each,
 are never dropped).  The server itself drops the oldest messages of a client whose
 backlog (``telemetry.client_backlog``) is full, so a slow client slows nothing.
-The queued arrays are not copied: every source yields fresh arrays per frame
+The encoder thread runs at nice +10 (Linux), so on a busy core the detection thread
+is scheduled first.  The queued arrays are not copied: every source yields fresh arrays per frame
 (recording readers decode anew, the capture backends copy out of the driver's
 buffer), and nothing modifies a frame after it was processed.
 
@@ -25,6 +26,7 @@ import errno
 import json
 import logging
 import math
+import os
 import shutil
 import sys
 import threading
@@ -52,6 +54,8 @@ COLOR_FRAME_ID = "kinect_color_optical"
 FLOOR_FRAME_ID = "kinect_floor"
 #: RGBA of the overlay's lines: left edge red, right edge blue, centre line yellow
 LEFT_RGBA, RIGHT_RGBA, CENTRE_RGBA = (1.0, 0.2, 0.2, 1.0), (0.25, 0.45, 1.0, 1.0), (1.0, 0.9, 0.0, 1.0)
+#: nice increment of the encoder thread (the detection thread keeps the process's priority)
+ENCODER_NICE = 10
 #: the free space is checked again after this many bytes written
 FREE_CHECK_BYTES = 16 << 20
 
@@ -361,6 +365,10 @@ class Telemetry:
 
     # ---------------------------------------------------------------- worker
     def _work(self) -> None:
+        try:  # Linux: a thread has its own nice value; the detection thread wins a contended core
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), ENCODER_NICE)
+        except (OSError, AttributeError):  # pragma: no cover - other systems, or not permitted
+            pass
         while True:
             with self._cond:
                 self._cond.wait_for(lambda: self._items or self._closing)

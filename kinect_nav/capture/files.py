@@ -44,8 +44,9 @@ class FilesSource(CaptureSource):
     backend = "files"
 
     def __init__(self, path: str | Path, mount: Optional[Mount] = None, realtime: bool = True,
-                 loop: bool = False, keep_all: bool = False):
+                 loop: bool = False, keep_all: bool = False, bag=None):
         super().__init__()
+        self.bag = bag  # ROS bag topic overrides (kinect_nav.recordings.BagOptions), None = automatic
         self.path = Path(path)
         self.mount = mount
         self.realtime = realtime
@@ -59,17 +60,21 @@ class FilesSource(CaptureSource):
 
     @classmethod
     def from_config(cls, config: Config, keep_all: bool = False) -> "FilesSource":
-        """``capture.path``, ``realtime`` and ``loop``; ``sensor.mount`` is the fallback mount."""
+        """``capture.path``, ``realtime`` and ``loop``; ``sensor.mount`` is the fallback mount; the
+        ``capture.*_topic`` overrides for a ROS bag."""
+        from kinect_nav.recordings import BagOptions
+
         c = config.capture
         if not c.path:
             raise ConfigError("<config>", "capture.path", "is empty: the files backend needs a recording directory")
-        return cls(c.path, mount=config_mount(config), realtime=c.realtime, loop=c.loop, keep_all=keep_all)
+        return cls(c.path, mount=config_mount(config), realtime=c.realtime, loop=c.loop, keep_all=keep_all,
+                   bag=BagOptions.from_config(config))
 
     # ----------------------------------------------------------------- recording
     def _recording(self) -> Recording:
         if self._rec is None:
             try:
-                self._rec = open_recording(self.path, mount=self.mount)
+                self._rec = open_recording(self.path, mount=self.mount, bag=self.bag)
             except RecordingError as exc:
                 raise RecordingUnavailable(f"files capture: {exc}") from exc
         return self._rec

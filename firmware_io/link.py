@@ -13,10 +13,11 @@ Public API (what the daemon calls)::
     link = MotorLink("/dev/motor-controller")       # or MotorLink.from_config(cfg.serial)
     link.start()                                     # opens the port (PortUnavailable if it cannot)
     link.drive(heading_rad, offset_m, speed_limit_mm_s, confidence, left_seen, right_seen)
-    link.stop(reason)                                # protocol.STOP_* (0 requested .. 4 low confidence)
+    link.stop(reason)                                # a protocol.StopReason (0 requested .. 4 low confidence)
     link.status                                      # StatusReport(status, seq, received_at, age_s) or None
     link.connected                                   # bool: port open and not declared lost
-    link.stats()                                     # LinkStats, a frozen snapshot
+    link.stats()                                     # LinkStats, a frozen snapshot (round-trip percentiles too)
+    link.counters()                                  # LinkCounters, a copy (cheap: no percentiles)
     link.close()                                     # sends STOP(shutdown), closes the port
 
     with MotorLink(port) as link: ...               # start() / close()
@@ -41,24 +42,35 @@ Behaviour:
   reopen counts in ``reconnects``.  The path is reopened by name, so a device
   node that disappears and reappears (or a re-pointed symlink) is picked up.
 * ``close()`` sends STOP(3 shutdown) and waits up to ``ack_timeout_s`` for its ACK.
+* Parts, one job each: :class:`~firmware_io.transport.SerialTransport` (open
+  by name, reader thread, write), :class:`~firmware_io.session.AckTracker`
+  (seq, pending ACKs, round trips), :class:`~firmware_io.mailbox.CommandMailbox`
+  (the DRIVE/STOP slots), :class:`~firmware_io.session.LinkCounters`, and the
+  reopen wait from :class:`~firmware_io.backoff.Backoff`.  ``MotorLink`` holds
+  one lock for all of them and runs the writer thread.
 * Every timeout uses ``time.monotonic``.  No DTR/RTS ioctl is required (a
   pty refuses them; pyserial's own attempt at open is tolerated).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import threading
 import time
-from collections import deque
-import dataclasses
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Mapping, Optional
 
 from firmware_io import protocol as P
+from firmware_io.backoff import Backoff
 from firmware_io.errors import EncodeError, LinkError, PortUnavailable
+from firmware_io.mailbox import CommandMailbox
+from firmware_io.session import AckTracker, LinkCounters, percentile
+from firmware_io.transport import Connection, SerialSettings, SerialTransport
+
+__all__ = ["MotorLink", "LinkStats", "LinkCounters", "StatusReport", "percentile", "COMMAND_MAX_AGE_S"]
 
 log = logging.getLogger(__name__)
 
@@ -129,39 +141,19 @@ class LinkStats:
         return d
 
 
-def percentile(sorted_values: list[float], p: float) -> Optional[float]:
-    """Nearest-rank percentile of an ascending list (None if empty)."""
-    if not sorted_values:
-        return None
-    k = max(1, math.ceil(p / 100.0 * len(sorted_values)))
-    return sorted_values[min(k, len(sorted_values)) - 1]
-
-
-def _os_reason(exc: BaseException) -> str:
-    """The most specific text of an open failure (pyserial wraps the OSError)."""
-    inner = exc.__context__ if isinstance(exc.__context__, OSError) else exc
-    if isinstance(inner, OSError) and inner.strerror:
-        return inner.strerror
-    return str(exc)
-
-
-@dataclass
-class _Pending:
-    seq: int
-    name: str
-    sent_at: float
-
-
 class MotorLink:
-    """The host side of the motor-controller link; see the module docstring."""
+    """The host side of the motor-controller link; see the module docstring.
+
+    ``transport``: the :class:`SerialTransport` to use instead of one built from
+    the port settings (a subclass can wrap the opened port).
+    """
 
     def __init__(self, port: str, baudrate: int = 115200, bytesize: int = 8, parity: str = "N",
                  stopbits: float = 1, rtscts: bool = False, exclusive: bool = True,
                  ack_timeout_s: float = 0.05, missed_acks_lost: int = 5, ping_interval_s: float = 0.1,
                  reconnect_initial_s: float = 0.5, reconnect_max_s: float = 5.0,
-                 write_timeout_s: float = 0.5, rtt_window: int = 10000):
-        if not port:
-            raise PortUnavailable("no serial port given")
+                 write_timeout_s: float = 0.5, rtt_window: int = 10000,
+                 transport: Optional[SerialTransport] = None):
         for name, value in (("ack_timeout_s", ack_timeout_s), ("ping_interval_s", ping_interval_s),
                             ("reconnect_initial_s", reconnect_initial_s), ("reconnect_max_s", reconnect_max_s),
                             ("write_timeout_s", write_timeout_s)):
@@ -169,52 +161,55 @@ class MotorLink:
                 raise ValueError(f"{name} must be positive, got {value!r}")
         if missed_acks_lost < 1:
             raise ValueError(f"missed_acks_lost must be at least 1, got {missed_acks_lost!r}")
-        self.port = str(port)
-        self.baudrate = int(baudrate)
-        self.bytesize = int(bytesize)
-        self.parity = str(parity)
-        self.stopbits = stopbits
-        self.rtscts = bool(rtscts)
-        self.exclusive = bool(exclusive)
+        self.transport = transport if transport is not None else SerialTransport(SerialSettings(
+            port=str(port) if port else "", baudrate=int(baudrate), bytesize=int(bytesize), parity=str(parity),
+            stopbits=stopbits, rtscts=bool(rtscts), exclusive=bool(exclusive),
+            write_timeout_s=float(write_timeout_s)))
         self.ack_timeout_s = float(ack_timeout_s)
         self.missed_acks_lost = int(missed_acks_lost)
         self.ping_interval_s = float(ping_interval_s)
-        self.reconnect_initial_s = float(reconnect_initial_s)
-        self.reconnect_max_s = max(float(reconnect_max_s), self.reconnect_initial_s)
-        self.write_timeout_s = float(write_timeout_s)
-        #: grace before the writer expires an ACK deadline, so an ACK already
-        #: received (its arrival time is what counts) is not misjudged
-        self._expiry_grace_s = min(0.005, self.ack_timeout_s / 4)
+        self.backoff = Backoff(float(reconnect_initial_s), float(reconnect_max_s))
 
         self._lock = threading.Lock()
         self._cond = threading.Condition(self._lock)
         self._t0 = time.monotonic()
-        self._serial = None
-        self._gen = 0
+        self._counters = LinkCounters()
+        self._acks = AckTracker(self._counters, self.ack_timeout_s, rtt_window)
+        self._mailbox = CommandMailbox(self._counters, COMMAND_MAX_AGE_S)
+        self._decoder = P.StreamDecoder(accept=P.CONTROLLER_TYPES)
+        self._conn: Optional[Connection] = None
         self._lost_reason: Optional[str] = None
         self._ever_connected = False
-        self._acked_since_open = False
         self._started = False
         self._closing = False
         self._closed = False
         self._writer: Optional[threading.Thread] = None
-        self._reader: Optional[threading.Thread] = None
-
-        self._drive_slot: Optional[tuple[P.Drive, float]] = None
-        self._stop_slot: Optional[tuple[P.Stop, float]] = None
-        self._pending: dict[int, _Pending] = {}
-        self._seq = 0
         self._last_sent = -math.inf
+        #: None: no final STOP; -1: queued, not yet sent; else its seq
         self._final_stop_seq: Optional[int] = None
-
-        self._decoder = P.StreamDecoder(accept=P.CONTROLLER_TYPES)
         self._status: Optional[StatusReport] = None
-        self._rtts: deque[float] = deque(maxlen=int(rtt_window))
-        self._rtt_version = 0
-        self._rtt_cache: Optional[tuple] = None
-        self._c = dict(sent=0, sent_drive=0, sent_stop=0, sent_ping=0, acknowledged=0, rejected=0,
-                       unknown_type=0, missed=0, late_acks=0, consecutive_missed=0, superseded=0, stale=0,
-                       status_received=0, reconnects=0, links_lost=0, serial_errors=0)
+
+    # ------------------------------------------------------------------ settings (read-only views)
+
+    @property
+    def port(self) -> str:
+        return self.transport.settings.port
+
+    @property
+    def baudrate(self) -> int:
+        return self.transport.settings.baudrate
+
+    @property
+    def exclusive(self) -> bool:
+        return self.transport.settings.exclusive
+
+    @property
+    def reconnect_initial_s(self) -> float:
+        return self.backoff.initial_s
+
+    @property
+    def reconnect_max_s(self) -> float:
+        return self.backoff.max_s
 
     # ------------------------------------------------------------------ construction
 
@@ -234,7 +229,7 @@ class MotorLink:
     # ------------------------------------------------------------------ public API
 
     def start(self, require_port: bool = True) -> "MotorLink":
-        """Open the port and start the threads.
+        """Open the port and start the writer thread.
 
         ``require_port=True``: raise :class:`PortUnavailable` if the first open
         fails.  ``False``: keep retrying in the background with back-off.
@@ -269,8 +264,8 @@ class MotorLink:
         """Queue a DRIVE (rounded and clamped, see :meth:`protocol.Drive.from_floats`); never blocks."""
         self.send(P.Drive.from_floats(heading_rad, offset_m, speed_limit_mm_s, confidence, left_seen, right_seen))
 
-    def stop(self, reason: int = P.STOP_REQUESTED) -> None:
-        """Queue a STOP with ``reason`` (0..4); discards a DRIVE not yet sent; never blocks."""
+    def stop(self, reason: int = P.StopReason.REQUESTED) -> None:
+        """Queue a STOP with ``reason`` (a :class:`~protocol.StopReason`); discards a DRIVE not yet sent."""
         self.send(P.Stop(reason))
 
     def send(self, message: P.Message) -> None:
@@ -281,17 +276,7 @@ class MotorLink:
         with self._cond:
             if self._closing or self._closed:
                 raise LinkError("the link is closed")
-            if isinstance(message, P.Stop):
-                if self._drive_slot is not None:
-                    self._c["superseded"] += 1
-                    self._drive_slot = None
-                if self._stop_slot is not None:
-                    self._c["superseded"] += 1
-                self._stop_slot = (message, now)
-            else:
-                if self._drive_slot is not None:
-                    self._c["superseded"] += 1
-                self._drive_slot = (message, now)
+            self._mailbox.put(message, now)
             self._cond.notify_all()
 
     @property
@@ -304,114 +289,84 @@ class MotorLink:
     def connected(self) -> bool:
         """The port is open and the link has not been declared lost."""
         with self._lock:
-            return self._serial is not None and self._lost_reason is None
+            return self._up()
+
+    def counters(self) -> LinkCounters:
+        """A copy of the counters (cheap: no percentiles)."""
+        with self._lock:
+            return self._counters.copy()
 
     def stats(self) -> LinkStats:
         """A consistent, frozen snapshot of the counters."""
         with self._lock:
-            c = dict(self._c)
+            c = self._counters.copy()
             drops = dict(self._decoder.drops)
-            connected = self._serial is not None and self._lost_reason is None
-            version = self._rtt_version
-            cached = self._rtt_cache
-            rtts = list(self._rtts) if cached is None or cached[0] != version else None
-        if rtts is not None:  # new samples since the last call: sort outside the lock
-            rtts.sort()
-            cached = (version, len(rtts),
-                      None if not rtts else percentile(rtts, 50) * 1000.0,
-                      None if not rtts else percentile(rtts, 99) * 1000.0,
-                      None if not rtts else rtts[-1] * 1000.0)
+            connected = self._up()
+            version, rtts = self._acks.rtt_samples()
+            rtt = self._acks.cached_rtt() if rtts is None else None
+        if rtt is None:  # new samples since the last call: sort outside the lock
+            rtt = AckTracker.summarise(rtts)
             with self._lock:
-                if self._rtt_version == version:
-                    self._rtt_cache = cached
-        _, n, p50, p99, mx = cached
+                self._acks.store_rtt(version, rtt)
         return LinkStats(
-            connected=connected, **c,
+            connected=connected, **dataclasses.asdict(c),
             crc_errors=drops.get("crc", 0), decode_errors=sum(drops.values()),
-            drops=MappingProxyType(drops), rtt_samples=n,
-            rtt_p50_ms=p50, rtt_p99_ms=p99, rtt_max_ms=mx,
+            drops=MappingProxyType(drops), rtt_samples=rtt.samples,
+            rtt_p50_ms=rtt.p50_ms, rtt_p99_ms=rtt.p99_ms, rtt_max_ms=rtt.max_ms,
         )
 
     def close(self, send_stop: bool = True, timeout: float = 2.0) -> None:
         """Send STOP(shutdown) (unless ``send_stop`` is False), wait for its ACK briefly, close the port."""
         with self._cond:
-            if self._closed or self._closing:
-                already = True
-            else:
-                already = False
+            already = self._closed or self._closing
+            if not already:
                 self._closing = True
-                self._drive_slot = None
-                if send_stop and self._serial is not None and self._lost_reason is None:
-                    self._stop_slot = (P.Stop(P.STOP_SHUTDOWN), time.monotonic())
-                    self._final_stop_seq = -1  # "to be sent"
+                if send_stop and self._up():
+                    self._mailbox.replace_all(P.Stop(P.StopReason.SHUTDOWN), time.monotonic())
+                    self._final_stop_seq = -1
                 else:
                     if send_stop and self._started:
                         log.warning("closing %s: link down, STOP(shutdown) not sent", self.port)
-                    self._stop_slot = None
+                    self._mailbox.replace_all(None, time.monotonic())
                 self._cond.notify_all()
-        if already:
-            if self._writer is not None and self._writer is not threading.current_thread():
-                self._writer.join(timeout)
-            return
         writer = self._writer
-        if writer is not None:
+        if writer is not None and writer is not threading.current_thread():
             writer.join(timeout)
-            if writer.is_alive():  # pragma: no cover - a wedged driver
+            if writer.is_alive() and not already:  # pragma: no cover - a wedged driver
                 log.error("writer thread of %s did not finish within %.1f s", self.port, timeout)
+        if already:
+            return
         self._disconnect(None)
         with self._cond:
             self._closed = True
 
-    # ------------------------------------------------------------------ port lifecycle
+    # ------------------------------------------------------------------ connection lifecycle
 
-    def _open_serial(self):
-        import serial
-
-        kwargs = dict(baudrate=self.baudrate, bytesize=self.bytesize, parity=self.parity,
-                      stopbits=self.stopbits, rtscts=self.rtscts, dsrdtr=False, xonxoff=False,
-                      timeout=0.05, write_timeout=self.write_timeout_s)
-        try:
-            try:
-                port = serial.serial_for_url(self.port, do_not_open=True, exclusive=self.exclusive, **kwargs)
-            except TypeError:  # a URL handler without the exclusive option
-                port = serial.serial_for_url(self.port, do_not_open=True, **kwargs)
-            port.open()
-        except (serial.SerialException, OSError, ValueError) as exc:
-            raise PortUnavailable(f"cannot open serial port {self.port}: {_os_reason(exc)}") from exc
-        try:
-            port.reset_input_buffer()
-        except (serial.SerialException, OSError):  # pragma: no cover - tolerated
-            pass
-        return port
+    def _up(self) -> bool:
+        """Connected and not declared lost (caller holds the lock)."""
+        return self._conn is not None and self._lost_reason is None
 
     def _connect(self) -> None:
-        port = self._open_serial()
+        conn = self.transport.connect(self._on_bytes, self._on_read_error)
         with self._cond:
-            self._gen += 1
-            gen = self._gen
-            self._serial = port
+            self._conn = conn
             self._lost_reason = None
-            self._acked_since_open = False
-            self._pending.clear()
-            self._c["consecutive_missed"] = 0
+            self._acks.reset()
             self._decoder.reset()
             if self._ever_connected:
-                self._c["reconnects"] += 1
+                self._counters.reconnects += 1
             self._ever_connected = True
             self._last_sent = -math.inf  # probe the controller with a PING at once
-        self._reader = threading.Thread(target=self._reader_main, args=(port, gen),
-                                        name=f"motorlink-reader:{self.port}", daemon=True)
-        self._reader.start()
         log.info("motor link open on %s", self.port)
 
-    def _declare_lost(self, gen: int, reason: str, serial_error: bool = False) -> None:
-        """Mark connection ``gen`` lost (caller holds the lock)."""
-        if gen != self._gen or self._lost_reason is not None or self._serial is None:
+    def _declare_lost(self, conn: Optional[Connection], reason: str, serial_error: bool = False) -> None:
+        """Mark connection ``conn`` lost (caller holds the lock)."""
+        if conn is None or conn is not self._conn or self._lost_reason is not None:
             return
         self._lost_reason = reason
-        self._c["links_lost"] += 1
+        self._counters.links_lost += 1
         if serial_error:
-            self._c["serial_errors"] += 1
+            self._counters.serial_errors += 1
         self._cond.notify_all()
         if self._closing:
             log.info("motor link on %s ended while closing: %s", self.port, reason)
@@ -420,139 +375,66 @@ class MotorLink:
 
     def _disconnect(self, reason: Optional[str]) -> None:
         with self._cond:
-            port = self._serial
-            self._serial = None
-            self._gen += 1
-            # packets still waiting for an ACK will never get one on this port
-            self._c["missed"] += len(self._pending)
-            self._pending.clear()
+            conn = self._conn
+            self._conn = None
+            self._acks.reset()  # packets still waiting for an ACK will never get one on this port
             if reason is not None and self._lost_reason is None:
                 self._lost_reason = reason
-        if port is None:
-            return
-        try:
-            port.cancel_read()
-        except Exception:  # noqa: BLE001 - best effort: not every backend has it
-            pass
-        reader = self._reader
-        if reader is not None and reader is not threading.current_thread():
-            reader.join(1.0)
-        try:
-            port.close()
-        except Exception as exc:  # noqa: BLE001 - a vanished device may fail to close
-            log.debug("closing %s: %s", self.port, exc)
+        if conn is not None:
+            conn.close()
 
-    # ------------------------------------------------------------------ threads
+    # ------------------------------------------------------------------ reader side (reader thread)
 
-    def _reader_main(self, port, gen: int) -> None:
-        import serial
-
-        while True:
-            with self._lock:
-                if gen != self._gen or self._lost_reason is not None:
-                    return
-            try:
-                waiting = port.in_waiting
-                data = port.read(max(1, min(waiting, 4096)))
-            except (serial.SerialException, OSError, TypeError, AttributeError, ValueError) as exc:
-                with self._cond:
-                    self._declare_lost(gen, f"read failed: {exc}", serial_error=True)
+    def _on_bytes(self, conn: Connection, data: bytes, t: float) -> None:
+        with self._cond:
+            if conn is not self._conn:
                 return
-            if not data:
-                continue
-            t = time.monotonic()
-            with self._cond:
-                if gen != self._gen:
-                    return
-                for pkt in self._decoder.feed(data):
-                    self._handle(pkt, t)
+            for pkt in self._decoder.feed(data):
+                self._handle(pkt, t)
+
+    def _on_read_error(self, conn: Connection, exc: Exception) -> None:
+        with self._cond:
+            self._declare_lost(conn, str(exc), serial_error=True)
 
     def _handle(self, pkt: P.Packet, t: float) -> None:
         """Process one controller packet (caller holds the lock)."""
         m = pkt.message
         if isinstance(m, P.Ack):
-            p = self._pending.pop(m.acked_seq, None)
-            if p is None:
-                self._c["late_acks"] += 1
-                log.debug("ACK for seq %d, not pending (late or unknown)", m.acked_seq)
-                return
-            rtt = t - p.sent_at
-            if rtt > self.ack_timeout_s:
-                self._miss(p, late=True)
-                return
-            self._c["acknowledged"] += 1
-            self._c["consecutive_missed"] = 0
-            self._acked_since_open = True
-            self._rtts.append(rtt)
-            self._rtt_version += 1
-            if m.result == P.ACK_REJECTED:
-                self._c["rejected"] += 1
-            elif m.result == P.ACK_UNKNOWN_TYPE:
-                self._c["unknown_type"] += 1
-                log.warning("controller does not know %s (seq %d)", p.name, p.seq)
-            if p.seq == self._final_stop_seq:
+            seq = self._acks.on_ack(m, t)
+            if seq is None:
+                self._check_misses()
+            elif seq == self._final_stop_seq:
                 self._cond.notify_all()
         elif isinstance(m, P.Status):
             old = self._status
             self._status = StatusReport(m, pkt.seq, t)
-            self._c["status_received"] += 1
+            self._counters.status_received += 1
             if old is None or old.status.state != m.state:
-                level = logging.WARNING if m.state in (P.STATE_FAILSAFE, P.STATE_ESTOP) else logging.INFO
+                level = (logging.WARNING if m.state in (P.ControllerState.FAILSAFE, P.ControllerState.ESTOP)
+                         else logging.INFO)
                 log.log(level, "controller state %s -> %s",
                         "none" if old is None else old.status.state_name, m.state_name)
 
-    def _miss(self, p: _Pending, late: bool = False) -> None:
-        self._c["missed"] += 1
-        self._c["consecutive_missed"] += 1
-        if late:
-            self._c["late_acks"] += 1
-        log.debug("no ACK within %.0f ms for %s seq %d%s", self.ack_timeout_s * 1000, p.name, p.seq,
-                  " (late ACK)" if late else "")
-        if self._c["consecutive_missed"] >= self.missed_acks_lost:
-            self._declare_lost(self._gen, f"{self._c['consecutive_missed']} consecutive packets without ACK")
+    def _check_misses(self) -> None:
+        missed = self._counters.consecutive_missed
+        if missed >= self.missed_acks_lost:
+            self._declare_lost(self._conn, f"{missed} consecutive packets without ACK")
 
-    def _expire(self, now: float) -> Optional[float]:
-        """Count expired ACK deadlines; return the next deadline (caller holds the lock)."""
-        nxt = None
-        limit = self.ack_timeout_s + self._expiry_grace_s
-        for seq in list(self._pending):
-            p = self._pending[seq]
-            deadline = p.sent_at + limit
-            if now >= deadline:
-                del self._pending[seq]
-                self._miss(p)
-            elif nxt is None or deadline < nxt:
-                nxt = deadline
-        return nxt
-
-    def _take_command(self, now: float) -> Optional[P.Message]:
-        """The next queued command to send (caller holds the lock)."""
-        for slot in ("_stop_slot", "_drive_slot"):
-            item = getattr(self, slot)
-            if item is None:
-                continue
-            setattr(self, slot, None)
-            msg, queued_at = item
-            if slot == "_drive_slot" and now - queued_at > COMMAND_MAX_AGE_S:
-                self._c["stale"] += 1
-                log.debug("discarding %s queued %.0f ms ago", msg.NAME, (now - queued_at) * 1000)
-                continue
-            return msg
-        return None
+    # ------------------------------------------------------------------ writer thread
 
     def _writer_main(self) -> None:
-        delay = self.reconnect_initial_s  # the wait before the next open attempt
+        delay: Optional[float] = None  # the wait before the next open attempt
         try:
             while True:
                 with self._cond:
                     if self._closing:
                         return
-                    have_port = self._serial is not None
+                    have_port = self._conn is not None
                 if not have_port:
+                    delay = self.backoff.next(delay)
                     log.info("reopening %s in %g s", self.port, delay)
                     if self._wait_closing(delay):
                         return
-                    delay = min(delay * 2, self.reconnect_max_s)
                     try:
                         self._connect()
                     except PortUnavailable as exc:
@@ -562,10 +444,10 @@ class MotorLink:
                 if reason is None:  # closing
                     return
                 with self._lock:
-                    healthy = self._acked_since_open
+                    healthy = self._acks.acked_since_reset
                 self._disconnect(reason)
                 if healthy:  # a link that worked starts the back-off afresh
-                    delay = self.reconnect_initial_s
+                    delay = None
         finally:
             self._disconnect(None)
 
@@ -573,52 +455,53 @@ class MotorLink:
         with self._cond:
             return self._cond.wait_for(lambda: self._closing, timeout=seconds)
 
-    def _serve(self) -> Optional[str]:
-        """Send on the open port until the link is lost (returns the reason) or closing (None)."""
-        import serial
+    def _next_message(self) -> Optional[P.Message]:
+        """Wait for the next packet to send (caller holds the lock); None when the link is lost or closing."""
+        while True:
+            now = time.monotonic()
+            if self._lost_reason is not None:
+                return None
+            next_deadline = self._acks.expire(now)
+            self._check_misses()
+            if self._lost_reason is not None:
+                return None
+            msg = self._mailbox.take(now)
+            if msg is not None:
+                return msg
+            if self._closing:
+                if self._final_stop_seq is not None and self._final_stop_seq >= 0 \
+                        and self._acks.is_pending(self._final_stop_seq):
+                    # wait for the final STOP's ACK (or its deadline)
+                    self._cond.wait(max(0.0, (next_deadline or now) - now) + 0.001)
+                    continue
+                return None
+            if now - self._last_sent >= self.ping_interval_s:
+                return P.Ping(int((now - self._t0) * 1000) & P.U32_MAX)
+            wake = self._last_sent + self.ping_interval_s
+            if next_deadline is not None:
+                wake = min(wake, next_deadline)
+            self._cond.wait(max(0.0, wake - now))
 
+    def _serve(self) -> Optional[str]:
+        """Send on the open connection until it is lost (returns the reason) or closing (None)."""
         while True:
             with self._cond:
-                while True:
-                    now = time.monotonic()
-                    if self._lost_reason is not None:
-                        return self._lost_reason
-                    next_deadline = self._expire(now)
-                    if self._lost_reason is not None:
-                        return self._lost_reason
-                    msg = self._take_command(now)
-                    if msg is not None:
-                        break
-                    if self._closing:
-                        if self._final_stop_seq is not None and self._final_stop_seq >= 0 \
-                                and self._final_stop_seq in self._pending:
-                            # wait for the final STOP's ACK (or its deadline)
-                            self._cond.wait(max(0.0, (next_deadline or now) - now) + 0.001)
-                            continue
-                        return None
-                    if now - self._last_sent >= self.ping_interval_s:
-                        msg = P.Ping(int((now - self._t0) * 1000) & P.U32_MAX)
-                        break
-                    wake = self._last_sent + self.ping_interval_s
-                    if next_deadline is not None:
-                        wake = min(wake, next_deadline)
-                    self._cond.wait(max(0.0, wake - now))
-                seq = self._seq
-                self._seq = (self._seq + 1) & 0xFF
+                msg = self._next_message()
+                if msg is None:
+                    return self._lost_reason
+                seq = self._acks.next_seq()
                 data = P.encode_packet(msg, seq)
-                port, gen = self._serial, self._gen
+                conn = self._conn
                 sent_at = time.monotonic()
-                self._pending[seq] = _Pending(seq, msg.NAME, sent_at)
+                self._acks.sent(seq, msg, sent_at)
                 self._last_sent = sent_at
-                self._c["sent"] += 1
-                self._c["sent_" + msg.NAME.lower()] += 1
+                self._counters.count_sent(msg)
                 if self._closing and isinstance(msg, P.Stop):
                     self._final_stop_seq = seq
             try:
-                port.write(data)
-            except (serial.SerialException, OSError, TypeError, AttributeError, ValueError) as exc:
+                conn.write(data)
+            except LinkError as exc:
                 with self._cond:
-                    if self._pending.pop(seq, None) is not None:  # not sent after all
-                        self._c["sent"] -= 1
-                        self._c["sent_" + msg.NAME.lower()] -= 1
-                    self._declare_lost(gen, f"write failed: {exc}", serial_error=True)
+                    if self._acks.unsend(seq):  # not sent after all
+                        self._counters.count_sent(msg, -1)
+                    self._declare_lost(conn, str(exc), serial_error=True)

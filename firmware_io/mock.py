@@ -191,7 +191,7 @@ class MockController:
         self.disconnected = threading.Event()
         self.t0 = 0.0
 
-        self._state = P.STATE_IDLE
+        self._state = P.ControllerState.IDLE
         self._estop = False
         self._last_keepalive = -math.inf
         self._last_drive: Optional[P.Drive] = None
@@ -304,9 +304,9 @@ class MockController:
         with self._cond:
             self._estop = bool(engaged)
             if engaged:
-                self._set_state(P.STATE_ESTOP, "estop")
-            elif self._state == P.STATE_ESTOP:
-                self._set_state(P.STATE_IDLE, "estop released")
+                self._set_state(P.ControllerState.ESTOP, "estop")
+            elif self._state == P.ControllerState.ESTOP:
+                self._set_state(P.ControllerState.IDLE, "estop released")
             self._cond.notify_all()
 
     def snapshot(self) -> dict:
@@ -347,8 +347,8 @@ class MockController:
             return None
         self._state = new
         rec = {"t": round(self._now(), 6), "type": "STATE", "from": old, "to": new,
-               "from_name": P.STATE_NAMES[old], "to_name": P.STATE_NAMES[new], "cause": cause}
-        log.info("state %s -> %s (%s)", P.STATE_NAMES[old], P.STATE_NAMES[new], cause)
+               "from_name": P.state_label(old), "to_name": P.state_label(new), "cause": cause}
+        log.info("state %s -> %s (%s)", P.state_label(old), P.state_label(new), cause)
         if emit:
             self._record(rec)
             return None
@@ -375,7 +375,7 @@ class MockController:
         t = round(self._rx_time - self.t0, 6)
         if err.reason == "type" and err.seq is not None:
             self.counters["UNKNOWN"] += 1
-            self._ack(err.seq, P.ACK_UNKNOWN_TYPE, {"t": t, "type": "UNKNOWN", "msg_type": err.type,
+            self._ack(err.seq, P.AckResult.UNKNOWN_TYPE, {"t": t, "type": "UNKNOWN", "msg_type": err.type,
                                                      "seq": err.seq})
             return
         self.counters["bad"] += 1
@@ -394,7 +394,7 @@ class MockController:
             self._send(P.Ack(seq, result))
             rec["ack_ms"] = round((time.monotonic() - self._rx_time) * 1000.0, 3)
         self.counters["acked"] += 1
-        if result == P.ACK_REJECTED:
+        if result == P.AckResult.REJECTED:
             self.counters["rejected"] += 1
         self._record(rec)
 
@@ -406,21 +406,21 @@ class MockController:
         self.counters[m.NAME] += 1
         if isinstance(m, P.Drive):
             if self._estop:
-                self._ack(pkt.seq, P.ACK_REJECTED, rec)
+                self._ack(pkt.seq, P.AckResult.REJECTED, rec)
                 return
             self._last_keepalive = self._rx_time
             self._last_drive = m
             # act first, then acknowledge; the log keeps time order (packet, then state)
-            state_rec = self._set_state(P.STATE_DRIVING, "drive", emit=False)
-            self._ack(pkt.seq, P.ACK_ACCEPTED, rec)
+            state_rec = self._set_state(P.ControllerState.DRIVING, "drive", emit=False)
+            self._ack(pkt.seq, P.AckResult.ACCEPTED, rec)
             if state_rec:
                 self._record(state_rec)
         elif isinstance(m, P.Ping):
             self._last_keepalive = self._rx_time
-            self._ack(pkt.seq, P.ACK_ACCEPTED, rec)
+            self._ack(pkt.seq, P.AckResult.ACCEPTED, rec)
         elif isinstance(m, P.Stop):
-            state_rec = None if self._estop else self._set_state(P.STATE_IDLE, f"stop({m.reason})", emit=False)
-            self._ack(pkt.seq, P.ACK_ACCEPTED, rec)
+            state_rec = None if self._estop else self._set_state(P.ControllerState.IDLE, f"stop({m.reason})", emit=False)
+            self._ack(pkt.seq, P.AckResult.ACCEPTED, rec)
             if state_rec:
                 self._record(state_rec)
         self._cond.notify_all()
@@ -486,7 +486,7 @@ class MockController:
     def _status_message(self) -> P.Status:
         """Lock held."""
         left = right = 0
-        if self._state == P.STATE_DRIVING and self._last_drive is not None:
+        if self._state == P.ControllerState.DRIVING and self._last_drive is not None:
             d = self._last_drive
             v = float(min(d.speed_limit_mm_s, P.I16_MAX))
             omega = 1.5 * d.heading_mrad / 1000.0 + 2.0 * d.offset_mm / 1000.0  # rad/s, + = left
@@ -504,8 +504,8 @@ class MockController:
                 if self._stopping:
                     return
                 now = time.monotonic()
-                if self._state == P.STATE_DRIVING and now - self._last_keepalive >= FAILSAFE_S:
-                    self._set_state(P.STATE_FAILSAFE, "failsafe")
+                if self._state == P.ControllerState.DRIVING and now - self._last_keepalive >= FAILSAFE_S:
+                    self._set_state(P.ControllerState.FAILSAFE, "failsafe")
                 while self._acks and self._acks[0][0] <= now:
                     due_acks.append(heapq.heappop(self._acks))
                 if now >= self._next_status:
@@ -534,7 +534,7 @@ class MockController:
                     return
                 now = time.monotonic()
                 wake = self._next_status
-                if self._state == P.STATE_DRIVING:
+                if self._state == P.ControllerState.DRIVING:
                     wake = min(wake, self._last_keepalive + FAILSAFE_S)
                 if self._acks:
                     wake = min(wake, self._acks[0][0])

@@ -11,6 +11,9 @@ Layers, bottom up:
   (controller to host).  Constructing one validates it (:class:`EncodeError`);
   ``Drive`` clamps heading and offset to the i16 range (never wraps).
   :meth:`Drive.from_floats` builds one from the estimator's floats.
+* The vocabulary as ``IntEnum`` classes, defined once: :class:`StopReason`,
+  :class:`AckResult`, :class:`ControllerState` (``.label`` gives the spec's
+  words; the ``STOP_*``/``ACK_*``/``STATE_*`` names are their members).
 * :func:`encode_packet` (message + seq -> a framed, delimited packet) and
   :func:`decode_packet` (one frame's bytes without the delimiter -> a
   :class:`Packet`, or :class:`DecodeError` whose ``reason`` names the check that
@@ -28,6 +31,7 @@ from __future__ import annotations
 
 import binascii
 import dataclasses
+import enum
 import math
 import struct
 from dataclasses import dataclass, field
@@ -39,9 +43,10 @@ __all__ = [
     "VERSION", "MAX_PACKET", "MAX_FRAME", "DELIMITER",
     "DRIVE", "STOP", "PING", "ACK", "STATUS",
     "HOST_TYPES", "CONTROLLER_TYPES", "MESSAGE_TYPES",
+    "StopReason", "AckResult", "ControllerState",
     "STOP_REQUESTED", "STOP_CORRIDOR_LOST", "STOP_SENSOR_FAULT", "STOP_SHUTDOWN", "STOP_LOW_CONFIDENCE",
-    "ACK_ACCEPTED", "ACK_REJECTED", "ACK_UNKNOWN_TYPE",
-    "STATE_IDLE", "STATE_DRIVING", "STATE_FAILSAFE", "STATE_ESTOP", "STATE_NAMES",
+    "STOP_REASON_NAMES", "ACK_ACCEPTED", "ACK_REJECTED", "ACK_UNKNOWN_TYPE", "ACK_RESULT_NAMES",
+    "STATE_IDLE", "STATE_DRIVING", "STATE_FAILSAFE", "STATE_ESTOP", "STATE_NAMES", "state_label", "stop_label",
     "I16_MIN", "I16_MAX",
     "cobs_encode", "cobs_decode", "crc16",
     "Message", "Drive", "Stop", "Ping", "Ack", "Status", "Packet",
@@ -64,23 +69,87 @@ PING = 0x03
 ACK = 0x80
 STATUS = 0x81
 
-STOP_REQUESTED = 0
-STOP_CORRIDOR_LOST = 1
-STOP_SENSOR_FAULT = 2
-STOP_SHUTDOWN = 3
-STOP_LOW_CONFIDENCE = 4
-STOP_REASON_NAMES = {0: "requested", 1: "corridor lost", 2: "sensor fault", 3: "shutdown", 4: "low confidence"}
+class StopReason(enum.IntEnum):
+    """The reason byte of a STOP (motor-link.md).  The one definition: the policy, the
+    daemon's status line, the demo and the mock controller all use it."""
 
-ACK_ACCEPTED = 0
-ACK_REJECTED = 1
-ACK_UNKNOWN_TYPE = 2
-ACK_RESULT_NAMES = {0: "accepted", 1: "rejected", 2: "unknown type"}
+    REQUESTED = 0
+    CORRIDOR_LOST = 1
+    SENSOR_FAULT = 2
+    SHUTDOWN = 3
+    LOW_CONFIDENCE = 4
 
-STATE_IDLE = 0
-STATE_DRIVING = 1
-STATE_FAILSAFE = 2
-STATE_ESTOP = 3
-STATE_NAMES = {0: "idle", 1: "driving", 2: "failsafe", 3: "e-stop"}
+    @property
+    def label(self) -> str:
+        """The spec's words, for people: ``"corridor lost"``."""
+        return self.name.lower().replace("_", " ")
+
+    @property
+    def key(self) -> str:
+        """The counter key of the daemon's statistics: ``"corridor_lost"``."""
+        return self.name.lower()
+
+
+class AckResult(enum.IntEnum):
+    """The result byte of an ACK."""
+
+    ACCEPTED = 0
+    REJECTED = 1       # e-stop engaged
+    UNKNOWN_TYPE = 2
+
+    @property
+    def label(self) -> str:
+        return self.name.lower().replace("_", " ")
+
+
+class ControllerState(enum.IntEnum):
+    """The state byte of a STATUS."""
+
+    IDLE = 0
+    DRIVING = 1
+    FAILSAFE = 2
+    ESTOP = 3
+
+    @property
+    def label(self) -> str:
+        """``"idle"``, ``"driving"``, ``"failsafe"``, ``"e-stop"`` (the words of the logs and JSON)."""
+        return "e-stop" if self is ControllerState.ESTOP else self.name.lower()
+
+
+def state_label(state: int) -> str:
+    """The label of a state byte, ``unknown(N)`` for a value the spec does not define."""
+    try:
+        return ControllerState(state).label
+    except ValueError:
+        return f"unknown({state})"
+
+
+def stop_label(reason: int) -> str:
+    """The label of a STOP reason byte, the number itself for one the spec does not define."""
+    try:
+        return StopReason(reason).label
+    except ValueError:
+        return str(reason)
+
+
+# the module-level names of the enum members (older code and tests use them)
+STOP_REQUESTED = StopReason.REQUESTED
+STOP_CORRIDOR_LOST = StopReason.CORRIDOR_LOST
+STOP_SENSOR_FAULT = StopReason.SENSOR_FAULT
+STOP_SHUTDOWN = StopReason.SHUTDOWN
+STOP_LOW_CONFIDENCE = StopReason.LOW_CONFIDENCE
+STOP_REASON_NAMES = {r.value: r.label for r in StopReason}
+
+ACK_ACCEPTED = AckResult.ACCEPTED
+ACK_REJECTED = AckResult.REJECTED
+ACK_UNKNOWN_TYPE = AckResult.UNKNOWN_TYPE
+ACK_RESULT_NAMES = {r.value: r.label for r in AckResult}
+
+STATE_IDLE = ControllerState.IDLE
+STATE_DRIVING = ControllerState.DRIVING
+STATE_FAILSAFE = ControllerState.FAILSAFE
+STATE_ESTOP = ControllerState.ESTOP
+STATE_NAMES = {s.value: s.label for s in ControllerState}
 
 I16_MIN, I16_MAX = -32768, 32767
 U8_MAX, U16_MAX, U32_MAX = 0xFF, 0xFFFF, 0xFFFFFFFF
@@ -339,7 +408,7 @@ class Status(Message):
 
     @property
     def state_name(self) -> str:
-        return STATE_NAMES.get(self.state, f"unknown({self.state})")
+        return state_label(self.state)
 
     def payload(self) -> bytes:
         return self.FORMAT.pack(self.state, self.battery_mv, self.left_wheel_mm_s,

@@ -16,6 +16,7 @@ from firmware_io import protocol as P
 from firmware_io.errors import FirmwareIOError, LinkError, PortUnavailable
 from firmware_io.link import LinkStats, MotorLink, StatusReport, percentile
 from firmware_io.mock import MockController
+from firmware_io.transport import SerialSettings, SerialTransport
 from kinect_nav.config import SerialConfig
 
 
@@ -355,9 +356,9 @@ def test_caller_thread_never_waits_on_a_stuck_port(mock):
     release = threading.Event()
     entered = threading.Event()
 
-    class StuckLink(MotorLink):
-        def _open_serial(self):
-            port = super()._open_serial()
+    class StuckTransport(SerialTransport):
+        def open_port(self):
+            port = super().open_port()
             real_write = port.write
 
             def write(data):
@@ -368,7 +369,7 @@ def test_caller_thread_never_waits_on_a_stuck_port(mock):
             port.write = write
             return port
 
-    link = StuckLink(mock.path).start()
+    link = MotorLink(mock.path, transport=StuckTransport(SerialSettings(mock.path))).start()
     try:
         assert entered.wait(2.0)  # the opening PING is stuck in write()
         done = threading.Event()

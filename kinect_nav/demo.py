@@ -30,9 +30,10 @@ import time
 from pathlib import Path
 from typing import Optional
 
+from firmware_io.protocol import ControllerState, StopReason, state_label, stop_label
+from kinect_nav.side import Side
+
 ROOT = Path(__file__).resolve().parents[1]
-STOP_NAMES = {0: "requested", 1: "corridor lost", 2: "sensor fault", 3: "shutdown", 4: "low confidence"}
-STATE_NAMES = {0: "idle", 1: "driving", 2: "failsafe stop", 3: "e-stop"}
 #: scenario names to try, in order, for the drive (the first one `kinect-nav synth` offers wins)
 PREFERRED_SCENARIOS = ("drive", "straight", "demo", "default")
 
@@ -140,18 +141,17 @@ def summarise(log_path: Path) -> tuple[list[str], list[str]]:
         v = [d["speed_limit_mm_s"] for d in drives]
         out.append(f"DRIVE heading {min(h)}..{max(h)} mrad, offset {min(o)}..{max(o)} mm, "
                    f"speed limit {min(v)}..{max(v)} mm/s")
-    by_reason = collections.Counter(STOP_NAMES.get(s.get("reason"), str(s.get("reason"))) for s in stops)
+    by_reason = collections.Counter(stop_label(s.get("reason")) for s in stops)
     out.append("STOP by reason: " + (", ".join(f"{k} {n}" for k, n in by_reason.most_common()) or "none"))
-    trans = collections.Counter(f"{STATE_NAMES.get(s.get('from'), s.get('from'))} -> "
-                                f"{STATE_NAMES.get(s.get('to'), s.get('to'))}" for s in states)
+    trans = collections.Counter(f"{state_label(s.get('from'))} -> {state_label(s.get('to'))}" for s in states)
     out.append("controller state changes: " + (", ".join(f"{k} x{n}" for k, n in trans.items()) or "none"))
-    failsafes = sum(1 for s in states if s.get("to") == 2)
-    out.append(f"failsafe trips (state 2): {failsafes}")
+    failsafes = sum(1 for s in states if s.get("to") == ControllerState.FAILSAFE)
+    out.append(f"failsafe trips (state {ControllerState.FAILSAFE.value}): {failsafes}")
     if not cmds:
         problems.append("the controller received no DRIVE or STOP")
     if not drives:
         problems.append("the controller received no DRIVE (the corridor was never detected)")
-    if not stops or stops[-1].get("reason") != 3 or (cmds and cmds[-1] is not stops[-1]):
+    if not stops or stops[-1].get("reason") != StopReason.SHUTDOWN or (cmds and cmds[-1] is not stops[-1]):
         problems.append("the last command was not STOP(shutdown)")
     if failsafes:
         problems.append(f"the controller's failsafe tripped {failsafes} time(s) while the daemon was running")
@@ -195,8 +195,8 @@ def _overlay(color_rgb, result):
     edges = getattr(result, "edges", None)
     if edges is not None and edges.shape[:2] == img.shape[:2]:
         kernel = np.ones((3, 3), np.uint8)
-        left = cv2.dilate((edges == 1).astype(np.uint8), kernel) > 0
-        right = cv2.dilate((edges == 2).astype(np.uint8), kernel) > 0
+        left = cv2.dilate((edges == Side.LEFT.label).astype(np.uint8), kernel) > 0
+        right = cv2.dilate((edges == Side.RIGHT.label).astype(np.uint8), kernel) > 0
         img[left] = (40, 40, 255)
         img[right] = (255, 80, 40)
     h, w = img.shape[:2]

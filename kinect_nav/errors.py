@@ -5,6 +5,13 @@ Low-level errors (OSError, cv2.error, yaml.YAMLError, ctypes failures) are
 translated at the boundary with ``raise ... from``.  The CLI turns any
 :class:`KinectNavError` into one line on stderr and the exit status in
 ``exit_code``.
+
+``retryable`` tells the daemon's camera supervisor what to do with an error of
+opening or reading the camera: retry it with back-off while the robot is held
+stopped (the device may come back: :class:`DeviceLost`,
+:class:`CaptureTimeout`, :class:`BackendUnavailable`), or not (a configuration
+mistake or a recording that cannot be read: the daemon refuses to start;
+:class:`EndOfStream`: the stream is over).
 """
 
 from __future__ import annotations
@@ -14,6 +21,8 @@ class KinectNavError(Exception):
     """Base of every error raised on purpose by kinect_nav."""
 
     exit_code = 1
+    #: the camera supervisor retries it with back-off (see the module docstring)
+    retryable = False
 
 
 class ConfigError(KinectNavError):
@@ -47,7 +56,9 @@ class CalibrationError(KinectNavError):
 
 
 class CaptureError(KinectNavError):
-    """Base of camera capture errors."""
+    """Base of camera capture errors (retryable unless a subclass says otherwise)."""
+
+    retryable = True
 
 
 class BackendUnavailable(CaptureError):
@@ -63,7 +74,9 @@ class CaptureTimeout(CaptureError):
 
 
 class EndOfStream(CaptureError):
-    """A finite source (a recording) has no more frames."""
+    """A finite source (a recording) has no more frames (a looping one never raises it)."""
+
+    retryable = False
 
 
 class MotorDeviceError(CaptureError):
@@ -72,4 +85,7 @@ class MotorDeviceError(CaptureError):
 
 class RecordingUnavailable(RecordingError, BackendUnavailable):
     """The files capture backend cannot open its recording (both a RecordingError and
-    a BackendUnavailable, so either handler catches it)."""
+    a BackendUnavailable, so either handler catches it).  Not retryable: a recording
+    does not appear later."""
+
+    retryable = False

@@ -53,7 +53,7 @@ def _check(args: argparse.Namespace) -> None:
 
 
 def _status_line(link, elapsed: float) -> str:
-    from firmware_io.protocol import STATE_NAMES
+    from firmware_io.protocol import state_label
 
     st = link.stats()
     rep = link.status
@@ -61,7 +61,7 @@ def _status_line(link, elapsed: float) -> str:
         ctl = "no STATUS yet"
     else:
         s = rep.status
-        ctl = (f"state {s.state} {STATE_NAMES.get(s.state, '?')}, battery {s.battery_mv / 1000:.2f} V, "
+        ctl = (f"state {s.state} {state_label(s.state)}, battery {s.battery_mv / 1000:.2f} V, "
                f"wheels L {s.left_wheel_mm_s} R {s.right_wheel_mm_s} mm/s, faults 0x{s.fault_bits:02X}, "
                f"age {rep.age_s * 1000:.0f} ms")
     return (f"{elapsed:5.1f} s  link {'up' if st.connected else 'DOWN'}  {ctl}  |  sent {st.sent} "

@@ -61,7 +61,7 @@ def _run(args: argparse.Namespace) -> int:
     import threading
 
     from firmware_io.mock import MockController
-    from firmware_io.protocol import STATE_NAMES
+    from firmware_io.protocol import state_label
 
     if not 0 <= args.battery_mv <= 0xFFFF:
         from kinect_nav.errors import UsageError
@@ -99,6 +99,6 @@ def _run(args: argparse.Namespace) -> int:
     print(f"mock-controller: received DRIVE {snap['DRIVE']}, STOP {snap['STOP']}, PING {snap['PING']}, "
           f"unknown {snap['UNKNOWN']}; acked {snap['acked']} (rejected {snap['rejected']}); "
           f"dropped {snap['dropped']}; bad {snap['bad']} ({bad}); corrupted sent {snap['corrupted_tx']}; "
-          f"STATUS sent {snap['status_sent']}; final state {STATE_NAMES[snap['state']]}",
+          f"STATUS sent {snap['status_sent']}; final state {state_label(snap['state'])}",
           file=sys.stderr)
     return 0

@@ -34,17 +34,8 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Union
 
-#: STOP reasons (motor-link.md); the same numbers as ``firmware_io.protocol.STOP_*``
-STOP_REQUESTED = 0
-STOP_CORRIDOR_LOST = 1
-STOP_SENSOR_FAULT = 2
-STOP_SHUTDOWN = 3
-STOP_LOW_CONFIDENCE = 4
-
-STOP_NAMES = {STOP_REQUESTED: "requested", STOP_CORRIDOR_LOST: "corridor_lost",
-              STOP_SENSOR_FAULT: "sensor_fault", STOP_SHUTDOWN: "shutdown",
-              STOP_LOW_CONFIDENCE: "low_confidence"}
-
+from firmware_io.protocol import StopReason
+from kinect_nav.daemon.contracts import FrameResult
 
 @dataclass(frozen=True)
 class DriveCommand:
@@ -58,11 +49,12 @@ class DriveCommand:
 
 @dataclass(frozen=True)
 class StopCommand:
-    reason: int
+    reason: StopReason
 
     @property
     def name(self) -> str:
-        return STOP_NAMES.get(self.reason, str(self.reason))
+        """The reason's key in the daemon's counters and status line (``corridor_lost``)."""
+        return StopReason(self.reason).key
 
 
 Command = Union[DriveCommand, StopCommand]
@@ -95,31 +87,31 @@ class SafetyPolicy:
     def reset(self) -> None:
         self.frames_without_detection = 0
 
-    def decide(self, result: Optional[object]) -> Command:
+    def decide(self, result: Optional[FrameResult]) -> Command:
         """The command for one processed frame; ``result`` None means a bad frame."""
         cfg = self.cfg
-        detected = bool(result is not None and getattr(result, "detected", False))
-        heading = getattr(result, "heading_rad", None) if detected else None
-        offset = getattr(result, "offset_m", None) if detected else None
+        detected = result is not None and bool(result.detected)
+        heading = result.heading_rad if detected else None
+        offset = result.offset_m if detected else None
         if detected and (heading is None or offset is None
                          or not math.isfinite(heading) or not math.isfinite(offset)):
             detected = False  # a detection without usable numbers is no detection
         if not detected:
             self.frames_without_detection += 1
             if self.frames_without_detection >= cfg.lost_after_frames:
-                return StopCommand(STOP_CORRIDOR_LOST)
-            return StopCommand(STOP_LOW_CONFIDENCE)
+                return StopCommand(StopReason.CORRIDOR_LOST)
+            return StopCommand(StopReason.LOW_CONFIDENCE)
         self.frames_without_detection = 0
-        confidence = float(getattr(result, "confidence", 0.0) or 0.0)
+        confidence = float(result.confidence or 0.0)
         if not math.isfinite(confidence):
             confidence = 0.0
         confidence = min(1.0, max(0.0, confidence))
         if confidence < cfg.min_confidence:
-            return StopCommand(STOP_LOW_CONFIDENCE)
+            return StopCommand(StopReason.LOW_CONFIDENCE)
         return DriveCommand(
             heading_rad=float(heading), offset_m=float(offset),
             speed_limit_mm_s=speed_limit(confidence, cfg.min_confidence, cfg.speed_min_mm_s, cfg.speed_max_mm_s),
             confidence=confidence,
-            left_seen=bool(getattr(result, "left_seen", True)),
-            right_seen=bool(getattr(result, "right_seen", True)),
+            left_seen=bool(result.left_seen),
+            right_seen=bool(result.right_seen),
         )

@@ -5,8 +5,18 @@ status line) of per-frame latencies; :meth:`LoopStats.status_line` renders one
 ``key=value`` line, no ANSI, which journald shows as it is::
 
     status fps=29.9 frames=150 detected=97.3% drive=146 stop_low=4 stop_lost=0 stop_fault=0
-    latency_p50_ms=18.2 latency_p99_ms=31.0 rtt_p50_ms=0.41 rtt_p99_ms=1.20 link=up
+    latency_p50_ms=18.2 latency_p99_ms=31.0 age_p50_ms=18.0 age_p99_ms=30.2 age_max_ms=33.9
+    late=0 period_ms=33.3 rtt_p50_ms=0.41 rtt_p99_ms=1.20 link=up
     reconnects=0 drops=12 bad=0 camera=ok rss_mb=91.4   (all on one line)
+
+* ``latency_*``: from a frame's capture (``Frame.arrival``) to its command
+  (DRIVE or STOP) queued on the motor link, over the window;
+* ``age_*``: the same for DRIVEs only: the age of the frame a DRIVE steers by
+  when it is handed to the link (whose writer sends it at once);
+* ``late``: DRIVEs so far whose frame was older than 1.5 frame periods;
+  ``period_ms``: the camera's frame period, measured (median arrival gap);
+* ``drops``: frames never processed: overtaken in the source, or in the
+  hand-off to the detection thread, by a newer one.
 """
 
 from __future__ import annotations
@@ -16,6 +26,8 @@ import time
 from typing import Optional
 
 import numpy as np
+
+from firmware_io.link import LinkStats
 
 _PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
 
@@ -53,6 +65,8 @@ class LoopStats:
         self._w_frames = 0
         self._w_detected = 0
         self._w_latency: list[float] = []
+        self._w_age: list[float] = []
+        self.late_drives = 0
         self.last_window: dict = {}
 
     def count_frame(self, detected: bool, bad: bool) -> None:
@@ -64,13 +78,18 @@ class LoopStats:
             self.detected += 1
             self._w_detected += 1
 
-    def count_command(self, kind: str, latency_s: Optional[float]) -> None:
+    def count_command(self, kind: str, latency_s: Optional[float], late: bool = False) -> None:
+        """One command queued: ``kind`` "drive" or a STOP reason's key; ``latency_s`` the age of its
+        frame (None for a command not caused by a frame); ``late``: a DRIVE older than 1.5 periods."""
         if kind == "drive":
             self.drives += 1
+            self.late_drives += int(late)
         else:
             self.stops[kind] = self.stops.get(kind, 0) + 1
         if latency_s is not None and len(self._w_latency) < 1_000_000:
             self._w_latency.append(latency_s)
+            if kind == "drive":
+                self._w_age.append(latency_s)
 
     def window(self, now: Optional[float] = None) -> dict:
         """Figures of the current window (fps, detection %, latency percentiles in ms)."""
@@ -78,11 +97,16 @@ class LoopStats:
         span = max(1e-9, now - self._w_start)
         lat = np.asarray(self._w_latency, dtype=np.float64) * 1000.0
         p50, p99 = (np.percentile(lat, [50, 99]).tolist() if lat.size else (None, None))
+        age = np.asarray(self._w_age, dtype=np.float64) * 1000.0
+        a50, a99 = (np.percentile(age, [50, 99]).tolist() if age.size else (None, None))
         return {
             "fps": self._w_frames / span,
             "detected_pct": (100.0 * self._w_detected / self._w_frames) if self._w_frames else None,
             "latency_p50_ms": p50,
             "latency_p99_ms": p99,
+            "age_p50_ms": a50,
+            "age_p99_ms": a99,
+            "age_max_ms": float(age.max()) if age.size else None,
             "frames": self._w_frames,
         }
 
@@ -91,9 +115,11 @@ class LoopStats:
         self._w_frames = 0
         self._w_detected = 0
         self._w_latency = []
+        self._w_age = []
 
-    def status_line(self, link_stats=None, link_up: Optional[bool] = None, capture_stats=None,
-                    camera: str = "ok", now: Optional[float] = None, reset: bool = True) -> str:
+    def status_line(self, link_stats: Optional[LinkStats] = None, link_up: Optional[bool] = None,
+                    dropped: int = 0, camera: str = "ok", now: Optional[float] = None,
+                    period_s: Optional[float] = None, reset: bool = True) -> str:
         w = self.window(now)
         self.last_window = w
         parts = [
@@ -107,15 +133,20 @@ class LoopStats:
             f"stop_fault={self.stops.get('sensor_fault', 0)}",
             f"latency_p50_ms={_fmt(w['latency_p50_ms'])}",
             f"latency_p99_ms={_fmt(w['latency_p99_ms'])}",
+            f"age_p50_ms={_fmt(w['age_p50_ms'])}",
+            f"age_p99_ms={_fmt(w['age_p99_ms'])}",
+            f"age_max_ms={_fmt(w['age_max_ms'])}",
+            f"late={self.late_drives}",
+            f"period_ms={_fmt(None if period_s is None else period_s * 1000.0)}",
         ]
         if link_stats is not None:
-            parts += [f"rtt_p50_ms={_fmt(getattr(link_stats, 'rtt_p50_ms', None), 2)}",
-                      f"rtt_p99_ms={_fmt(getattr(link_stats, 'rtt_p99_ms', None), 2)}"]
+            parts += [f"rtt_p50_ms={_fmt(link_stats.rtt_p50_ms, 2)}",
+                      f"rtt_p99_ms={_fmt(link_stats.rtt_p99_ms, 2)}"]
         else:
             parts += ["rtt_p50_ms=na", "rtt_p99_ms=na"]
         parts.append(f"link={'up' if link_up else 'down'}")
-        parts.append(f"reconnects={getattr(link_stats, 'reconnects', 0) if link_stats is not None else 0}")
-        parts.append(f"drops={getattr(capture_stats, 'dropped', 0) if capture_stats is not None else 0}")
+        parts.append(f"reconnects={link_stats.reconnects if link_stats is not None else 0}")
+        parts.append(f"drops={dropped}")
         parts.append(f"bad={self.bad_frames}")
         parts.append(f"camera={camera}")
         rss = rss_bytes()

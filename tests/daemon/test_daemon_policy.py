@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from types import SimpleNamespace
 
@@ -9,9 +10,10 @@ import pytest
 
 from kinect_nav.config import load_config
 from kinect_nav.daemon.loop import Daemon
+from firmware_io.link import LinkCounters, LinkStats
+from firmware_io.protocol import StopReason
+from kinect_nav.capture.base import CaptureStats
 from kinect_nav.daemon.policy import (
-    STOP_CORRIDOR_LOST,
-    STOP_LOW_CONFIDENCE,
     DriveCommand,
     SafetyPolicy,
     StopCommand,
@@ -21,10 +23,10 @@ from kinect_nav.errors import CaptureTimeout, DeviceLost, EndOfStream
 from kinect_nav.recordings.frame import Frame
 
 
-def _res(detected=True, heading=0.1, offset=-0.05, confidence=0.9):
+def _res(detected=True, heading=0.1, offset=-0.05, confidence=0.9, error=None):
     return SimpleNamespace(detected=detected, heading_rad=heading if detected else None,
                            offset_m=offset if detected else None, confidence=confidence,
-                           left_seen=detected, right_seen=detected)
+                           left_seen=detected, right_seen=detected, error=error)
 
 
 def test_daemon_speed_limit_falls_with_confidence():
@@ -41,18 +43,20 @@ def test_daemon_policy_drive_low_confidence_and_lost():
     cmd = p.decide(_res(confidence=1.0))
     assert isinstance(cmd, DriveCommand) and cmd.heading_rad == 0.1 and cmd.offset_m == -0.05
     assert cmd.speed_limit_mm_s == cfg.speed_max_mm_s
-    assert p.decide(_res(confidence=0.49)) == StopCommand(STOP_LOW_CONFIDENCE)
+    assert p.decide(_res(confidence=0.49)) == StopCommand(StopReason.LOW_CONFIDENCE)
     # dropouts: low confidence, then corridor lost at the 3rd frame in a row
-    assert p.decide(_res(detected=False)) == StopCommand(STOP_LOW_CONFIDENCE)
-    assert p.decide(None) == StopCommand(STOP_LOW_CONFIDENCE)  # a bad frame counts as a dropout
-    assert p.decide(_res(detected=False)) == StopCommand(STOP_CORRIDOR_LOST)
-    assert p.decide(_res(detected=False)) == StopCommand(STOP_CORRIDOR_LOST)
+    assert p.decide(_res(detected=False)) == StopCommand(StopReason.LOW_CONFIDENCE)
+    assert p.decide(None) == StopCommand(StopReason.LOW_CONFIDENCE)  # a bad frame counts as a dropout
+    assert p.decide(_res(detected=False)) == StopCommand(StopReason.CORRIDOR_LOST)
+    assert p.decide(_res(detected=False)) == StopCommand(StopReason.CORRIDOR_LOST)
     assert isinstance(p.decide(_res()), DriveCommand)  # a detection resets the count
-    assert p.decide(_res(detected=False)) == StopCommand(STOP_LOW_CONFIDENCE)
-    assert p.decide(_res(heading=float("nan"))) == StopCommand(STOP_LOW_CONFIDENCE)
+    assert p.decide(_res(detected=False)) == StopCommand(StopReason.LOW_CONFIDENCE)
+    assert p.decide(_res(heading=float("nan"))) == StopCommand(StopReason.LOW_CONFIDENCE)
 
 
 class FakeLink:
+    """A scripted :class:`kinect_nav.daemon.contracts.Link`: records what the loop queued."""
+
     def __init__(self):
         self.sent = []
         self.connected = True
@@ -67,8 +71,12 @@ class FakeLink:
     def stop(self, reason):
         self.sent.append(("STOP", reason))
 
+    def counters(self):
+        return LinkCounters(sent=len(self.sent), sent_drive=len(self.sent))
+
     def stats(self):
-        return SimpleNamespace(sent=len(self.sent), connected=True, rtt_p50_ms=1.0, rtt_p99_ms=2.0, reconnects=0)
+        return LinkStats(connected=True, **dataclasses.asdict(self.counters()), crc_errors=0, decode_errors=0,
+                         drops={}, rtt_samples=1, rtt_p50_ms=1.0, rtt_p99_ms=2.0, rtt_max_ms=2.0)
 
     def close(self, send_stop=True):
         self.closed = True
@@ -76,11 +84,13 @@ class FakeLink:
 
 
 class FakeCapture:
-    """Plays a script: Frame, or an exception instance to raise from read()."""
+    """A scripted :class:`kinect_nav.daemon.contracts.FrameSource`: plays Frames, or raises the
+    exception instances in the script from read(); the first ``fail_opens`` opens raise ``open_error``."""
 
-    def __init__(self, script, fail_opens=0):
+    def __init__(self, script, fail_opens=0, open_error=DeviceLost("no device")):
         self.script = list(script)
         self.fail_opens = fail_opens
+        self.open_error = open_error
         self.opens = 0
         self.calibration = object()
 
@@ -88,7 +98,7 @@ class FakeCapture:
         self.opens += 1
         if self.fail_opens:
             self.fail_opens -= 1
-            raise DeviceLost("no device")
+            raise self.open_error
 
     def read(self, timeout_s):
         item = self.script.pop(0) if self.script else EndOfStream("end")
@@ -100,7 +110,7 @@ class FakeCapture:
         pass
 
     def stats(self):
-        return SimpleNamespace(dropped=0)
+        return CaptureStats()
 
 
 class FakePipeline:
@@ -109,9 +119,7 @@ class FakePipeline:
 
     def process(self, frame):
         if not frame.ok:  # the real Pipeline: not detected, error set
-            r = _res(detected=False, confidence=0.0)
-            r.error = frame.error
-            return r
+            return _res(detected=False, confidence=0.0, error=frame.error)
         if frame.index == 99:
             raise ValueError("boom")
         return _res(heading=frame.index / 1000.0)
@@ -125,8 +133,9 @@ def _frame(i, bad=False):
 
 
 def _run(script, fail_opens=0, overrides=()):
+    # capture.realtime false: the loop takes every frame of the script (a scripted source never waits)
     cfg = load_config(None, ["capture.reopen_initial_s=0.01", "capture.reopen_max_s=0.02",
-                             "capture.path=fake", *overrides])
+                             "capture.path=fake", "capture.realtime=false", *overrides])
     link = FakeLink()
     cap = FakeCapture(script, fail_opens)
     d = Daemon(cfg, capture_factory=lambda c: cap, pipeline_factory=FakePipeline, link_factory=lambda s: link)
@@ -142,8 +151,8 @@ def test_daemon_loop_bad_frames_and_camera_faults_never_end_it():
               _frame(3)]
     d, link, cap = _run(script, fail_opens=0)
     assert link.sent[0] == ("DRIVE", 0.001, -0.05)
-    assert link.sent[1] == ("STOP", STOP_LOW_CONFIDENCE)   # bad frame
-    assert link.sent[2] == ("STOP", STOP_LOW_CONFIDENCE)   # detector exception
+    assert link.sent[1] == ("STOP", StopReason.LOW_CONFIDENCE)   # bad frame
+    assert link.sent[2] == ("STOP", StopReason.LOW_CONFIDENCE)   # detector exception
     assert ("STOP", 2) in link.sent[3:6]                   # sensor fault while reopening
     assert ("DRIVE", 0.003, -0.05) in link.sent
     assert link.sent[-1] == ("STOP", 3) and link.closed     # end of stream: shutdown
@@ -159,11 +168,13 @@ def test_daemon_loop_retries_a_camera_that_is_absent_at_start():
 
 
 def test_daemon_loop_a_recording_absent_at_start_is_fatal():
-    from kinect_nav.errors import RecordingError
+    from kinect_nav.errors import RecordingError, RecordingUnavailable
 
     cfg = load_config(None, ["capture.path=fake"])
     link = FakeLink()
-    d = Daemon(cfg, capture_factory=lambda c: FakeCapture([], fail_opens=1), pipeline_factory=FakePipeline,
+    absent = RecordingUnavailable("files capture: fake: no such recording")  # what the files backend raises
+    d = Daemon(cfg, capture_factory=lambda c: FakeCapture([], fail_opens=1, open_error=absent),
+               pipeline_factory=FakePipeline,
                link_factory=lambda s: link)
     with pytest.raises(RecordingError):
         d.run()

@@ -1,19 +1,28 @@
 #!/usr/bin/env python3
-"""Soak benchmark of the navigation daemon (not a test): ``benchmarks/soak.py [--minutes M]``.
+"""Soak benchmark of the navigation daemon (not a test): ``benchmarks/soak.py [--minutes M] [--fps F]``.
 
-Runs the real daemon (``kinect-nav run``, a subprocess) on a looped recording,
-NOT paced (``capture.realtime false``: every frame as fast as the loop goes),
+Runs the real daemon (``kinect-nav run``, a subprocess) on a looped recording
 against the mock controller on a pseudo-terminal, with ``$NOTIFY_SOCKET`` and
-``$WATCHDOG_USEC`` set as systemd would.  Samples every few seconds:
+``$WATCHDOG_USEC`` set as systemd would.  Without ``--fps`` the recording is
+NOT paced (``capture.realtime false``: every frame as fast as the loop goes:
+the endurance run of ``make soak``); with ``--fps F`` it is a camera at F
+frames per second (``capture.realtime true``, the recording's timestamps
+rescaled to F fps in a temporary copy), the newest frame winning.  Samples
+every few seconds:
 
 * the daemon's resident memory (VmRSS from /proc/PID/status);
-* its status lines (fps, latency p50/p99 from frame arrival to DRIVE queued);
+* its status lines: fps, latency, the frame age at send of DRIVEs (``age_*``,
+  from the frame's capture to its DRIVE handed to the link), DRIVEs later than
+  1.5 frame periods (``late``), frames never processed (``drops``);
 * the WATCHDOG=1 datagrams: a gap longer than the watchdog interval is a
   missed ping (systemd would have killed the service).
 
 Reports RSS after warm-up vs at the end (target: growth <= 10 %), peak RSS
-(target < 200 MB), missed watchdog pings (target: none), latency and fps over
-the run.  Exit status 1 when a target is missed.  The recording: ``--recording
+(target < 200 MB), missed watchdog pings (target: none), fps, and the frame
+age at send: p50 (median of the status windows), p99 (median and worst
+window), max, the share of DRIVEs within 1.5 frame periods and the share of
+frames dropped (targets with ``--fps``, issue 11: every DRIVE within 1.5
+periods, p99 <= 50 ms, <= 1 % dropped).  Exit status 1 when a target is missed.  The recording: ``--recording
 DIR``, else demo/drive when ``make run`` made it, else a small analytic
 corridor drive generated into a temporary directory.
 """
@@ -64,6 +73,31 @@ def make_recording(out: Path, frames: int = 60) -> Path:
     return out
 
 
+def retimed(rec: Path, out: Path, fps: float) -> Path:
+    """A copy of the TUM recording ``rec`` whose timestamps step 1/``fps`` s (images linked, not copied)."""
+    if not (rec / "rgb.txt").is_file():
+        raise SystemExit(f"--fps needs a TUM recording (rgb.txt): {rec}")
+    out.mkdir(parents=True)
+    for entry in rec.iterdir():
+        if entry.name not in ("rgb.txt", "depth.txt"):
+            (out / entry.name).symlink_to(entry.resolve())
+    stamps = [float(ln.split()[0]) for ln in (rec / "rgb.txt").read_text().splitlines()
+              if ln.strip() and not ln.startswith("#")]
+    gaps = sorted(b - a for a, b in zip(stamps, stamps[1:]) if b > a)
+    scale = (1.0 / fps) / gaps[len(gaps) // 2] if gaps else 1.0
+    t0 = stamps[0] if stamps else 0.0
+    for name in ("rgb.txt", "depth.txt"):
+        lines = []
+        for ln in (rec / name).read_text().splitlines():
+            if not ln.strip() or ln.startswith("#"):
+                lines.append(ln)
+                continue
+            t, rest = ln.split(None, 1)
+            lines.append(f"{t0 + (float(t) - t0) * scale:.6f} {rest}")
+        (out / name).write_text("\n".join(lines) + "\n")
+    return out
+
+
 def rss_mb(pid: int) -> float | None:
     try:
         with open(f"/proc/{pid}/status") as fh:
@@ -83,6 +117,8 @@ def main(argv=None) -> int:
                     help="warm-up excluded from the growth figure (default: 10%% of the run, at most 5)")
     ap.add_argument("--recording", help="the looped recording (default: demo/drive, else a generated one)")
     ap.add_argument("--sample-s", type=float, default=5.0, help="RSS sampling period (default 5 s)")
+    ap.add_argument("--fps", type=float, default=None,
+                    help="pace the recording as a camera at this rate (default: not paced, as fast as possible)")
     ap.add_argument("--json", help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
 
@@ -98,6 +134,11 @@ def main(argv=None) -> int:
     else:
         print("generating a 60-frame analytic corridor drive ...", flush=True)
         rec = make_recording(tmpd / "drive")
+
+    if args.fps is not None:
+        if not 1.0 <= args.fps <= 120.0:
+            raise SystemExit(f"--fps must be in [1, 120], got {args.fps}")
+        rec = retimed(rec, tmpd / "paced", args.fps)
 
     sock_path = tmpd / "notify.sock"
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
@@ -135,7 +176,8 @@ def main(argv=None) -> int:
                PYTHONUNBUFFERED="1")
     env.pop("WATCHDOG_PID", None)
     cmd = _cli("run", "--config", str(ROOT / "config" / "bench.yaml"), "--set", f"capture.path={rec}",
-               "--set", f"serial.port={port}", "--set", "capture.realtime=false", "--set", "capture.loop=true",
+               "--set", f"serial.port={port}",
+           "--set", f"capture.realtime={'true' if args.fps is not None else 'false'}", "--set", "capture.loop=true",
                "--set", "daemon.status_interval_s=10")
     daemon = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
     status_lines: list[tuple[float, str]] = []
@@ -152,7 +194,8 @@ def main(argv=None) -> int:
 
     t0 = time.monotonic()
     samples: list[tuple[float, float]] = []
-    print(f"soak: {args.minutes:g} min on {rec} (not paced, looping), warm-up {warmup / 60:.1f} min; "
+    pacing = f"paced at {args.fps:g} fps" if args.fps is not None else "not paced"
+    print(f"soak: {args.minutes:g} min on {rec} ({pacing}, looping), warm-up {warmup / 60:.1f} min; "
           f"daemon pid {daemon.pid}", flush=True)
     next_report = t0 + 60.0
     failed_early = None
@@ -199,8 +242,8 @@ def main(argv=None) -> int:
     gaps = [b - a for a, b in zip(pings, pings[1:])]
     missed = sum(1 for g in gaps if g > WATCHDOG_S)
     late = [(round((pings[i] - t0) / 60.0, 2), round(g, 3)) for i, g in enumerate(gaps) if g > 0.75 * WATCHDOG_S]
-    fps, p50, p99 = [], [], []
-    frames = drive = 0
+    fps, p50, p99, a50, a99, amax, periods = [], [], [], [], [], [], []
+    frames = drive = late = drops = 0
     for _, ln in status_lines:
         kv = dict(re.findall(r"(\w+)=([^\s]+)", ln))
         try:
@@ -208,10 +251,21 @@ def main(argv=None) -> int:
             if kv.get("latency_p50_ms", "na") != "na":
                 p50.append(float(kv["latency_p50_ms"]))
                 p99.append(float(kv["latency_p99_ms"]))
+            if kv.get("age_p50_ms", "na") != "na":
+                a50.append(float(kv["age_p50_ms"]))
+                a99.append(float(kv["age_p99_ms"]))
+                amax.append(float(kv["age_max_ms"]))
+            if kv.get("period_ms", "na") != "na":
+                periods.append(float(kv["period_ms"]))
             frames = int(kv["frames"])
             drive = int(kv["drive"])
+            late = int(kv.get("late", 0))
+            drops = int(kv.get("drops", 0))
         except (KeyError, ValueError):
             pass
+    # the first window holds the start-up (imports done, first frames): reported, not excluded
+    drop_pct = 100.0 * drops / (frames + drops) if frames + drops else None
+    in_time_pct = 100.0 * (drive - late) / drive if drive else None
     elapsed = samples[-1][0] if samples else 0.0
     res = {
         "minutes": round(elapsed / 60.0, 2), "warmup_minutes": round(warmup / 60.0, 2),
@@ -224,6 +278,13 @@ def main(argv=None) -> int:
         "latency_p50_ms_median": statistics.median(p50) if p50 else None,
         "latency_p99_ms_max": max(p99) if p99 else None,
         "latency_p99_ms_median": statistics.median(p99) if p99 else None,
+        "fps_paced": args.fps, "frame_period_ms_median": statistics.median(periods) if periods else None,
+        "age_p50_ms_median": statistics.median(a50) if a50 else None,
+        "age_p99_ms_median": statistics.median(a99) if a99 else None,
+        "age_p99_ms_worst_window": max(a99) if a99 else None,
+        "age_max_ms": max(amax) if amax else None,
+        "drives_late": late, "drives_within_1_5_periods_pct": in_time_pct,
+        "frames_dropped": drops, "dropped_pct": drop_pct,
         "daemon_exit": rc,
     }
 
@@ -240,11 +301,19 @@ def main(argv=None) -> int:
     print(f"  {frames} frames, {drive} DRIVE, {f(res['fps_mean'])} fps mean; latency p50 {f(res['latency_p50_ms_median'])} ms "
           f"(median of 10 s windows), p99 {f(res['latency_p99_ms_median'])} ms median / "
           f"{f(res['latency_p99_ms_max'])} ms worst window")
+    print(f"  frame age at send (DRIVE): p50 {f(res['age_p50_ms_median'])} ms (median of windows), "
+          f"p99 {f(res['age_p99_ms_median'])} ms median / {f(res['age_p99_ms_worst_window'])} ms worst window, "
+          f"max {f(res['age_max_ms'])} ms; frame period {f(res['frame_period_ms_median'])} ms")
+    print(f"  DRIVEs within 1.5 frame periods: {f(in_time_pct, 2)} % ({late} late of {drive}); "
+          f"frames dropped: {drops} of {frames + drops} ({f(drop_pct, 2)} %)")
     print(f"  daemon exit status after SIGTERM: {rc}")
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=2) + "\n")
     ok = (failed_early is None and rc == 0 and missed == 0 and peak is not None and peak < 200
           and growth is not None and growth <= 10.0)
+    if args.fps is not None:  # the real-time targets (issue 11)
+        ok = ok and late == 0 and (res["age_p99_ms_worst_window"] or math.inf) <= 50.0 \
+            and drop_pct is not None and drop_pct <= 1.0
     if failed_early:
         print(f"FAILED: {failed_early}")
     print("OK" if ok else "TARGET MISSED")

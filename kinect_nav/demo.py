@@ -1,6 +1,7 @@
 """``make run``: the bench demo, the whole robot minus its wheels, in about half a minute.
 
-1. generates, once, a synthetic greenhouse drive (``kinect-nav synth demo/drive``);
+1. generates, once, a short synthetic greenhouse drive (``kinect-nav synth demo/drive``,
+   2 s at 30 fps, which the daemon loops);
 2. starts the mock motor controller on a pseudo-terminal (``kinect-nav
    mock-controller --pty --log demo/controller.jsonl``);
 3. runs the navigation daemon against it in real time for about 20 s
@@ -34,6 +35,10 @@ from firmware_io.protocol import ControllerState, StopReason, state_label, stop_
 from kinect_nav.side import Side
 
 ROOT = Path(__file__).resolve().parents[1]
+#: frames of the demo drive: 2 s of the `drive` scenario at 30 fps, looped by the daemon
+#: (``capture.loop``).  Rendering is most of a fresh clone's wait: 240 frames took 197 s
+#: under load on the 2-core machine, these take a quarter of that (docs/daemon.md).
+DRIVE_FRAMES = 60
 #: scenario names to try, in order, for the drive (the first one `kinect-nav synth` offers wins)
 PREFERRED_SCENARIOS = ("drive", "straight", "demo", "default")
 
@@ -267,7 +272,9 @@ def write_debug_video(drive: Path, out_dir: Path, config: Path, max_frames: int 
 def main(argv: Optional[list[str]] = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m kinect_nav.demo", description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="how long the daemon drives (default 20)")
-    ap.add_argument("--frames", type=int, default=240, help="frames of the synthetic drive (default 240, 8 s at 30 fps)")
+    ap.add_argument("--frames", type=int, default=DRIVE_FRAMES,
+                    help=f"frames of the synthetic drive (default {DRIVE_FRAMES}, "
+                         f"{DRIVE_FRAMES / 30:.0f} s at 30 fps, looped by the daemon)")
     ap.add_argument("--scenario", default=None, help="synth scenario (default: the first of "
                     + ", ".join(PREFERRED_SCENARIOS) + " that synth offers)")
     ap.add_argument("--out", default=str(ROOT / "demo"), help="output directory (default demo/)")

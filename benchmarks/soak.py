@@ -243,7 +243,7 @@ def main(argv=None) -> int:
     missed = sum(1 for g in gaps if g > WATCHDOG_S)
     late = [(round((pings[i] - t0) / 60.0, 2), round(g, 3)) for i, g in enumerate(gaps) if g > 0.75 * WATCHDOG_S]
     fps, p50, p99, a50, a99, amax, periods = [], [], [], [], [], [], []
-    frames = drive = late = drops = 0
+    frames = drive = late_drives = drops = 0
     for _, ln in status_lines:
         kv = dict(re.findall(r"(\w+)=([^\s]+)", ln))
         try:
@@ -259,13 +259,13 @@ def main(argv=None) -> int:
                 periods.append(float(kv["period_ms"]))
             frames = int(kv["frames"])
             drive = int(kv["drive"])
-            late = int(kv.get("late", 0))
+            late_drives = int(kv.get("late", 0))
             drops = int(kv.get("drops", 0))
         except (KeyError, ValueError):
             pass
     # the first window holds the start-up (imports done, first frames): reported, not excluded
     drop_pct = 100.0 * drops / (frames + drops) if frames + drops else None
-    in_time_pct = 100.0 * (drive - late) / drive if drive else None
+    in_time_pct = 100.0 * (drive - late_drives) / drive if drive else None
     elapsed = samples[-1][0] if samples else 0.0
     res = {
         "minutes": round(elapsed / 60.0, 2), "warmup_minutes": round(warmup / 60.0, 2),
@@ -283,7 +283,7 @@ def main(argv=None) -> int:
         "age_p99_ms_median": statistics.median(a99) if a99 else None,
         "age_p99_ms_worst_window": max(a99) if a99 else None,
         "age_max_ms": max(amax) if amax else None,
-        "drives_late": late, "drives_within_1_5_periods_pct": in_time_pct,
+        "drives_late": late_drives, "drives_within_1_5_periods_pct": in_time_pct,
         "frames_dropped": drops, "dropped_pct": drop_pct,
         "daemon_exit": rc,
     }
@@ -304,7 +304,7 @@ def main(argv=None) -> int:
     print(f"  frame age at send (DRIVE): p50 {f(res['age_p50_ms_median'])} ms (median of windows), "
           f"p99 {f(res['age_p99_ms_median'])} ms median / {f(res['age_p99_ms_worst_window'])} ms worst window, "
           f"max {f(res['age_max_ms'])} ms; frame period {f(res['frame_period_ms_median'])} ms")
-    print(f"  DRIVEs within 1.5 frame periods: {f(in_time_pct, 2)} % ({late} late of {drive}); "
+    print(f"  DRIVEs within 1.5 frame periods: {f(in_time_pct, 2)} % ({late_drives} late of {drive}); "
           f"frames dropped: {drops} of {frames + drops} ({f(drop_pct, 2)} %)")
     print(f"  daemon exit status after SIGTERM: {rc}")
     if args.json:
@@ -312,7 +312,7 @@ def main(argv=None) -> int:
     ok = (failed_early is None and rc == 0 and missed == 0 and peak is not None and peak < 200
           and growth is not None and growth <= 10.0)
     if args.fps is not None:  # the real-time targets (issue 11)
-        ok = ok and late == 0 and (res["age_p99_ms_worst_window"] or math.inf) <= 50.0 \
+        ok = ok and late_drives == 0 and (res["age_p99_ms_worst_window"] or math.inf) <= 50.0 \
             and drop_pct is not None and drop_pct <= 1.0
     if failed_early:
         print(f"FAILED: {failed_early}")

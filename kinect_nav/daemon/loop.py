@@ -17,8 +17,7 @@ Two threads, so that the daemon is never behind the camera:
       tick()                                  # watchdog, status line, STATUS=, signals
 
   Each frame's result passes through :meth:`Daemon._on_result`, each command
-  through :meth:`Daemon._send`, each status line through
-  :meth:`~kinect_nav.daemon.reporter.StatusReporter.emit`.
+  through :meth:`Daemon._send`, each status line through :meth:`Daemon._report`.
 
 Failures, none of which ends the loop:
 
@@ -303,7 +302,11 @@ class Daemon:
             self.notifier.watchdog(now)
         self._progress = False
         if self.reporter.due(now):
-            self.reporter.emit(now)
+            self._report(now)
+
+    def _report(self, now: float) -> None:
+        """Every status line passes here (the periodic ones and the last one)."""
+        self.reporter.emit(now)
 
     # ------------------------------------------------------------------ reload
     def _reload(self) -> None:
@@ -346,7 +349,7 @@ class Daemon:
     # ------------------------------------------------------------------ shutdown
     def _shutdown(self) -> None:
         log.info("stopping (%s): STOP(shutdown) to the controller", self.exit_reason or "requested")
-        self.reporter.emit(time.monotonic())  # the last figures
+        self._report(time.monotonic())  # the last figures
         self.camera.stop()
         self.notifier.stopping(status=f"stopping ({self.exit_reason or 'requested'})")
         if self.link.link is not None:

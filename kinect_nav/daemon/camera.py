@@ -197,7 +197,9 @@ class CameraSupervisor:
         """New capture settings (SIGHUP): a new source, opened by the capture thread at once."""
         self.stop()
         self.config = config
+        dropped = self.handoff.dropped
         self.handoff = FrameHandoff(every_frame=not config.capture.realtime)
+        self.handoff.dropped = dropped  # the count is since start
         self._backoff = Backoff(config.capture.reopen_initial_s, config.capture.reopen_max_s)
         self._delay = None
         self._next_open = 0.0

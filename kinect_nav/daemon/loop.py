@@ -350,10 +350,10 @@ class Daemon:
     def _shutdown(self) -> None:
         log.info("stopping (%s): STOP(shutdown) to the controller", self.exit_reason or "requested")
         self._report(time.monotonic())  # the last figures
-        self.camera.stop()
         self.notifier.stopping(status=f"stopping ({self.exit_reason or 'requested'})")
         if self.link.link is not None:
             self.link.flush(self.stats.drives + sum(self.stats.stops.values()), 0.25)
             self.link.close()
+        self.camera.stop()  # after the link: STOP(shutdown) does not wait for the capture thread's read
         log.info("stopped: %d frames, %d DRIVE, STOP %s", self.stats.frames, self.stats.drives,
                  ", ".join(f"{k} {v}" for k, v in sorted(self.stats.stops.items())) or "none")

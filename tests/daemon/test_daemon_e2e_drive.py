@@ -112,5 +112,9 @@ def test_daemon_e2e_rate_and_sigterm(tmp_path, drive):
     assert status, err
     assert "\x1b" not in err
     for key in ("fps=", "detected=", "latency_p50_ms=", "latency_p99_ms=", "rtt_p50_ms=", "reconnects=",
-                "drops="):
+                "drops=", "age_p50_ms=", "age_p99_ms=", "age_max_ms=", "late=", "period_ms="):
         assert key in status[-1]
+    # the frame age at send is measured on DRIVEs: a window with DRIVEs has its figures
+    windowed = [dict(kv.split("=", 1) for kv in ln.split(" status ", 1)[1].split()) for ln in status]
+    with_drives = [w for w in windowed if w["age_max_ms"] != "na"]
+    assert with_drives and all(float(w["age_p50_ms"]) <= float(w["age_max_ms"]) for w in with_drives)

@@ -27,7 +27,7 @@ def _run(args: argparse.Namespace) -> int:
     from kinect_nav.daemon.sdnotify import Notifier
 
     level = cfg.logging.level
-    if getattr(args, "verbose", 0) >= 1:
+    if args.verbose >= 1:
         level = "DEBUG"
     setup_logging(level)
 

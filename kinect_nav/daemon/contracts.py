@@ -35,18 +35,30 @@ class FrameSource(Protocol):
 class FrameResult(Protocol):
     """What the policy reads of one processed frame (:class:`kinect_nav.pipeline.Result`)."""
 
-    detected: bool
-    heading_rad: Optional[float]
-    offset_m: Optional[float]
-    confidence: float
-    left_seen: bool
-    right_seen: bool
+    @property
+    def detected(self) -> bool: ...
+
+    @property
+    def heading_rad(self) -> Optional[float]: ...
+
+    @property
+    def offset_m(self) -> Optional[float]: ...
+
+    @property
+    def confidence(self) -> float: ...
+
+    @property
+    def left_seen(self) -> bool: ...
+
+    @property
+    def right_seen(self) -> bool: ...
 
 
 class ProcessedFrame(FrameResult, Protocol):
     """A pipeline's result: a :class:`FrameResult` with the frame's problem, if any."""
 
-    error: Optional[str]
+    @property
+    def error(self) -> Optional[str]: ...
 
 
 class FramePipeline(Protocol):

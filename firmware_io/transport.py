@@ -86,16 +86,18 @@ class Connection:
         """Stop the reader (no callback after this returns, unless called from the reader) and close the port."""
         if self._closed.is_set():
             return
+        import serial
+
         self._closed.set()
         try:
             self._port.cancel_read()
-        except Exception:  # noqa: BLE001 - best effort: not every pyserial backend has it
+        except (AttributeError, serial.SerialException, OSError):  # best effort: not every pyserial backend has it
             pass
         if self._reader.is_alive() and self._reader is not threading.current_thread():
             self._reader.join(1.0)
         try:
             self._port.close()
-        except Exception as exc:  # noqa: BLE001 - a vanished device may fail to close
+        except (serial.SerialException, OSError) as exc:  # a vanished device may fail to close
             log.debug("closing %s: %s", self.name, exc)
 
     def _read_loop(self) -> None:

@@ -51,7 +51,7 @@ log = logging.getLogger(__name__)
 
 #: longest sleep of the capture thread while the camera is down (it keeps its heartbeat)
 IDLE_STEP_S = 0.1
-#: frame-to-frame arrival gaps kept to estimate the camera's frame period
+#: samples kept to estimate the camera's frame period
 PERIOD_WINDOW = 64
 
 
@@ -156,7 +156,7 @@ class CameraSupervisor:
         self._thread: Optional[threading.Thread] = None
         self._heartbeat = time.monotonic()
         self._gaps: deque[float] = deque(maxlen=PERIOD_WINDOW)
-        self._last_arrival: Optional[float] = None
+        self._last_frame: Optional[tuple[int, float, float]] = None
 
     # ------------------------------------------------------------------ control (detection thread)
     def open_first(self) -> bool:
@@ -215,7 +215,7 @@ class CameraSupervisor:
         return self.source.stats() if self.source is not None else None
 
     def frame_period_s(self) -> Optional[float]:
-        """The camera's frame period: the median gap between frames the source delivered."""
+        """The camera's frame period: the median of the last frames' time per frame index."""
         gaps = list(self._gaps)
         return statistics.median(gaps) if len(gaps) >= 4 else None
 
@@ -248,11 +248,21 @@ class CameraSupervisor:
         self._heartbeat = time.monotonic()
         if not frame.arrival:
             frame.arrival = self._heartbeat
-        arrival = frame.arrival
-        if self._last_arrival is not None and arrival > self._last_arrival:
-            self._gaps.append(arrival - self._last_arrival)
-        self._last_arrival = arrival
+        self._note_period(frame)
         self.handoff.put_frame(frame)
+
+    def _note_period(self, frame: Frame) -> None:
+        """One sample of the camera's frame period: the time per frame index between the last two
+        frames delivered (from their timestamps, so frames dropped in between do not stretch it;
+        from their arrivals when the source gives no timestamps)."""
+        last = self._last_frame
+        self._last_frame = (frame.index, frame.timestamp, frame.arrival)
+        if last is None or frame.index <= last[0]:  # the first frame, or a looping recording restarting
+            return
+        steps = frame.index - last[0]
+        span = frame.timestamp - last[1] if frame.timestamp and last[1] else frame.arrival - last[2]
+        if span > 0:
+            self._gaps.append(span / steps)
 
     def _wait_and_reopen(self) -> None:
         left = self._next_open - time.monotonic()
@@ -277,7 +287,7 @@ class CameraSupervisor:
         self._ever_up = True
         self.is_up = True
         self._delay = None
-        self._last_arrival = None
+        self._last_frame = None
         self.handoff.put_event(CameraUp(calibration, reopened))
 
     def _open_failed(self, exc: BaseException) -> None:

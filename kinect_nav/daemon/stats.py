@@ -14,7 +14,8 @@ status line) of per-frame latencies; :meth:`LoopStats.status_line` renders one
 * ``age_*``: the same for DRIVEs only: the age of the frame a DRIVE steers by
   when it is handed to the link (whose writer sends it at once);
 * ``late``: DRIVEs so far whose frame was older than 1.5 frame periods;
-  ``period_ms``: the camera's frame period, measured (median arrival gap);
+  ``period_ms``: the camera's frame period, measured (the median time per
+  frame index between the last frames delivered, from their timestamps);
 * ``drops``: frames never processed: overtaken in the source, or in the
   hand-off to the detection thread, by a newer one.
 """

@@ -60,7 +60,7 @@ from typing import Callable, Optional
 
 from firmware_io.errors import FirmwareIOError
 from firmware_io.protocol import StopReason
-from kinect_nav.daemon.camera import CameraDown, CameraSupervisor, CameraUp, StreamEnded
+from kinect_nav.daemon.camera import CameraDown, CameraSupervisor, CameraUp, Event, StreamEnded
 from kinect_nav.daemon.contracts import FramePipeline, FrameSource, Link, ProcessedFrame
 from kinect_nav.daemon.policy import Command, DriveCommand, SafetyPolicy, StopCommand
 from kinect_nav.daemon.reporter import StatusReporter
@@ -178,7 +178,7 @@ class Daemon:
             self._shutdown()
         return 0
 
-    def _step(self, item) -> None:
+    def _step(self, item: Optional[Event]) -> None:
         """Handle one thing from the capture thread (None: nothing arrived in time)."""
         now = time.monotonic()
         if isinstance(item, Frame):

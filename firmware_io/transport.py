@@ -137,10 +137,8 @@ class SerialTransport:
                       rtscts=s.rtscts, dsrdtr=False, xonxoff=False, timeout=READ_POLL_S,
                       write_timeout=s.write_timeout_s)
         try:
-            try:
-                port = serial.serial_for_url(s.port, do_not_open=True, exclusive=s.exclusive, **kwargs)
-            except TypeError:  # a pyserial URL handler without the exclusive option (loop://)
-                port = serial.serial_for_url(s.port, do_not_open=True, **kwargs)
+            # every pyserial handler (device, loop://, socket://, rfc2217://) takes `exclusive`
+            port = serial.serial_for_url(s.port, do_not_open=True, exclusive=s.exclusive, **kwargs)
             port.open()
         except (serial.SerialException, OSError, ValueError) as exc:
             raise PortUnavailable(f"cannot open serial port {s.port}: {_os_reason(exc)}") from exc

@@ -197,7 +197,7 @@ def _overlay(color_rgb, result):
     import numpy as np
 
     img = cv2.cvtColor(color_rgb, cv2.COLOR_RGB2BGR)
-    edges = getattr(result, "edges", None)
+    edges = result.edges
     if edges is not None and edges.shape[:2] == img.shape[:2]:
         kernel = np.ones((3, 3), np.uint8)
         left = cv2.dilate((edges == Side.LEFT.label).astype(np.uint8), kernel) > 0

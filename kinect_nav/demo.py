@@ -1,6 +1,7 @@
 """``make run``: the bench demo, the whole robot minus its wheels, in about half a minute.
 
-1. generates, once, a synthetic greenhouse drive (``kinect-nav synth demo/drive``);
+1. generates, once, a short synthetic greenhouse drive (``kinect-nav synth demo/drive``,
+   2 s at 30 fps, which the daemon loops);
 2. starts the mock motor controller on a pseudo-terminal (``kinect-nav
    mock-controller --pty --log demo/controller.jsonl``);
 3. runs the navigation daemon against it in real time for about 20 s
@@ -30,9 +31,14 @@ import time
 from pathlib import Path
 from typing import Optional
 
+from firmware_io.protocol import ControllerState, StopReason, state_label, stop_label
+from kinect_nav.side import Side
+
 ROOT = Path(__file__).resolve().parents[1]
-STOP_NAMES = {0: "requested", 1: "corridor lost", 2: "sensor fault", 3: "shutdown", 4: "low confidence"}
-STATE_NAMES = {0: "idle", 1: "driving", 2: "failsafe stop", 3: "e-stop"}
+#: frames of the demo drive: 2 s of the `drive` scenario at 30 fps, looped by the daemon
+#: (``capture.loop``).  Rendering is most of a fresh clone's wait: 240 frames took 197 s
+#: under load on the 2-core machine, these take a quarter of that (docs/daemon.md).
+DRIVE_FRAMES = 60
 #: scenario names to try, in order, for the drive (the first one `kinect-nav synth` offers wins)
 PREFERRED_SCENARIOS = ("drive", "straight", "demo", "default")
 
@@ -140,18 +146,17 @@ def summarise(log_path: Path) -> tuple[list[str], list[str]]:
         v = [d["speed_limit_mm_s"] for d in drives]
         out.append(f"DRIVE heading {min(h)}..{max(h)} mrad, offset {min(o)}..{max(o)} mm, "
                    f"speed limit {min(v)}..{max(v)} mm/s")
-    by_reason = collections.Counter(STOP_NAMES.get(s.get("reason"), str(s.get("reason"))) for s in stops)
+    by_reason = collections.Counter(stop_label(s.get("reason")) for s in stops)
     out.append("STOP by reason: " + (", ".join(f"{k} {n}" for k, n in by_reason.most_common()) or "none"))
-    trans = collections.Counter(f"{STATE_NAMES.get(s.get('from'), s.get('from'))} -> "
-                                f"{STATE_NAMES.get(s.get('to'), s.get('to'))}" for s in states)
+    trans = collections.Counter(f"{state_label(s.get('from'))} -> {state_label(s.get('to'))}" for s in states)
     out.append("controller state changes: " + (", ".join(f"{k} x{n}" for k, n in trans.items()) or "none"))
-    failsafes = sum(1 for s in states if s.get("to") == 2)
-    out.append(f"failsafe trips (state 2): {failsafes}")
+    failsafes = sum(1 for s in states if s.get("to") == ControllerState.FAILSAFE)
+    out.append(f"failsafe trips (state {ControllerState.FAILSAFE.value}): {failsafes}")
     if not cmds:
         problems.append("the controller received no DRIVE or STOP")
     if not drives:
         problems.append("the controller received no DRIVE (the corridor was never detected)")
-    if not stops or stops[-1].get("reason") != 3 or (cmds and cmds[-1] is not stops[-1]):
+    if not stops or stops[-1].get("reason") != StopReason.SHUTDOWN or (cmds and cmds[-1] is not stops[-1]):
         problems.append("the last command was not STOP(shutdown)")
     if failsafes:
         problems.append(f"the controller's failsafe tripped {failsafes} time(s) while the daemon was running")
@@ -192,11 +197,11 @@ def _overlay(color_rgb, result):
     import numpy as np
 
     img = cv2.cvtColor(color_rgb, cv2.COLOR_RGB2BGR)
-    edges = getattr(result, "edges", None)
+    edges = result.edges
     if edges is not None and edges.shape[:2] == img.shape[:2]:
         kernel = np.ones((3, 3), np.uint8)
-        left = cv2.dilate((edges == 1).astype(np.uint8), kernel) > 0
-        right = cv2.dilate((edges == 2).astype(np.uint8), kernel) > 0
+        left = cv2.dilate((edges == Side.LEFT.label).astype(np.uint8), kernel) > 0
+        right = cv2.dilate((edges == Side.RIGHT.label).astype(np.uint8), kernel) > 0
         img[left] = (40, 40, 255)
         img[right] = (255, 80, 40)
     h, w = img.shape[:2]
@@ -267,7 +272,9 @@ def write_debug_video(drive: Path, out_dir: Path, config: Path, max_frames: int 
 def main(argv: Optional[list[str]] = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m kinect_nav.demo", description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="how long the daemon drives (default 20)")
-    ap.add_argument("--frames", type=int, default=240, help="frames of the synthetic drive (default 240, 8 s at 30 fps)")
+    ap.add_argument("--frames", type=int, default=DRIVE_FRAMES,
+                    help=f"frames of the synthetic drive (default {DRIVE_FRAMES}, "
+                         f"{DRIVE_FRAMES / 30:.0f} s at 30 fps, looped by the daemon)")
     ap.add_argument("--scenario", default=None, help="synth scenario (default: the first of "
                     + ", ".join(PREFERRED_SCENARIOS) + " that synth offers)")
     ap.add_argument("--out", default=str(ROOT / "demo"), help="output directory (default demo/)")

@@ -60,6 +60,9 @@ class ProcessedFrame(FrameResult, Protocol):
     @property
     def error(self) -> Optional[str]: ...
 
+    @property
+    def extras(self) -> dict: ...
+
 
 class FramePipeline(Protocol):
     """The detector plus steering: :class:`kinect_nav.pipeline.Pipeline`."""

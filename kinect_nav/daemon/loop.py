@@ -228,7 +228,8 @@ class Daemon:
         bad = result is None or not frame.ok or result.error is not None
         if bad and result is not None:
             self._log_bad(f"bad frame {frame.index}: {frame.error or result.error}")
-        self.stats.count_frame(detected=result is not None and result.detected, bad=bad)
+        self.stats.count_frame(detected=result is not None and result.detected, bad=bad,
+                               drift=None if result is None else result.extras.get("mount_drift"))
         self._send(self.policy.decide(result), frame.arrival or None)
         self._progress = True
         self.telemetry.frame(frame, result, self._calibration)   # queued for its thread, never blocks

@@ -17,7 +17,11 @@ status line) of per-frame latencies; :meth:`LoopStats.status_line` renders one
   ``period_ms``: the camera's frame period, measured (the median time per
   frame index between the last frames delivered, from their timestamps);
 * ``drops``: frames never processed: overtaken in the source, or in the
-  hand-off to the detection thread, by a newer one.
+  hand-off to the detection thread, by a newer one;
+* ``drift_*``: this frame's floor minus the calibrated mount (the detector fits
+  the floor on every frame), medians over the window: tilt and roll in degrees,
+  height in cm.  A bumped camera shows here; beyond ``detect.mount_drift_deg`` /
+  ``mount_drift_m`` the detector already measures on the frame's own floor.
 """
 
 from __future__ import annotations
@@ -67,10 +71,14 @@ class LoopStats:
         self._w_detected = 0
         self._w_latency: list[float] = []
         self._w_age: list[float] = []
+        self._w_drift: list[tuple] = []
         self.late_drives = 0
         self.last_window: dict = {}
 
-    def count_frame(self, detected: bool, bad: bool) -> None:
+    def count_frame(self, detected: bool, bad: bool, drift: Optional[tuple] = None) -> None:
+        """One processed frame; ``drift``: its floor's (tilt deg, roll deg, height m) minus the mount."""
+        if drift is not None and len(self._w_drift) < 1_000_000:
+            self._w_drift.append(tuple(drift))
         self.frames += 1
         self._w_frames += 1
         if bad:
@@ -109,6 +117,7 @@ class LoopStats:
             "age_p99_ms": a99,
             "age_max_ms": float(age.max()) if age.size else None,
             "frames": self._w_frames,
+            "drift": np.median(np.asarray(self._w_drift, np.float64), axis=0).tolist() if self._w_drift else None,
         }
 
     def reset_window(self, now: Optional[float] = None) -> None:
@@ -117,6 +126,7 @@ class LoopStats:
         self._w_detected = 0
         self._w_latency = []
         self._w_age = []
+        self._w_drift = []
 
     def status_line(self, link_stats: Optional[LinkStats] = None, link_up: Optional[bool] = None,
                     dropped: int = 0, camera: str = "ok", now: Optional[float] = None,
@@ -139,6 +149,9 @@ class LoopStats:
             f"age_max_ms={_fmt(w['age_max_ms'])}",
             f"late={self.late_drives}",
             f"period_ms={_fmt(None if period_s is None else period_s * 1000.0)}",
+            f"drift_tilt_deg={_fmt(None if w['drift'] is None else w['drift'][0], 2)}",
+            f"drift_roll_deg={_fmt(None if w['drift'] is None else w['drift'][1], 2)}",
+            f"drift_height_cm={_fmt(None if w['drift'] is None else 100.0 * w['drift'][2], 1)}",
         ]
         if link_stats is not None:
             parts += [f"rtt_p50_ms={_fmt(link_stats.rtt_p50_ms, 2)}",

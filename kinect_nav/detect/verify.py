@@ -32,6 +32,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
+import cv2
 import numpy as np
 
 from kinect_nav.detect.bridge import ImageLine
@@ -53,6 +54,7 @@ class FloorMaps:
     s: int                    # reduction factor
     intr: Intrinsics          # full-image colour intrinsics
     mount: Mount              # the mount the floor is measured with (calibrated or this frame's)
+    texture: Optional[np.ndarray] = None   # float32 local contrast (std / mean of the grey level)
 
     def cell(self, u: np.ndarray, v: np.ndarray):
         """Reduced-grid (row, col) of full-image pixels and whether they lie inside the ROI."""
@@ -177,10 +179,28 @@ _INWARD_RIGHT = [0, 3, 4]
 # --------------------------------------------------------------------------- appearance
 
 def _appearance(rgb: np.ndarray):
-    """(brightness, chromaticity) of samples (N, 3) uint8: brightness kept, not thrown away."""
-    x = rgb.astype(np.float32) + 1.0
+    """(brightness, chromaticity) of samples (N, 3 or 4): brightness kept, not thrown away."""
+    x = rgb[:, :3].astype(np.float32) + 1.0
     L = x.sum(axis=1)
     return L, x / L[:, None]
+
+
+def local_texture(rgb: np.ndarray, k: int = 5) -> np.ndarray:
+    """Local contrast of the grey level (std / mean over k x k), float32: a cast shadow scales the
+    brightness and keeps it; gravel beside paving, or smooth foil beside concrete, changes it."""
+    g = rgb.astype(np.float32).mean(axis=2)
+    mu = cv2.blur(g, (k, k))
+    mu2 = cv2.blur(g * g, (k, k))
+    sd = np.sqrt(np.maximum(mu2 - mu * mu, 0.0))
+    return sd / (mu + 8.0)
+
+
+def _texture_ratio(a: np.ndarray, b: np.ndarray) -> float:
+    """How many times more textured one sample set (4th column) is than the other (1 = alike)."""
+    if a.shape[1] < 4 or b.shape[1] < 4:
+        return 1.0
+    ta, tb = float(np.median(a[:, 3])) + 0.01, float(np.median(b[:, 3])) + 0.01
+    return max(ta, tb) / min(ta, tb)
 
 
 def appearance_relation(inner: np.ndarray, outer: np.ndarray) -> str:
@@ -197,6 +217,8 @@ def appearance_relation(inner: np.ndarray, outer: np.ndarray) -> str:
     la, lb = float(np.median(La)), float(np.median(Lb))
     dc = float(np.abs(np.median(ca, axis=0) - np.median(cb, axis=0)).sum())
     q = lb / max(la, 1e-6)
+    if _texture_ratio(inner, outer) > TEXTURE_RATIO:
+        return "different"   # another surface: a shadow keeps the texture's contrast
     if dc < 0.035 and 0.8 <= q <= 1.25:
         return "same"
     if dc < 0.05 and 0.25 <= q < 0.8:
@@ -205,13 +227,21 @@ def appearance_relation(inner: np.ndarray, outer: np.ndarray) -> str:
 
 
 def _same_mask(samples: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """Samples (N, 3) of the reference material: its chromaticity, and its brightness or darker
-    by a shadow (25-125 % of it)."""
+    """Samples (N, 3 or 4) of the reference material: its chromaticity, its brightness or darker by
+    a shadow (25-125 % of it), and (4th column) a texture contrast within TEXTURE_RATIO of it."""
     L, c = _appearance(samples)
     Lr, cr = _appearance(ref[None, :])
     dc = np.abs(c - cr).sum(axis=1)
     q = L / Lr[0]
-    return (dc < 0.06) & (q > 0.25) & (q < 1.25)
+    same = (dc < 0.06) & (q > 0.25) & (q < 1.25)
+    if samples.shape[1] >= 4:
+        t = (samples[:, 3] + 0.01) / (float(ref[3]) + 0.01)
+        same &= (t < TEXTURE_RATIO * 1.5) & (t > 1.0 / (TEXTURE_RATIO * 1.5))
+    return same
+
+
+#: a texture contrast this many times another's is another surface (not a shadow of it)
+TEXTURE_RATIO = 1.8
 
 
 # --------------------------------------------------------------------------- pairs
@@ -247,7 +277,10 @@ def _sample(maps: FloorMaps, X: np.ndarray, Y: np.ndarray, floor_z: float):
     u, v, zc = world_to_pixel(P, maps.intr, maps.mount)
     ri, ci, inside = maps.cell(np.nan_to_num(u, nan=-1.0), np.nan_to_num(v, nan=-1.0))
     inside &= zc > 0
-    return inside, maps.valid[ri, ci] & inside, maps.height[ri, ci], maps.colour[ri, ci]
+    col = maps.colour[ri, ci]
+    if maps.texture is not None:   # appearance = colour plus texture (4th column)
+        col = np.concatenate([col.astype(np.float32), maps.texture[ri, ci][:, None]], axis=1)
+    return inside, maps.valid[ri, ci] & inside, maps.height[ri, ci], col
 
 
 @dataclass(frozen=True)

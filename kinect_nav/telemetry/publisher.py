@@ -104,15 +104,20 @@ def status_fields(line: str) -> dict:
 
 def command_fields(command: Any, seq: int) -> dict:
     """A DriveCommand or StopCommand of the daemon's policy as the /motor/command JSON."""
-    from kinect_nav.daemon.policy import STOP_NAMES, DriveCommand
+    from firmware_io.protocol import StopReason
+    from kinect_nav.daemon.policy import DriveCommand
 
     if isinstance(command, DriveCommand):
         return {"type": "DRIVE", "seq": seq, "heading_rad": float(command.heading_rad),
                 "offset_m": float(command.offset_m), "speed_mm_s": float(command.speed_limit_mm_s),
                 "confidence": float(command.confidence), "reason": None, "reason_code": None}
     reason = int(command.reason)
+    try:
+        name = StopReason(reason).key
+    except ValueError:   # a reason byte this version does not know
+        name = str(reason)
     return {"type": "STOP", "seq": seq, "heading_rad": None, "offset_m": None, "speed_mm_s": 0.0,
-            "confidence": None, "reason": STOP_NAMES.get(reason, str(reason)), "reason_code": reason}
+            "confidence": None, "reason": name, "reason_code": reason}
 
 
 class _GuardedFile:

@@ -112,7 +112,8 @@ def test_daemon_e2e_rate_and_sigterm(tmp_path, drive):
     assert status, err
     assert "\x1b" not in err
     for key in ("fps=", "detected=", "latency_p50_ms=", "latency_p99_ms=", "rtt_p50_ms=", "reconnects=",
-                "drops=", "age_p50_ms=", "age_p99_ms=", "age_max_ms=", "late=", "period_ms="):
+                "drops=", "age_p50_ms=", "age_p99_ms=", "age_max_ms=", "late=", "period_ms=",
+                "drift_tilt_deg=", "drift_roll_deg=", "drift_height_cm="):
         assert key in status[-1]
     # the frame age at send is measured on DRIVEs: a window with DRIVEs has its figures
     windowed = [dict(kv.split("=", 1) for kv in ln.split(" status ", 1)[1].split()) for ln in status]

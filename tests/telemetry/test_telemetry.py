@@ -167,7 +167,10 @@ def _drive():
 
 
 def test_command_and_status_fields():
-    from kinect_nav.daemon.policy import STOP_SENSOR_FAULT, StopCommand
+    from firmware_io.protocol import StopReason
+    from kinect_nav.daemon.policy import StopCommand
+
+    STOP_SENSOR_FAULT = StopReason.SENSOR_FAULT
 
     d = command_fields(_drive(), 7)
     assert d == {"type": "DRIVE", "seq": 7, "heading_rad": 0.05, "offset_m": -0.02, "speed_mm_s": 300.0,

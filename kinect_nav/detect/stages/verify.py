@@ -25,8 +25,8 @@ from kinect_nav.detect.bridge import fit_line
 from kinect_nav.detect.proposals import boundary_lines, floor_segments
 from kinect_nav.detect.stages.bridge import canny_on_line
 from kinect_nav.detect.state import EMPTY, FrameState
-from kinect_nav.detect.verify import (FloorMaps, choose_pair, effective_mount, floor_edges, mount_drift,
-                                      score_pair)
+from kinect_nav.detect.verify import (FloorMaps, choose_pair, effective_mount, floor_edges, local_texture,
+                                      mount_drift, score_pair)
 from kinect_nav.geometry import horizon_row
 
 
@@ -65,7 +65,7 @@ class Verify:
         if max(abs(drift[0]), abs(drift[1])) > cfg.mount_drift_deg or abs(drift[2]) > cfg.mount_drift_m:
             use = effective_mount(st.plane, mount)
         st.mount_drift, st.mount_used = drift, use
-        maps = FloorMaps(st.height, st.valid, st.color_q, st.canny, r0, s, intr, use)
+        maps = FloorMaps(st.height, st.valid, st.color_q, st.canny, r0, s, intr, use, local_texture(st.color_s))
         if use is mount:
             h_a, h_b = g.horizon_line
         else:

@@ -20,6 +20,10 @@ port (``port=PATH``):
   model of the DRIVE (forward = speed limit, turning toward positive heading
   and offset).
 
+Motion (``motion``, a :class:`MotionModel`): called on each accepted DRIVE, on
+each STOP and when the failsafe trips, so that a simulation can move a robot
+(kinect_nav/sim, docs/sim.md).
+
 Fault injection: ``drop`` (probability a received packet is lost before the
 firmware sees it), ``corrupt_rx`` / ``corrupt_tx`` (probability one bit of a
 received / sent packet is flipped), ``ack_delay_ms`` (ACKs are sent that late),
@@ -47,7 +51,7 @@ import select
 import threading
 import time
 import tty
-from typing import Optional
+from typing import Optional, Protocol
 
 from firmware_io import protocol as P
 from firmware_io.errors import LinkError, PortUnavailable
@@ -57,6 +61,19 @@ log = logging.getLogger(__name__)
 STATUS_PERIOD_S = 0.1
 FAILSAFE_S = 0.3
 TRACK_WIDTH_M = 0.5
+
+
+class MotionModel(Protocol):
+    """What moves when the emulated firmware acts (``motion=`` of :class:`MockController`).
+
+    Each hook gets ``t``, the controller's clock (monotonic seconds since start);
+    a simulation may run on its own clock instead (kinect_nav/sim, docs/sim.md).
+    Hooks are called with the controller's lock held: they must be quick.
+    """
+
+    def on_drive(self, drive: P.Drive, t: float) -> None: ...   # an accepted DRIVE
+    def on_stop(self, reason: int, t: float) -> None: ...       # a STOP (motors stop at once)
+    def on_failsafe(self, t: float) -> None: ...                # the 300 ms failsafe tripped
 
 
 # --------------------------------------------------------------------------- transports
@@ -158,7 +175,7 @@ class MockController:
                  corrupt_rx: Optional[float] = None, corrupt_tx: Optional[float] = None,
                  ack_delay_ms: float = 0.0, disconnect_after_s: Optional[float] = None,
                  battery_mv: int = 12600, baudrate: int = 115200, seed: Optional[int] = None,
-                 keep_records: bool = True):
+                 keep_records: bool = True, motion: Optional[MotionModel] = None):
         for name, p in (("drop", drop), ("corrupt", corrupt), ("corrupt_rx", corrupt_rx),
                         ("corrupt_tx", corrupt_tx)):
             if p is not None and not 0.0 <= p <= 1.0:
@@ -176,6 +193,7 @@ class MockController:
         self.battery_mv = int(battery_mv)
         self.baudrate = baudrate
         self.keep_records = keep_records
+        self.motion = motion
         self._rng = random.Random(seed)
         self._tx_rng = random.Random(None if seed is None else seed + 1)
         self._corrupted_tx: dict[str, int] = {}
@@ -410,6 +428,8 @@ class MockController:
                 return
             self._last_keepalive = self._rx_time
             self._last_drive = m
+            if self.motion is not None:
+                self.motion.on_drive(m, self._rx_time - self.t0)
             # act first, then acknowledge; the log keeps time order (packet, then state)
             state_rec = self._set_state(P.STATE_DRIVING, "drive", emit=False)
             self._ack(pkt.seq, P.ACK_ACCEPTED, rec)
@@ -420,6 +440,8 @@ class MockController:
             self._ack(pkt.seq, P.ACK_ACCEPTED, rec)
         elif isinstance(m, P.Stop):
             state_rec = None if self._estop else self._set_state(P.STATE_IDLE, f"stop({m.reason})", emit=False)
+            if self.motion is not None:
+                self.motion.on_stop(m.reason, self._rx_time - self.t0)
             self._ack(pkt.seq, P.ACK_ACCEPTED, rec)
             if state_rec:
                 self._record(state_rec)
@@ -506,6 +528,8 @@ class MockController:
                 now = time.monotonic()
                 if self._state == P.STATE_DRIVING and now - self._last_keepalive >= FAILSAFE_S:
                     self._set_state(P.STATE_FAILSAFE, "failsafe")
+                    if self.motion is not None:
+                        self.motion.on_failsafe(now - self.t0)
                 while self._acks and self._acks[0][0] <= now:
                     due_acks.append(heapq.heappop(self._acks))
                 if now >= self._next_status:

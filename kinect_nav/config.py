@@ -43,9 +43,48 @@ def section(cls: type, help: str) -> Any:
 # --------------------------------------------------------------------------- schema
 
 @dataclass(frozen=True)
+class SimConfig:
+    scenario: str = opt("paper_concrete", "the synthetic scenario (kinect-nav synth --list) whose scene, mount and "
+                                          "sensor models the simulated row uses")
+    seed: int = opt(0, "scene seed: the same seed gives the same row and the same run", min=0, max=2**31 - 1)
+    row_length_m: float = opt(8.0, "distance to drive from the start pose (the run's goal)", unit="m",
+                              min=0.2, max=200.0)
+    row_end: bool = opt(False, "the rows end (then the end wall) just past the goal: the robot must stop before "
+                               "the wall")
+    start_offset_m: float = opt(0.08, "start pose: left of the centre line", unit="m", min=-1.0, max=1.0)
+    start_yaw_deg: float = opt(5.0, "start pose: turned left of the corridor direction", unit="deg",
+                               min=-45.0, max=45.0)
+    fps: float = opt(10.0, "simulated frame rate: the pose advances 1/fps of simulated time per frame",
+                     unit="Hz", min=0.5, max=60.0)
+    width: int = opt(640, "rendered image width (the Kinect's intrinsics scaled to it)", unit="px",
+                     min=64, max=1280)
+    height: int = opt(480, "rendered image height", unit="px", min=48, max=960)
+    speed_m_s: float = opt(0.4, "robot cruise speed: it drives at min(this, the DRIVE's speed limit)", unit="m/s",
+                           min=0.0, max=3.0)
+    gain_heading: float = opt(1.5, "steering law: yaw rate per radian of DRIVE heading", unit="1/s",
+                              min=0.0, max=50.0)
+    gain_offset: float = opt(2.0, "steering law: yaw rate per metre of DRIVE offset", unit="rad/(m s)",
+                             min=0.0, max=50.0)
+    max_yaw_rate_deg_s: float = opt(30.0, "steering law: the yaw rate is clipped to +- this", unit="deg/s",
+                                    min=0.1, max=360.0)
+    footprint_length_m: float = opt(0.7, "robot footprint along its heading (collision check)", unit="m",
+                                    min=0.05, max=5.0)
+    footprint_width_m: float = opt(0.5, "robot footprint across (collision check)", unit="m", min=0.05, max=5.0)
+    camera_ahead_m: float = opt(0.0, "the camera ahead of the footprint's front edge (negative: behind it)",
+                                unit="m", min=-5.0, max=5.0)
+    end_after_stop_s: float = opt(3.0, "a run ends once the robot has stood still this long (simulated time)",
+                                  unit="s", min=0.1, max=600.0)
+    step_timeout_s: float = opt(10.0, "lock-step: longest wait (wall clock) for the command of a frame before "
+                                      "the simulated clock goes on without it", unit="s", min=0.05, max=600.0)
+    world: str = opt("", "set by kinect-nav sim: the JSON scene description the sim capture backend renders")
+    socket: str = opt("", "set by kinect-nav sim: the lock-step clock's Unix socket")
+
+
+@dataclass(frozen=True)
 class CaptureConfig:
-    backend: Literal["files", "freenect", "openni2"] = opt(
-        "files", "where frames come from: files (a recording), freenect (Kinect v1 via libfreenect), openni2")
+    backend: Literal["files", "freenect", "openni2", "sim"] = opt(
+        "files", "where frames come from: files (a recording), freenect (Kinect v1 via libfreenect), openni2, "
+                 "sim (a synthetic row rendered from the simulated robot's pose, kinect-nav sim)")
     path: str = opt("", "files backend: the recording directory (TUM or fakenect layout)")
     realtime: bool = opt(True, "files backend: pace frames by the recording's timestamps (false: as fast as possible)")
     loop: bool = opt(False, "files backend: start again at the end of the recording")
@@ -57,6 +96,8 @@ class CaptureConfig:
                               unit="s", min=0.01, max=600.0)
     calibration: str = opt("", "calibration.yaml for a live sensor (intrinsics, depth_to_color, mount); "
                                "empty = the default Kinect v1 calibration and sensor.mount")
+    sim: SimConfig = section(SimConfig, "sim backend and kinect-nav sim: the simulated row, robot and clock "
+                                        "(docs/sim.md)")
 
 
 @dataclass(frozen=True)
@@ -285,6 +326,9 @@ def _cross_checks(cfg: Config, source: str) -> None:
                           f"must not exceed daemon.speed_max_mm_s ({cfg.daemon.speed_max_mm_s})")
     if cfg.capture.reopen_initial_s > cfg.capture.reopen_max_s:
         raise ConfigError(source, "capture.reopen_initial_s", "must not exceed capture.reopen_max_s")
+    if cfg.capture.sim.width * 3 != cfg.capture.sim.height * 4:
+        raise ConfigError(source, "capture.sim.width", f"with capture.sim.height must be 4:3 (the Kinect's), got "
+                                                       f"{cfg.capture.sim.width}x{cfg.capture.sim.height}")
     if cfg.serial.reconnect_initial_s > cfg.serial.reconnect_max_s:
         raise ConfigError(source, "serial.reconnect_initial_s", "must not exceed serial.reconnect_max_s")
 

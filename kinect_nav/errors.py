@@ -73,3 +73,7 @@ class MotorDeviceError(CaptureError):
 class RecordingUnavailable(RecordingError, BackendUnavailable):
     """The files capture backend cannot open its recording (both a RecordingError and
     a BackendUnavailable, so either handler catches it)."""
+
+
+class SimError(KinectNavError):
+    """A closed-loop simulation (``kinect-nav sim``) could not run to its end."""

@@ -6,7 +6,8 @@
 
 * ``files``: a recording (TUM or fakenect layout), paced or not, looping or not;
 * ``freenect``: a Kinect v1 through libfreenect (ctypes; also fakenect playback);
-* ``openni2``: OpenNI2 devices through the ``openni`` package and libOpenNI2.
+* ``openni2``: OpenNI2 devices through the ``openni`` package and libOpenNI2;
+* ``sim``: a synthetic row rendered from a simulated robot's pose (``kinect-nav sim``, docs/sim.md).
 
 See docs/capture.md.
 """
@@ -75,4 +76,8 @@ def open_capture(config: Config, keep_all: bool = False) -> CaptureSource:
         from kinect_nav.capture.openni2 import OpenNI2Source
 
         return OpenNI2Source(config, device=c.device, keep_all=keep_all)
+    if c.backend == "sim":
+        from kinect_nav.sim.capture import SimSource
+
+        return SimSource.from_config(config, keep_all=keep_all)
     raise ConfigError("<config>", "capture.backend", f"unknown backend {c.backend!r}")  # pragma: no cover

@@ -31,6 +31,7 @@ COMMANDS = [
     "mock_controller",
     "link_test",
     "config_cmd",
+    "sim",
 ]
 
 log = logging.getLogger(__name__)

@@ -6,7 +6,7 @@
 
 # where RGB-D frames come from
 capture:
-  # where frames come from: files (a recording), freenect (Kinect v1 via libfreenect), openni2 [one of files, freenect, openni2]
+  # where frames come from: files (a recording), freenect (Kinect v1 via libfreenect), openni2, sim (a synthetic row rendered from the simulated robot's pose, kinect-nav sim) [one of files, freenect, openni2, sim]
   backend: files
   # files backend: the recording directory (TUM or fakenect layout)
   path: ''
@@ -24,6 +24,49 @@ capture:
   reopen_max_s: 5.0
   # calibration.yaml for a live sensor (intrinsics, depth_to_color, mount); empty = the default Kinect v1 calibration and sensor.mount
   calibration: ''
+
+  # sim backend and kinect-nav sim: the simulated row, robot and clock (docs/sim.md)
+  sim:
+    # the synthetic scenario (kinect-nav synth --list) whose scene, mount and sensor models the simulated row uses
+    scenario: paper_concrete
+    # scene seed: the same seed gives the same row and the same run [range 0..2147483647]
+    seed: 0
+    # distance to drive from the start pose (the run's goal) [m; range 0.2..200.0]
+    row_length_m: 8.0
+    # the rows end (then the end wall) just past the goal: the robot must stop before the wall
+    row_end: false
+    # start pose: left of the centre line [m; range -1.0..1.0]
+    start_offset_m: 0.08
+    # start pose: turned left of the corridor direction [deg; range -45.0..45.0]
+    start_yaw_deg: 5.0
+    # simulated frame rate: the pose advances 1/fps of simulated time per frame [Hz; range 0.5..60.0]
+    fps: 10.0
+    # rendered image width (the Kinect's intrinsics scaled to it) [px; range 64..1280]
+    width: 640
+    # rendered image height [px; range 48..960]
+    height: 480
+    # robot cruise speed: it drives at min(this, the DRIVE's speed limit) [m/s; range 0.0..3.0]
+    speed_m_s: 0.4
+    # steering law: yaw rate per radian of DRIVE heading [1/s; range 0.0..50.0]
+    gain_heading: 1.5
+    # steering law: yaw rate per metre of DRIVE offset [rad/(m s); range 0.0..50.0]
+    gain_offset: 2.0
+    # steering law: the yaw rate is clipped to +- this [deg/s; range 0.1..360.0]
+    max_yaw_rate_deg_s: 30.0
+    # robot footprint along its heading (collision check) [m; range 0.05..5.0]
+    footprint_length_m: 0.7
+    # robot footprint across (collision check) [m; range 0.05..5.0]
+    footprint_width_m: 0.5
+    # the camera ahead of the footprint's front edge (negative: behind it) [m; range -5.0..5.0]
+    camera_ahead_m: 0.0
+    # a run ends once the robot has stood still this long (simulated time) [s; range 0.1..600.0]
+    end_after_stop_s: 3.0
+    # lock-step: longest wait (wall clock) for the command of a frame before the simulated clock goes on without it [s; range 0.05..600.0]
+    step_timeout_s: 10.0
+    # set by kinect-nav sim: the JSON scene description the sim capture backend renders
+    world: ''
+    # set by kinect-nav sim: the lock-step clock's Unix socket
+    socket: ''
 
 # the Kinect and its mount
 sensor:

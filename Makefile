@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench accuracy soak clean distclean config-template
+.PHONY: run test bench accuracy soak drive-test clean distclean config-template
 
 # the synthetic suite the benchmarks and the accuracy report run on (generated once)
 SUITE      := out/suite
@@ -39,6 +39,10 @@ accuracy: $(STAMP) $(SUITE)/suite.json
 ## An hour of simulated driving: memory growth, watchdog pings, latency (docs/performance.md).
 soak: $(STAMP)
 	$(PY) benchmarks/soak.py --minutes 60
+
+## Closed loop: the daemon drives a simulated robot down 8 m rows from an off-centre start (docs/sim.md).
+drive-test: $(STAMP)
+	$(PY) benchmarks/drive_test.py --out out/drive-test
 
 config-template: $(STAMP)
 	$(VENV)/bin/kinect-nav config template > config/default.yaml

@@ -9,8 +9,6 @@ Frames are TUM-style: depth registered to colour in metres, one render per frame
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from kinect_nav.geometry import TUM_DEFAULT_INTRINSICS
@@ -21,6 +19,13 @@ from kinect_nav.sim.world import SimWorld
 from kinect_nav.synth import scenarios as SC
 from kinect_nav.synth.suite import FrameRenderer
 from kinect_nav.synth.truth import Pose
+
+
+class _PoseFrames(FrameRenderer):
+    """The synth renderer with its poses set per frame; timestamps are the caller's (any scenario name)."""
+
+    def timestamp(self, i: int) -> float:
+        return 0.0
 
 
 class PoseRenderer:
@@ -36,10 +41,10 @@ class PoseRenderer:
                     Pose(0.0, min(world.goal_y, world.scene.row_end), 0.0, mount)]
 
         # positive=False: the world sets the rows' extent itself, the synth renderer must not lengthen them
-        scenario = dataclasses.replace(SC.get_scenario(world.name), scene=world.scene, mount=world.mount,
-                                       depth=world.depth, colour=world.colour, poses=span, positive=False,
-                                       exposure_jitter=world.exposure_jitter, wb_jitter=world.wb_jitter)
-        self._fr = FrameRenderer(scenario, world.seed, "tum", 2, color_intrinsics=intr)
+        scenario = SC.Scenario(world.name, world.family, "simulated row", scene=world.scene, mount=world.mount,
+                               poses=span, depth=world.depth, colour=world.colour, positive=False,
+                               exposure_jitter=world.exposure_jitter, wb_jitter=world.wb_jitter)
+        self._fr = _PoseFrames(scenario, world.seed, "tum", 2, color_intrinsics=intr)
         self.calibration: Calibration = self._fr.calibration
 
     def frame(self, k: int, pose: RobotPose, t: float) -> Frame:

@@ -33,7 +33,7 @@ from typing import Callable, Optional
 
 from kinect_nav.errors import DeviceLost, EndOfStream
 from kinect_nav.sim.motion import Unicycle
-from kinect_nav.sim.report import Footprint
+from kinect_nav.sim.report import Footprint, RunEnd
 from kinect_nav.sim.world import SimWorld
 
 log = logging.getLogger(__name__)
@@ -59,7 +59,7 @@ class LockStepClock:
         self.host_seen = host_seen
         self.samples: list[dict] = []
         self.missed_commands = 0
-        self.end: Optional[str] = None
+        self.end: Optional[RunEnd] = None
         self.finished = threading.Event()
         self._step = 0
         self._commands_seen = 0
@@ -109,7 +109,7 @@ class LockStepClock:
                         json.loads(line)
                     except ValueError:
                         log.warning("sim clock: malformed request %r", line[:80])
-                        return
+                        break
                     reply = self.step()
                     try:
                         conn.sendall((json.dumps(reply) + "\n").encode("utf-8"))
@@ -143,7 +143,7 @@ class LockStepClock:
 
     def _reply(self) -> dict:
         s = dict(self.samples[-1]) if self.samples else {}
-        s["end"] = self.end
+        s["end"] = None if self.end is None else self.end.value
         return s
 
     def _check_end(self, s: dict) -> None:
@@ -154,16 +154,16 @@ class LockStepClock:
         elif self._stopped_since is None:
             self._stopped_since = s["t"]
         front = self.footprint.front_y(s["x"], s["y"], s["yaw_rad"])
-        if s["y"] - w.start_y >= w.goal_y - w.start_y and not w.row_end:
-            self.end = "goal reached"
+        if s["y"] >= w.goal_y and not w.row_end:
+            self.end = RunEnd.GOAL
         elif front >= w.end_wall_y:
-            self.end = "end wall hit"
+            self.end = RunEnd.WALL
         elif self._stopped_since is not None and s["t"] - self._stopped_since >= self.end_after_stop_s:
-            self.end = f"stood still {self.end_after_stop_s:g} s"
+            self.end = RunEnd.STOOD_STILL
         elif s["t"] >= self.time_limit_s:
-            self.end = "time limit"
+            self.end = RunEnd.TIME_LIMIT
         if self.end is not None:
-            log.info("sim clock: run over at t = %.1f s (%s)", s["t"], self.end)
+            log.info("sim clock: run over at t = %.1f s (%s)", s["t"], self.end.value)
             self.finished.set()
 
 

@@ -26,11 +26,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import Enum
+from typing import Optional
 
 import cv2
 import numpy as np
 
 from kinect_nav.sim.world import SimWorld
+
+
+class RunEnd(str, Enum):
+    """Why a run is over (the report's ``end``; set by the lock-step clock)."""
+
+    GOAL = "goal reached"
+    STOOD_STILL = "stood still"
+    WALL = "end wall hit"
+    TIME_LIMIT = "time limit"
 
 STEADY_AFTER_M = 2.0
 STUCK_LIMIT_S = 2.0
@@ -86,10 +97,10 @@ def contacts(world: SimWorld, footprint: Footprint, x, y, yaw) -> tuple[np.ndarr
     return row, wall
 
 
-def measure(samples: list[dict], world: SimWorld, footprint: Footprint, dt: float, end: str | None) -> dict:
+def measure(samples: list[dict], world: SimWorld, footprint: Footprint, dt: float, end: Optional[str]) -> dict:
     """The report of one run (see the module docstring); lengths in cm, angles in degrees."""
     if not samples:
-        return {"end": end, "frames": 0}
+        return {"end": None if end is None else RunEnd(end).value, "frames": 0}
     x = np.array([s["x"] for s in samples])
     y = np.array([s["y"] for s in samples])
     yaw = np.array([s["yaw_rad"] for s in samples])
@@ -103,12 +114,12 @@ def measure(samples: list[dict], world: SimWorld, footprint: Footprint, dt: floa
     lengths = [round((b - a) * dt, 3) for a, b in stops]
     final_stop = stops[-1] if stops and stops[-1][1] == len(samples) else None
     front = footprint.front_y(x[-1], y[-1], yaw[-1])
-    ended_still = final_stop is not None and end is not None and end.startswith("stood still")
+    ended_still = final_stop is not None and end == RunEnd.STOOD_STILL
     expected = [final_stop] if (world.row_end and ended_still) else []
     unexpected = [(b - a) * dt for a, b in stops if (a, b) not in expected]
     row_hit, wall_hit = contacts(world, footprint, x, y, yaw)
     out = {
-        "end": end,
+        "end": None if end is None else RunEnd(end).value,
         "frames": len(samples),
         "sim_time_s": round(float(samples[-1]["t"]), 3),
         "distance_made_good_m": round(float(y[-1] - world.start_y), 3),

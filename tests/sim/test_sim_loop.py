@@ -15,6 +15,7 @@ import pytest
 from kinect_nav.config import load_config
 from kinect_nav.errors import ConfigError
 from kinect_nav.sim.capture import SimSource
+from kinect_nav.sim.report import RunEnd
 from kinect_nav.sim.runner import run_sim
 
 SHORT = ["capture.sim.width=160", "capture.sim.height=120", "capture.sim.fps=5", "capture.sim.row_length_m=1.0",
@@ -34,7 +35,7 @@ def two_runs(tmp_path_factory):
 
 def test_a_short_row_through_the_whole_loop(two_runs):
     (report, out), _ = two_runs
-    assert report["end"] == "goal reached" and report["distance_made_good_m"] >= 1.0
+    assert report["end"] == RunEnd.GOAL and report["distance_made_good_m"] >= 1.0
     steps = trajectory(out)
     assert [s["step"] for s in steps] == list(range(len(steps)))
     assert [s["t"] for s in steps] == pytest.approx([k * 0.2 for k in range(len(steps))])

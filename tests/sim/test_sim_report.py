@@ -8,7 +8,7 @@ import cv2
 import pytest
 
 from kinect_nav.config import load_config
-from kinect_nav.sim.report import Footprint, draw, measure
+from kinect_nav.sim.report import Footprint, RunEnd, draw, measure
 from kinect_nav.sim.world import SimWorld, world_from_config
 
 DT = 0.1
@@ -31,7 +31,7 @@ def test_cross_track_overall_and_after_two_metres():
     w = world()
     n = 101                                        # 0 .. 4 m at 0.4 m/s
     xs = [0.10 if k * DT * 0.4 < 2.0 else -0.01 for k in range(n)]
-    r = measure(samples(xs, [0.4] * n), w, Footprint(), DT, "goal reached")
+    r = measure(samples(xs, [0.4] * n), w, Footprint(), DT, RunEnd.GOAL)
     assert r["cross_track_steady_cm"] == {"mean": 1.0, "p95": 1.0, "max": 1.0}
     assert r["cross_track_cm"]["max"] == 10.0 and 1.0 < r["cross_track_cm"]["mean"] < 10.0
     assert r["distance_made_good_m"] == pytest.approx(4.0)
@@ -40,7 +40,7 @@ def test_cross_track_overall_and_after_two_metres():
 
 def test_stops_are_counted_with_their_length_and_a_long_one_is_stuck():
     vs = [0.0] + [0.4] * 10 + [0.0] * 5 + [0.4] * 10 + [0.0] * 25 + [0.4] * 5
-    r = measure(samples([0.0] * len(vs), vs), world(), Footprint(), DT, "goal reached")
+    r = measure(samples([0.0] * len(vs), vs), world(), Footprint(), DT, RunEnd.GOAL)
     assert r["stops"] == 2                        # the first sample (before any command) is no stop
     assert r["stop_lengths_s"] == [0.5, 2.5]
     assert r["stuck_s"] == 2.5 and r["stuck"]
@@ -50,7 +50,7 @@ def test_the_footprint_touching_a_row_is_a_collision():
     w = world()                                    # corridor 0.9 m, footprint 0.5 m wide: 0.2 m each side
     fp = Footprint(0.7, 0.5, 0.0)
     xs = [0.0] * 5 + [0.21] * 3 + [0.0] * 5 + [-0.25] * 2
-    r = measure(samples(xs, [0.4] * len(xs)), w, fp, DT, "goal reached")
+    r = measure(samples(xs, [0.4] * len(xs)), w, fp, DT, RunEnd.GOAL)
     assert r["collisions"] == 2 and r["collision_steps"] == 5
     turned = fp.corners(0.0, 1.0, math.radians(40))   # turned in place: the rear corner swings out
     assert abs(turned[..., 0]).max() > w.half_width
@@ -60,10 +60,10 @@ def test_row_end_stop_before_the_wall_is_not_stuck():
     w = world(row_end=True)
     assert w.scene.row_end == 8.0 and w.end_wall_y == pytest.approx(10.5)
     vs = [0.0] + [0.4] * 200 + [0.0] * 30           # drives 8 m, then stands still 3 s
-    r = measure(samples([0.0] * len(vs), vs), w, Footprint(), DT, "stood still 3 s")
+    r = measure(samples([0.0] * len(vs), vs), w, Footprint(), DT, RunEnd.STOOD_STILL)
     assert r["stopped_before_wall"] and not r["stuck"] and r["wall_clearance_m"] == pytest.approx(2.5)
     vs = [0.0] + [0.4] * 264                        # never stops: through the wall
-    r = measure(samples([0.0] * len(vs), vs), w, Footprint(), DT, "end wall hit")
+    r = measure(samples([0.0] * len(vs), vs), w, Footprint(), DT, RunEnd.WALL)
     assert not r["stopped_before_wall"] and r["wall_hit"] and r["collisions"] == 1
 
 

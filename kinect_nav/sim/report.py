@@ -15,8 +15,8 @@ position and the robot's heading, the forward speed of the command in effect)
 * collisions: steps where the robot's footprint (:class:`Footprint`) touches a row
   (a corner at or beyond the rows' inner face, |X| >= corridor width / 2, within
   the rows' extent) or the end wall;
-* at a row end: whether the run ended standing still before the wall, and the
-  clearance from the footprint's front to the wall.
+* at a row end: whether the run ended standing still under a STOP (not the
+  failsafe) before the wall, and the clearance from the footprint's front to the wall.
 
 :func:`draw` makes the top-down PNG (OpenCV): the corridor, the rows, the
 trajectory coloured by speed, the footprint every metre, stops and contacts.
@@ -114,6 +114,7 @@ def measure(samples: list[dict], world: SimWorld, footprint: Footprint, dt: floa
     lengths = [round((b - a) * dt, 3) for a, b in stops]
     final_stop = stops[-1] if stops and stops[-1][1] == len(samples) else None
     front = footprint.front_y(x[-1], y[-1], yaw[-1])
+    final_command = samples[-1].get("command", "")
     ended_still = final_stop is not None and end == RunEnd.STOOD_STILL
     expected = [final_stop] if (world.row_end and ended_still) else []
     unexpected = [(b - a) * dt for a, b in stops if (a, b) not in expected]
@@ -137,7 +138,8 @@ def measure(samples: list[dict], world: SimWorld, footprint: Footprint, dt: floa
         "wall_hit": bool(wall_hit.any()),
     }
     if world.row_end:
-        out["stopped_before_wall"] = bool(ended_still and not wall_hit.any())
+        out["final_command"] = final_command
+        out["stopped_before_wall"] = bool(ended_still and final_command.startswith("stop") and not wall_hit.any())
         out["wall_clearance_m"] = round(world.end_wall_y - front, 3)
     return out
 

@@ -22,7 +22,7 @@ def world(row_end=False, length=8.0):
 def samples(xs, vs, y0=0.0):
     out, y = [], y0
     for k, (x, v) in enumerate(zip(xs, vs)):
-        out.append({"t": k * DT, "x": x, "y": y, "yaw_rad": 0.0, "v": v})
+        out.append({"t": k * DT, "x": x, "y": y, "yaw_rad": 0.0, "v": v, "command": "drive" if v else "stop(1)"})
         y += v * DT
     return out
 
@@ -62,6 +62,9 @@ def test_row_end_stop_before_the_wall_is_not_stuck():
     vs = [0.0] + [0.4] * 200 + [0.0] * 30           # drives 8 m, then stands still 3 s
     r = measure(samples([0.0] * len(vs), vs), w, Footprint(), DT, RunEnd.STOOD_STILL)
     assert r["stopped_before_wall"] and not r["stuck"] and r["wall_clearance_m"] == pytest.approx(2.5)
+    halted = samples([0.0] * len(vs), vs)
+    halted[-1]["command"] = "failsafe"              # halted by the failsafe, not a STOP: not a row end done right
+    assert not measure(halted, w, Footprint(), DT, RunEnd.STOOD_STILL)["stopped_before_wall"]
     vs = [0.0] + [0.4] * 264                        # never stops: through the wall
     r = measure(samples([0.0] * len(vs), vs), w, Footprint(), DT, RunEnd.WALL)
     assert not r["stopped_before_wall"] and r["wall_hit"] and r["collisions"] == 1

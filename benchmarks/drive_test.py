@@ -10,8 +10,8 @@ before the wall.  Prints one line per row and a table, and checks the targets:
     no stop longer than 2 s (stuck) before the goal, every row end stopped before the wall.
 
 Rows: the named scenarios of ROWS below; with ``--random N``, N randomised rows
-from the synthetic scene generator (``kinect_nav.synth.scenarios.random_scenario(seed,
-index)``, when it exists).  Results are deterministic for a seed (lock-step clock,
+from the synthetic scene generator (``kinect_nav.synth.randomized.random_scenario(seed,
+index)``, once it exists).  Results are deterministic for a seed (lock-step clock,
 docs/sim.md); the wall time is not a result.
 
     .venv/bin/python benchmarks/drive_test.py                        # the default rows, out/drive-test/
@@ -70,15 +70,19 @@ def _job(args) -> dict:
 
 
 def _random_rows(n: int, seed: int) -> list:
-    from kinect_nav.synth import scenarios as SC
-
-    make = getattr(SC, "random_scenario", None)
-    if make is None:
-        sys.exit("drive_test: --random needs kinect_nav.synth.scenarios.random_scenario(seed, index), "
+    """N positive scenarios of the random suite of ``seed`` (negative draws are skipped)."""
+    try:
+        from kinect_nav.synth.randomized import random_scenario
+    except ImportError:
+        sys.exit("drive_test: --random needs kinect_nav.synth.randomized.random_scenario(seed, index), "
                  "which this tree does not have yet; use the named rows")
-    rows = []
-    for i in range(n):
-        sc = make(seed, i)
+    rows, index = [], 0
+    while len(rows) < n:
+        sc = random_scenario(seed, index)
+        index += 1
+        if not sc.positive:
+            continue
+        i = len(rows)
         sign = 1 if i % 2 == 0 else -1
         rows.append((sc.name, sign * 0.08, sign * (-1) ** (i // 2) * 5.0, i == n - 1, sc))
     return rows

@@ -9,6 +9,8 @@ Frames are TUM-style: depth registered to colour in metres, one render per frame
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from kinect_nav.geometry import TUM_DEFAULT_INTRINSICS
@@ -40,19 +42,25 @@ class PoseRenderer:
             return [Pose(world.start_x, world.start_y, world.start_yaw_rad, mount),
                     Pose(0.0, min(world.goal_y, world.scene.row_end), 0.0, mount)]
 
-        # positive=False: the world sets the rows' extent itself, the synth renderer must not lengthen them
+        # positive=False: the world sets the rows' extent itself, the synth renderer must not lengthen them;
+        # continuous (where the synth tree has it): auto-exposure follows with lag, as on a drive
+        extra = {"continuous": True} if "continuous" in {f.name for f in dataclasses.fields(SC.Scenario)} else {}
         scenario = SC.Scenario(world.name, world.family, "simulated row", scene=world.scene, mount=world.mount,
                                poses=span, depth=world.depth, colour=world.colour, positive=False,
-                               exposure_jitter=world.exposure_jitter, wb_jitter=world.wb_jitter)
+                               exposure_jitter=world.exposure_jitter, wb_jitter=world.wb_jitter, **extra)
         self._fr = _PoseFrames(scenario, world.seed, "tum", 2, color_intrinsics=intr)
         self.calibration: Calibration = self._fr.calibration
 
     def frame(self, k: int, pose: RobotPose, t: float) -> Frame:
         fr = self._fr
-        if len(fr.poses) <= k:
-            fr.poses.extend([None] * (k + 1 - len(fr.poses)))
-        fr.poses[k] = Pose(pose.x, pose.y, pose.yaw_rad, self.world.mount)
-        out = fr.frame(k)
-        fr.poses[k] = None
+        p = Pose(pose.x, pose.y, pose.yaw_rad, self.world.mount)
+        if hasattr(fr, "render_pose"):      # the synth renderer's own entry point for any pose
+            out = fr.render_pose(p, k)
+        else:
+            if len(fr.poses) <= k:
+                fr.poses.extend([None] * (k + 1 - len(fr.poses)))
+            fr.poses[k] = p
+            out = fr.frame(k)
+            fr.poses[k] = None
         return Frame(index=k, timestamp=float(t), color=out["color"], depth=out["depth"].astype(np.float32),
                      accel=out["accel"], depth_timestamp=float(t), source=f"sim:{k}")

@@ -183,8 +183,8 @@ def draw(samples: list[dict], world: SimWorld, footprint: Footprint, path: str, 
         cv2.putText(img, f"{m}", (u - 4, H - 3), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
     row_hit, wall_hit = contacts(world, footprint, x, y, yaw)
     next_m = math.ceil(world.start_y)
-    for i in range(len(samples)):   # footprints every metre, and where they touch
-        if y[i] >= next_m or row_hit[i] or wall_hit[i]:
+    for i in range(len(samples)):   # footprints every metre, at the end, and where they touch
+        if y[i] >= next_m or row_hit[i] or wall_hit[i] or i == len(samples) - 1:
             c = footprint.corners(x[i], y[i], yaw[i])
             col = (0, 0, 220) if (row_hit[i] or wall_hit[i]) else (150, 110, 60)
             cv2.polylines(img, [pts(to_px(c[:, 0], c[:, 1]))], True, col, 1, cv2.LINE_AA)

@@ -6,7 +6,7 @@
 
 # where RGB-D frames come from
 capture:
-  # where frames come from: files (a recording), freenect (Kinect v1 via libfreenect), openni2 [one of files, freenect, openni2]
+  # where frames come from: files (a recording), freenect (Kinect v1 via libfreenect), openni2, sim (a synthetic row rendered from the simulated robot's pose, kinect-nav sim) [one of files, freenect, openni2, sim]
   backend: files
   # files backend: the recording directory (TUM or fakenect layout)
   path: ''
@@ -30,6 +30,49 @@ capture:
   depth_topic: ''
   # files backend, ROS bag: the colour camera's CameraInfo topic (empty = chosen automatically)
   info_topic: ''
+
+  # sim backend and kinect-nav sim: the simulated row, robot and clock (docs/sim.md)
+  sim:
+    # the synthetic scenario (kinect-nav synth --list) whose scene, mount and sensor models the simulated row uses
+    scenario: paper_concrete
+    # scene seed: the same seed gives the same row and the same run [range 0..2147483647]
+    seed: 0
+    # distance to drive from the start pose (the run's goal) [m; range 0.2..200.0]
+    row_length_m: 8.0
+    # the rows end (then the end wall) just past the goal: the robot must stop before the wall
+    row_end: false
+    # start pose: left of the centre line [m; range -1.0..1.0]
+    start_offset_m: 0.08
+    # start pose: turned left of the corridor direction [deg; range -45.0..45.0]
+    start_yaw_deg: 5.0
+    # simulated frame rate: the pose advances 1/fps of simulated time per frame [Hz; range 0.5..60.0]
+    fps: 10.0
+    # rendered image width (the Kinect's intrinsics scaled to it) [px; range 64..1280]
+    width: 640
+    # rendered image height [px; range 48..960]
+    height: 480
+    # robot cruise speed: it drives at min(this, the DRIVE's speed limit) [m/s; range 0.0..3.0]
+    speed_m_s: 0.4
+    # steering law: yaw rate per radian of DRIVE heading [1/s; range 0.0..50.0]
+    gain_heading: 1.5
+    # steering law: yaw rate per metre of DRIVE offset [rad/(m s); range 0.0..50.0]
+    gain_offset: 2.0
+    # steering law: the yaw rate is clipped to +- this [deg/s; range 0.1..360.0]
+    max_yaw_rate_deg_s: 30.0
+    # robot footprint along its heading (collision check) [m; range 0.05..5.0]
+    footprint_length_m: 0.7
+    # robot footprint across (collision check) [m; range 0.05..5.0]
+    footprint_width_m: 0.5
+    # the camera ahead of the footprint's front edge (negative: behind it) [m; range -5.0..5.0]
+    camera_ahead_m: 0.0
+    # a run ends once the robot has stood still this long (simulated time) [s; range 0.1..600.0]
+    end_after_stop_s: 3.0
+    # lock-step: longest wait (wall clock) for the command of a frame before the simulated clock goes on without it [s; range 0.05..600.0]
+    step_timeout_s: 10.0
+    # set by kinect-nav sim: the JSON scene description the sim capture backend renders
+    world: ''
+    # set by kinect-nav sim: the lock-step clock's Unix socket
+    socket: ''
 
 # the Kinect and its mount
 sensor:
@@ -148,24 +191,12 @@ detect:
   foot_fallback: true
   # full mode: foot_fallback needs this share of the side's foot points on one line [range 0.0..1.0]
   foot_fallback_inliers: 0.5
-  # full mode: an edge with a row's faces standing inward of it (floor seen through a gap in the row) moves onto their line
-  inner_row_line: true
-  # full mode: inner_row_line needs this share of the inward foot points on one line [range 0.0..1.0]
-  inner_line_inliers: 0.5
-  # full mode: the inner line and the edge must meet this close to the horizon (parallel on the floor) [px; range 1.0..500.0]
-  inner_line_horizon_px: 25.0
   # full mode: each edge takes the Canny pixels right on its line beyond the pixels found, up to the horizon and down to the image's bottom
   extend_edges: true
   # full mode: extend_edges takes Canny pixels this close to the line [px; range 0.0..10.0]
   extend_tolerance_px: 1.5
   # full mode: extend_edges stops this far below the horizon (both edges meet there) [px; range 0.0..200.0]
   extend_horizon_gap_px: 12.0
-  # full mode: the inner row line ignores foot points with floor just outward of them (under something hanging over visible floor, not a face's foot)
-  foot_on_boundary: true
-  # full mode: when the two edge lines do not meet on the horizon (or one is missing), the weaker side is refitted through the stronger one's vanishing point
-  vanishing_rescue: true
-  # full mode: with no faces inward of an edge, the line of all its foot points is the inner-row-line candidate when it differs from the edge
-  foot_line_candidate: true
   # full mode: foot points within this of the edge line are its candidates [px; range 1.0..100.0]
   foot_band_px: 12.0
   # full mode: move each edge, row by row, onto the colour step where the floor begins (near its line) and refit the line there
@@ -186,6 +217,22 @@ detect:
   min_edge_pixels: 30
   # an edge's line fit needs this fraction of its pixels as inliers [range 0.0..1.0]
   min_inlier_ratio: 0.3
+  # full mode: verify every proposed edge pair in the floor plane (on the floor, parallel, width in range, one material inside, different outside) and steer only by the best verified pair
+  verify: true
+  # full mode: an edge line's points must stand within this of the floor plane [m; range 0.005..0.5]
+  verify_line_height_m: 0.06
+  # full mode: share of an edge line's depth-valid points on the floor for it to be an edge [range 0.0..1.0]
+  verify_min_on_floor: 0.6
+  # full mode: the two edges of a pair meet at most this angle on the floor [deg; range 0.1..45.0]
+  verify_max_angle_deg: 5.0
+  # full mode: a pair scoring below this is not a corridor (no edges) [range 0.0..1.0]
+  verify_min_score: 0.2
+  # full mode: long straight Canny segments on the floor are edge proposals (material changes at floor height)
+  floor_segments: true
+  # full mode: where this frame's floor differs from the calibrated mount by more than this in tilt or roll, this frame's floor is used [deg; range 0.0..45.0]
+  mount_drift_deg: 1.0
+  # full mode: the same for the mount height [m; range 0.0..1.0]
+  mount_drift_m: 0.03
 
 # heading/offset estimate, confidence, temporal filter
 steering:

@@ -89,3 +89,7 @@ class RecordingUnavailable(RecordingError, BackendUnavailable):
     does not appear later."""
 
     retryable = False
+
+
+class SimError(KinectNavError):
+    """A closed-loop simulation (``kinect-nav sim``) could not run to its end."""

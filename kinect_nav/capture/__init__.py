@@ -6,7 +6,8 @@
 
 * ``files``: a recording (TUM or fakenect layout), paced or not, looping or not;
 * ``freenect``: a Kinect v1 through libfreenect (ctypes; also fakenect playback);
-* ``openni2``: OpenNI2 devices through the ``openni`` package and libOpenNI2.
+* ``openni2``: OpenNI2 devices through the ``openni`` package and libOpenNI2;
+* ``sim``: frames rendered from a simulated robot's pose (``kinect-nav sim``, docs/sim.md).
 
 **Adding a backend** is one class and one registry entry: a
 :class:`~kinect_nav.capture.base.CaptureSource` subclass with the classmethod
@@ -45,6 +46,7 @@ BACKENDS: dict[str, Union[str, type]] = {
     "files": "kinect_nav.capture.files:FilesSource",
     "freenect": "kinect_nav.capture.freenect:FreenectSource",
     "openni2": "kinect_nav.capture.openni2:OpenNI2Source",
+    "sim": "kinect_nav.sim.capture:SimSource",
 }
 
 

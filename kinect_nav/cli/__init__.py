@@ -32,6 +32,7 @@ COMMANDS = [
     "mock_controller",
     "link_test",
     "config_cmd",
+    "sim",
 ]
 
 log = logging.getLogger(__name__)

@@ -199,6 +199,8 @@ def _texture_ratio(a: np.ndarray, b: np.ndarray) -> float:
     """How many times more textured one sample set (4th column) is than the other (1 = alike)."""
     if a.shape[1] < 4 or b.shape[1] < 4:
         return 1.0
+    if _saturated(np.median(a[:, :3], axis=0)) or _saturated(np.median(b[:, :3], axis=0)):
+        return 1.0   # clipped by the sun: no texture left to compare
     ta, tb = float(np.median(a[:, 3])) + 0.01, float(np.median(b[:, 3])) + 0.01
     return max(ta, tb) / min(ta, tb)
 
@@ -234,10 +236,23 @@ def _same_mask(samples: np.ndarray, ref: np.ndarray) -> np.ndarray:
     dc = np.abs(c - cr).sum(axis=1)
     q = L / Lr[0]
     same = (dc < 0.06) & (q > 0.25) & (q < 1.25)
-    if samples.shape[1] >= 4:
+    if samples.shape[1] >= 4 and not _saturated(ref[:3]):
         t = (samples[:, 3] + 0.01) / (float(ref[3]) + 0.01)
-        same &= (t < TEXTURE_RATIO * 1.5) & (t > 1.0 / (TEXTURE_RATIO * 1.5))
+        same &= ((t < TEXTURE_RATIO * 1.5) & (t > 1.0 / (TEXTURE_RATIO * 1.5))) | \
+            (samples[:, :3].max(axis=1) >= SATURATED)
     return same
+
+
+#: what a shadow-like step (darker, same chromaticity and texture) beyond an edge is worth as evidence
+#: that the floor ends there: a cast shadow along the corridor is not an edge, a darker material may be
+SHADOW_EVIDENCE = 0.1
+
+#: a colour channel at or above this (of 255) is clipped: its texture and chromaticity are lost
+SATURATED = 245
+
+
+def _saturated(rgb) -> bool:
+    return float(np.max(rgb)) >= SATURATED
 
 
 #: a texture contrast this many times another's is another surface (not a shadow of it)
@@ -372,7 +387,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         # what stands there: depth above the floor (a face, a bench, foliage hiding the floor)
         stands = float(np.mean((dvo & (ho > np.float32(0.03)))[ins]))
         rel = appearance_relation(cin, colo[ins])
-        ev = {"different": 1.0, "shadow": 0.35, "same": 0.0}[rel]
+        ev = {"different": 1.0, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
         outside.append(max(ev, min(1.0, stands / 0.4)))
     out_term = math.sqrt(max(outside[0], 0.05) * max(outside[1], 0.05))
     # another long floor line running parallel inside the pair: a material boundary inside

@@ -14,15 +14,21 @@ plane is fitted automatically and robustly (docs/capture.md has the details):
    step); this also excludes planes through the camera centre;
 3. RANSAC, vectorised: ``iterations`` random point triples (half of them local:
    neighbours in the image), scored on a random subset in blocks; only
-   floor-like planes (normal within 60 deg of the camera's up, camera above it),
-   and points well below a candidate count against it (the floor is the lowest
-   large plane);
-4. refinement: weighted least squares rounds over the inliers, the band narrowed
-   to the noise seen below the plane (clutter lies above the floor);
-5. the mount: :func:`kinect_nav.geometry.mount_from_floor_plane`; the residual
+   floor-like planes (normal within 60 deg of the seed mount's up -- the
+   configured mount, a loose prior only; the camera's -y without one -- camera
+   above it), and points well below a candidate count against it (the floor is
+   the lowest large plane);
+4. refinement by SVD (weighted least squares) on the inliers, iterated to
+   convergence with a shrinking band: the band narrows to three times the noise
+   scale seen below the plane (clutter lies above the floor, noise on both
+   sides);
+5. the floor, not a raised plane: when a large share of the points lies
+   clearly below the fitted plane (a bench, a cart top), a plane is fitted to
+   those; if it is floor-like and large, it is the floor;
+6. the mount: :func:`kinect_nav.geometry.mount_from_floor_plane`; the residual
    is the RMS point-to-plane distance of the inliers (mm), the inlier share
    is inliers / candidate points;
-6. with accelerometer samples in the frames, the tilt and roll from gravity
+7. with accelerometer samples in the frames, the tilt and roll from gravity
    (:func:`kinect_nav.capture.kinect_motor.accel_to_tilt_roll`) are compared;
    a disagreement above 2 deg is a warning (a bad fit, or a sensor not at rest).
 """
@@ -49,6 +55,10 @@ ACCEL_WARN_DEG = 2.0
 BELOW_PENALTY = 2
 #: depth range of the points used (farther, the Kinect's depth step exceeds 8 cm)
 Z_MIN, Z_MAX = 0.4, 5.0
+#: a plane below the fitted one is the floor when it holds at least this share of the points
+FLOOR_MIN_SHARE = 0.1
+#: RANSAC planes are floor-like when their normal is within this of the seed mount's up
+SEED_CONE_DEG = 60.0
 
 
 @dataclass
@@ -104,8 +114,18 @@ def floor_candidates(depth: np.ndarray, intr: Intrinsics, lower_fraction: float 
     return (rays[ok] * zs[ok][:, None]).astype(np.float64)
 
 
+def seed_up(mount_seed: Optional[Mount]) -> np.ndarray:
+    """The loose prior: world up in camera coordinates for the seed mount (camera -y when none)."""
+    if mount_seed is None:
+        return np.array([0.0, -1.0, 0.0])
+    return mount_seed.world_to_camera() @ np.array([0.0, 0.0, 1.0])
+
+
 def _ransac(P: np.ndarray, threshold_m: float, iterations: int, rng: np.random.Generator,
-            eval_points: int = 4000) -> tuple[np.ndarray, float, int]:
+            eval_points: int = 4000, up: Optional[np.ndarray] = None) -> tuple[np.ndarray, float, int]:
+    """The RANSAC plane: floor-like (normal within SEED_CONE_DEG of ``up``, camera above it),
+    scored by its inliers less BELOW_PENALTY per point clearly below it."""
+    up = seed_up(None) if up is None else up
     m = len(P)
     Q = P[rng.choice(m, size=min(m, eval_points), replace=False)]
     thr_q = sigma_z(Q[:, 2], threshold_m)
@@ -125,7 +145,7 @@ def _ransac(P: np.ndarray, threshold_m: float, iterations: int, rng: np.random.G
     n[good] /= norm[good, None]
     n[n[:, 1] > 0] *= -1.0                      # point up (camera -y)
     d = -np.einsum("ij,ij->i", n, a)
-    good &= (-n[:, 1] > 0.5) & (d > 0.05)       # within 60 deg of up, camera above the plane
+    good &= (n @ up > math.cos(math.radians(SEED_CONE_DEG))) & (d > 0.05)  # floor-like, camera above it
     if not good.any():
         raise CalibrationError("no floor-like plane among the candidate points "
                                "(is the floor visible in the lower part of the image?)")
@@ -157,48 +177,89 @@ def _residuals(P: np.ndarray, n, d):
     return r, rz
 
 
-def _refine(P: np.ndarray, n: np.ndarray, d: float, threshold_m: float, rounds: int = 4):
-    """Weighted LS rounds.  After the first, the band is narrowed to the noise actually
-    seen: residuals along the ray normalised by the depth model, u = r_z / sigma_z(z), have their scale
-    estimated from the points BELOW the plane only (clutter -- weeds, plant feet, rails --
-    lies above the floor, only noise lies below), and the band becomes |u| < 3 scale
-    (never wider than the initial threshold)."""
+def plane_svd(X: np.ndarray, w: Optional[np.ndarray] = None) -> tuple[np.ndarray, float]:
+    """Least-squares plane (n, d) with n . p + d = 0 through points X (N, 3): the singular
+    vector of the smallest singular value of the (weighted) centred points; n points up
+    (camera -y)."""
+    w = np.ones(len(X)) if w is None else w
+    c = (X * w[:, None]).sum(0) / w.sum()
+    _, _, vt = np.linalg.svd((X - c) * np.sqrt(w)[:, None], full_matrices=False)
+    n = vt[-1]
+    if n[1] > 0:
+        n = -n
+    return n, float(-n @ c)
+
+
+def _refine(P: np.ndarray, n: np.ndarray, d: float, threshold_m: float, max_rounds: int = 12):
+    """SVD refinement on the inliers with a shrinking band, to convergence.
+
+    Residuals along the ray normalised by the depth-noise model, ``u = r_z / sigma_z(z)``;
+    the band is ``|u| < k`` with k = 1 (the RANSAC band) at first.  Each round fits the plane
+    to the inliers by weighted SVD (weight 1 / (the depth noise projected on the normal)^2:
+    near points are the precise ones), then re-estimates the noise scale from the inliers
+    *below* the plane only (clutter -- weeds, trays, plant feet, rails -- lies above the
+    floor, noise on both sides): ``s = 1.4826 * median |u|`` of those, and the band shrinks
+    to ``k = 3 s`` (never widening, never below 0.15).  It stops when the plane moves by less
+    than 1e-6 (normal) and 0.01 mm (offset) with the band unchanged."""
     thr0 = sigma_z(P[:, 2], threshold_m)
     rays = P / P[:, 2:3]
-    thr = thr0
-    factor = 1.0
-    inl = None
-    for it in range(rounds):
+    k = 1.0
+    for _ in range(max_rounds):
         r, rz = _residuals(P, n, d)
         u = rz / thr0
-        if it > 0:
-            below = u[(r < 0) & (np.abs(u) < 1.0)]
-            if below.size >= 50:
-                scale = float(np.sqrt(np.mean(below * below)))
-                factor = min(1.0, max(3.0 * scale, 0.15))
-                thr = thr0 * factor
-        inl = np.abs(rz) < thr
+        inl = np.abs(u) < k
         if inl.sum() < 3:
             break
-        # weights: 1 / (the depth noise projected on the normal)^2, with this round's normal
         proj = np.maximum(np.abs(rays[inl] @ n), 0.02)
-        X, w = P[inl], 1.0 / (thr0[inl] * proj) ** 2
-        c = (X * w[:, None]).sum(0) / w.sum()
-        Y = X - c
-        C = (Y * w[:, None]).T @ Y
-        evals, evecs = np.linalg.eigh(C)
-        n = evecs[:, 0]
-        if n[1] > 0:
-            n = -n
-        d = float(-n @ c)
-    inl = np.abs(_residuals(P, n, d)[1]) < thr
-    return n, d, inl, factor
+        n_new, d_new = plane_svd(P[inl], 1.0 / (thr0[inl] * proj) ** 2)
+        moved = float(np.linalg.norm(n_new - n)) > 1e-6 or abs(d_new - d) > 1e-5
+        n, d = n_new, d_new
+        r, rz = _residuals(P, n, d)
+        u = rz / thr0
+        below = u[(r < 0) & (np.abs(u) < k)]
+        k_new = k
+        if below.size >= 50:
+            k_new = min(k, max(3.0 * 1.4826 * float(np.median(np.abs(below))), 0.15))
+        shrunk = k_new < 0.98 * k
+        k = k_new
+        if not moved and not shrunk:
+            break
+    inl = np.abs(_residuals(P, n, d)[1]) < thr0 * k
+    return n, d, inl, k
+
+
+def _floor_below(P: np.ndarray, n: np.ndarray, d: float, inl: np.ndarray, threshold_m: float,
+                 iterations: int, rng: np.random.Generator, up: np.ndarray):
+    """The floor is the lowest large plane roughly below the camera: when many points lie
+    clearly below the fitted plane (a bench top, a cart's top or a raised bed won), fit a
+    plane to those alone; it replaces the first when it is floor-like, at least 3 cm lower
+    and large (at least FLOOR_MIN_SHARE of the candidate points).  Returns the replacement
+    (n, d) or None."""
+    r, rz = _residuals(P, n, d)
+    below = (r < 0) & (np.abs(rz) > 3.0 * sigma_z(P[:, 2], threshold_m))
+    if below.sum() < max(100, 0.15 * inl.sum()):
+        return None
+    try:
+        n2, d2, _ = _ransac(P[below], threshold_m, iterations, rng, up=up)
+    except CalibrationError:
+        return None
+    support = np.abs(_residuals(P, n2, d2)[1]) < sigma_z(P[:, 2], threshold_m)
+    if d2 > d + 0.03 and support.sum() >= max(100, FLOOR_MIN_SHARE * len(P)):
+        return n2, d2
+    return None
 
 
 def fit_floor(frames: Iterable[Frame], intr: Intrinsics, *, lower_fraction: float = 0.5,
               threshold_m: float = 0.015, iterations: int = 2000, points_per_frame: int = 30000,
-              seed: int = 0) -> FloorFit:
-    """Fit the floor plane over the frames (those with depth) and derive the mount."""
+              seed: int = 0, mount_seed: Optional[Mount] = None) -> FloorFit:
+    """Fit the floor plane over the frames (those with depth) and derive the mount.
+
+    The points of every frame are pooled in the camera frame (a rigid mount sees the floor
+    as one plane there), a RANSAC plane seeds the fit, :func:`_refine` refines it by SVD
+    with a shrinking band, :func:`_floor_below` makes sure no raised plane won over the
+    floor, and :func:`kinect_nav.geometry.mount_from_floor_plane` turns the plane into
+    height, tilt and roll (recordings.md's composition: tilt about the left axis, then roll
+    about the tilted optical axis)."""
     clouds, accels, used = [], [], 0
     for f in frames:
         if not f.ok or f.depth is None:
@@ -218,10 +279,20 @@ def fit_floor(frames: Iterable[Frame], intr: Intrinsics, *, lower_fraction: floa
     if len(P) < 100:
         raise CalibrationError(f"only {len(P)} depth points in the lower part of the image; need at least 100")
     rng = np.random.default_rng(seed)
-    n, d, _ = _ransac(P, threshold_m, iterations, rng)
+    up = seed_up(mount_seed)
+    n, d, _ = _ransac(P, threshold_m, iterations, rng, up=up)
     n, d, inl, band_scale = _refine(P, n, d, threshold_m)
+    lower = _floor_below(P, n, d, inl, threshold_m, iterations, rng, up)
+    if lower is not None:
+        log.info("calibrate: a raised plane %.2f m above a larger floor below it: using the floor",
+                 lower[1] - d)
+        n, d, inl, band_scale = _refine(P, *lower, threshold_m)
     if inl.sum() < 50:
         raise CalibrationError(f"the floor plane has only {int(inl.sum())} inlier points")
+    off_seed = math.degrees(math.acos(max(-1.0, min(1.0, float(n @ up)))))
+    if off_seed > SEED_CONE_DEG:
+        raise CalibrationError(f"the fitted plane is {off_seed:.0f} deg from the seed mount's up "
+                               f"(> {SEED_CONE_DEG:g}): not floor-like; set sensor.mount near the real mount")
     res = P[inl] @ n + d
     mount = mount_from_floor_plane(n, d)
     fit = FloorFit(normal=n, d=d, mount=mount, rms_mm=float(np.sqrt(np.mean(res * res)) * 1000.0),

@@ -269,3 +269,51 @@ def test_known_mount_from_synth_scenarios(tmp_path, scenario, layout, capsys):
     assert fit.mount.tilt_down_deg == pytest.approx(truth["tilt_down_deg"], abs=0.5)
     assert fit.mount.roll_deg == pytest.approx(truth["roll_deg"], abs=0.5)
     assert fit.inlier_share > (0.03 if scenario == "neg_cart" else 0.2)
+
+
+# --------------------------------------------------------------------------- the floor, not a raised plane; the seed
+
+
+def _platform_depth(intr: Intrinsics, mount: Mount, platform_h: float, half_width: float) -> np.ndarray:
+    """z-depth of a floor with a wide raised platform (|X| < half_width, from 0.3 m ahead) that
+    hides most of the floor in the lower image; the floor shows on either side."""
+    rays = intr.rays().astype(np.float64)
+    world = rays @ mount.camera_to_world().T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_floor = -mount.height_m / world[..., 2]
+        t_top = (-mount.height_m + platform_h) / world[..., 2]
+    X, Y = world[..., 0] * t_top, world[..., 1] * t_top
+    on_top = (t_top > 0) & (np.abs(X) < half_width) & (Y > 0.3)
+    t = np.where(on_top, t_top, np.where(t_floor > 0, t_floor, 0.0))
+    t[~np.isfinite(t) | (t > 7.0)] = 0.0
+    z = t * rays[..., 2]
+    z += np.random.default_rng(2).normal(0.0, 1.0, z.shape) * 0.002 * (z > 0)
+    return z.astype(np.float32)
+
+
+def test_the_floor_wins_over_a_larger_raised_platform():
+    intr = TUM_DEFAULT_INTRINSICS
+    mount = Mount(0.9, 25.0, 3.0)
+    depth = _platform_depth(intr, mount, platform_h=0.3, half_width=0.45)
+    heights = world_heights(depth, intr, mount)
+    lower = depth[240:] > 0
+    top_share = (np.abs(heights[240:] + 0.6) < 0.02)[lower].mean()   # of the bottom half (fitted)
+    assert top_share > 0.7                                    # the platform is the larger plane
+    fit = fit_floor([Frame(0, 0.0, depth=depth)], intr)
+    assert fit.mount.height_m == pytest.approx(0.9, abs=0.007)
+    assert fit.mount.tilt_down_deg == pytest.approx(25.0, abs=0.4)
+    assert fit.mount.roll_deg == pytest.approx(3.0, abs=0.4)
+
+
+def test_a_steep_mount_needs_its_seed():
+    """Floor-like means within 60 deg of the seed mount's up: a sensor looking 70 deg down
+    is found from a seed near it, and refused from the level default."""
+    intr = TUM_DEFAULT_INTRINSICS
+    mount = Mount(0.6, 70.0, 0.0)
+    n_c, d = plane_of(mount)
+    depth = render_scene(intr, n_c, d, mount, np.random.default_rng(4))
+    with pytest.raises(CalibrationError, match="floor-like"):
+        fit_floor([Frame(0, 0.0, depth=depth)], intr)
+    fit = fit_floor([Frame(0, 0.0, depth=depth)], intr, mount_seed=Mount(0.5, 55.0, 0.0))
+    assert fit.mount.height_m == pytest.approx(0.6, abs=0.007)
+    assert fit.mount.tilt_down_deg == pytest.approx(70.0, abs=0.4)

@@ -2,8 +2,10 @@
 
 Source: ``--source RECORDING`` (TUM or fakenect layout), else the live capture
 backend of the configuration (``capture.backend``).  The first ``--frames N``
-frames with depth are used (default 10).  Prints the mount, the fit's RMS
-residual and inlier share, and the accelerometer cross-check.
+frames with depth are used (default 10), pooled.  Prints the mount, the fit's
+RMS residual and inlier share, and the accelerometer cross-check.  The
+configured mount is only a loose seed (the floor's normal within 60 deg of its
+up direction).
 
 ``--write FILE``:
 
@@ -86,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
 
     if not frames:
         raise CalibrationError(f"{args.source or cfg.capture.backend}: no frame with depth to calibrate from")
-    fit = fit_floor(frames, calib.color, lower_fraction=args.lower_fraction)
+    # the configured (or the source's) mount is only a loose seed: floor-like = within 60 deg of its up
+    fit = fit_floor(frames, calib.color, lower_fraction=args.lower_fraction, mount_seed=calib.mount)
     src = args.source or f"{cfg.capture.backend} capture"
     print(f"# floor fit over {fit.frames} frames of {src}")
     print(fit.summary())

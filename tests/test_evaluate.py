@@ -1,6 +1,7 @@
 """Scoring replay output against synthetic truth (kinect-nav eval)."""
 
 import json
+import shutil
 
 import cv2
 import numpy as np
@@ -9,8 +10,8 @@ import pytest
 from kinect_nav.cli import main
 from kinect_nav.config import load_config
 from kinect_nav.detect.simple_scene import SimpleScene, render
-from kinect_nav.evaluate import Tally, edge_match_counts, evaluate_suite, format_comparison, format_table, \
-    score_frame
+from kinect_nav.evaluate import Tally, edge_match_counts, evaluate_suite, format_comparison, format_reliability, \
+    format_table, reliability_plot, score_frame
 from kinect_nav.recordings import TumWriter, default_calibration
 
 
@@ -41,6 +42,40 @@ def test_tally_metrics():
     assert m["heading_mae_deg"] == pytest.approx(np.degrees(0.02))
     assert m["offset_mae_cm"] == pytest.approx(1.0)
     assert m["edge_f1"] is None
+    assert m["wrong_steers"] == 0 and m["wrong_steer_rate"] == 0.0
+
+
+def _frame(t, conf, heading_err_deg=0.0, offset_err_m=0.0, visible=True, detected=True):
+    score_frame(t, {"detected": detected, "heading_rad": np.radians(heading_err_deg) if detected else None,
+                    "offset_m": offset_err_m if detected else None, "confidence": conf, "ms": 1.0},
+                {"corridor_visible": visible, "heading_rad": 0.0 if visible else None,
+                 "offset_m": 0.0 if visible else None}, None, None)
+
+
+def test_wrong_steers_and_reliability():
+    t = Tally()
+    _frame(t, 0.9)                                   # right
+    _frame(t, 0.8, heading_err_deg=4.9)              # right: 5 deg is the limit
+    _frame(t, 0.7, offset_err_m=0.099)               # right: 10 cm is the limit
+    _frame(t, 0.5, heading_err_deg=6.0)              # wrong: heading
+    _frame(t, 0.3, offset_err_m=-0.15)               # wrong: offset
+    _frame(t, 0.0, detected=False)                   # not detected: never a wrong steer
+    _frame(t, 0.6, visible=False)                    # a false detection
+    m = t.metrics()
+    assert m["wrong_steers"] == 2 and m["wrong_steer_rate"] == pytest.approx(2 / 5)
+    assert m["detection_rate"] == pytest.approx(5 / 6)
+    rel = {round(r["threshold"], 2): r for r in t.reliability()}
+    assert sorted(rel) == [round(0.05 * i, 2) for i in range(20)]
+    assert rel[0.0]["wrong_steer_rate"] == pytest.approx(2 / 5) and rel[0.0]["detection_rate"] == pytest.approx(5 / 6)
+    assert rel[0.4]["wrong_steers"] == 1 and rel[0.4]["detected"] == 4
+    assert rel[0.55]["wrong_steer_rate"] == 0.0 and rel[0.55]["detection_rate"] == pytest.approx(3 / 6)
+    assert rel[0.55]["false_detection_rate"] == 1.0 and rel[0.65]["false_detection_rate"] == 0.0
+    assert rel[0.95]["detected"] == 0 and rel[0.95]["wrong_steer_rate"] is None
+    # a tally of tallies keeps every frame
+    total = Tally()
+    total.add(t)
+    total.add(t)
+    assert total.metrics()["wrong_steers"] == 4 and total.reliability()[8]["detected"] == 8
 
 
 @pytest.fixture(scope="module")
@@ -106,3 +141,39 @@ def test_eval_baseline_and_errors(suite, tmp_path, capsys):
     assert main(["eval", str(suite), "--baseline", "depth_only"]) == 0
     assert "mode: depth_only" in capsys.readouterr().out
     assert main(["eval", str(tmp_path / "nope")]) == 2
+
+
+def test_family_selection_several_suites_and_plot(suite, tmp_path, capsys):
+    only = evaluate_suite(suite, load_config(None), families=["paper"])
+    assert list(only["families"]) == ["paper"] and only["overall"]["frames_negative"] == 0
+    assert only["reliability"][0]["detection_rate"] == 1.0
+    assert list(only["family_reliability"]) == ["paper"]
+    assert "conf>=" in format_reliability(only)
+    left_out = evaluate_suite(suite, load_config(None), exclude_families=["paper"])
+    assert list(left_out["families"]) == ["negative"] and left_out["overall"]["frames_visible"] == 0
+    from kinect_nav.errors import UsageError
+
+    with pytest.raises(UsageError, match="the suite has: paper, negative"):
+        evaluate_suite(suite, load_config(None), families=["nope"])
+    # two suite directories pooled: the scenarios are named per suite, the families merge
+    other = tmp_path / "other"
+    shutil.copytree(suite, other)
+    both = evaluate_suite([suite, other], load_config(None), families=["paper"])
+    assert set(both["scenarios"]) == {f"{suite.name}/straight", "other/straight"}
+    assert both["families"]["paper"]["frames_visible"] == 4 and len(both["suites"]) == 2
+    with pytest.raises(UsageError, match="twice"):
+        evaluate_suite([suite, suite], load_config(None))
+    png = tmp_path / "rel.png"
+    reliability_plot([only, dict(only, mode="depth_only")], png, min_confidence=0.4)
+    img = cv2.imread(str(png))
+    assert img is not None and img.shape == (500, 800, 3) and (img != 255).any()
+    # the CLI: --families / --exclude-families, several suites, --plot, and the new JSON keys
+    out = tmp_path / "rep.json"
+    assert main(["eval", str(suite), "--exclude-families", "negative", "--plot", str(tmp_path / "cli.png"),
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "wrong%" in text and "conf>=" in text and (tmp_path / "cli.png").is_file()
+    rep = json.loads(out.read_text())
+    assert rep["overall"]["wrong_steer_rate"] == 0.0 and len(rep["reliability"]) == 20
+    assert main(["eval", str(suite), "--families", "nope"]) == 2
+    assert main(["eval", str(suite), str(suite), "--replay-dir", str(tmp_path)]) == 2

@@ -15,26 +15,35 @@ them; with the signs of shared/specs/recordings.md:
 Confidence in [0, 1] is the product of: edge length on the floor (short edges
 are poorly determined), the agreement of the two edges' directions, the
 plausibility of the corridor width, the size of the jump from the filter's
-prediction, and each line fit's inlier ratio.
+prediction, each line fit's inlier ratio, and the detector's verification
+score of the pair (``Detection.score``).
 
-Temporal filter: an alpha-beta filter on (heading, offset) per sequence, with
-the frames' timestamps.  A measurement further than the gates
-(``steering.gate_heading_deg`` / ``gate_offset_m``) from the prediction is an
-outlier: the prediction is reported at reduced confidence and, after
-``outlier_reset_frames`` consecutive outliers, the filter restarts on the new
-value (the scene really changed).  Bounded hold: when only ONE edge is found
-and a good two-edge estimate is at most ``hold_frames`` frames old, the centre
-line is placed half the last measured width from the seen edge, at reduced
-confidence.  With no edge at all nothing is reported (``detected`` false):
-the estimate is never invented from nothing.  The first frame (or a single
-frame alone) is its own estimate.
+Temporal filter (:class:`Steering` composes three parts):
+
+* :class:`AlphaBetaFilter` on (heading, offset) per sequence, with the frames'
+  timestamps;
+* :class:`OutlierGate`: a measurement further than the gates
+  (``steering.gate_heading_deg`` / ``gate_offset_m``) from the prediction is an
+  outlier: the frame reports its own measurement at half confidence and the
+  filter coasts; after ``outlier_reset_frames`` consecutive outliers the filter
+  restarts on the new value (the scene really changed);
+* :class:`HoldPolicy`, a bounded hold: when only ONE edge is found (or the pair
+  is implausible and the track clearly predicts one of its edges) and a good
+  two-edge estimate is at most ``hold_frames`` frames old, the centre line is
+  placed half the remembered width from that edge, at reduced confidence.
+  Nothing is held over what ends the corridor (:attr:`Reason.ends_corridor`).
+
+With no edge at all nothing is reported (``detected`` false, with a
+:class:`Reason`): the estimate is never invented from nothing.  The first frame
+(or a single frame alone) is its own estimate.
 """
 
 from __future__ import annotations
 
+import enum
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
@@ -42,6 +51,7 @@ import numpy as np
 from kinect_nav.config import SteeringConfig
 from kinect_nav.geometry import pixels_to_floor
 from kinect_nav.recordings.calibration import Calibration
+from kinect_nav.side import SIDES, Side
 
 log = logging.getLogger(__name__)
 
@@ -68,6 +78,39 @@ class FloorLine:
         return (self.y_far - self.y_near) * math.sqrt(1.0 + self.slope ** 2)
 
 
+class Reason(str, enum.Enum):
+    """Why an estimate is not detected (its value is the replay line's ``reason`` string)."""
+
+    NONE = ""
+    NO_EDGES = "no edges"
+    NO_LEFT_EDGE = "no left edge"
+    NO_RIGHT_EDGE = "no right edge"
+    EDGES_CROSS = "edges cross"
+    DIRECTIONS_DISAGREE = "edge directions disagree"
+    IMPLAUSIBLE_WIDTH = "implausible corridor width"
+    EDGES_TOO_SHORT = "edges too short"
+    CORRIDOR_BLOCKED = "corridor blocked"
+    OBSTACLE_AHEAD = "obstacle ahead"
+    LOW_CONFIDENCE = "low confidence"
+
+    @staticmethod
+    def missing(side: Side) -> "Reason":
+        return Reason.NO_LEFT_EDGE if side is Side.LEFT else Reason.NO_RIGHT_EDGE
+
+    @property
+    def ends_corridor(self) -> bool:
+        """Something ends the corridor: no estimate is held over it."""
+        return self in (Reason.OBSTACLE_AHEAD, Reason.CORRIDOR_BLOCKED)
+
+    @property
+    def pair_failure(self) -> bool:
+        """Both edges were seen but do not make a plausible pair (one of them may still be right)."""
+        return self in (Reason.EDGES_CROSS, Reason.DIRECTIONS_DISAGREE, Reason.IMPLAUSIBLE_WIDTH)
+
+    def __str__(self) -> str:
+        return self.value
+
+
 @dataclass
 class Estimate:
     detected: bool
@@ -79,9 +122,15 @@ class Estimate:
     outlier: bool = False
     raw_heading_rad: Optional[float] = None
     raw_offset_m: Optional[float] = None
-    reason: str = ""
+    reason: Reason = Reason.NONE
     left: Optional[FloorLine] = None
     right: Optional[FloorLine] = None
+
+    def line(self, side: Side) -> Optional[FloorLine]:
+        return self.left if side is Side.LEFT else self.right
+
+    def __post_init__(self) -> None:
+        self.reason = Reason(self.reason)  # a reason given as its string becomes the enum
 
     def extras(self) -> dict:
         out = {}
@@ -92,7 +141,7 @@ class Estimate:
         if self.outlier:
             out["outlier"] = True
         if not self.detected and self.reason:
-            out["reason"] = self.reason
+            out["reason"] = self.reason.value
         return out
 
 
@@ -129,55 +178,180 @@ def _ramp(x: float, lo: float, hi: float) -> float:
     return float(min(1.0, max(0.0, (x - lo) / (hi - lo))))
 
 
-#: reasons that end the corridor: no estimate is held over them
-_NO_HOLD = ("obstacle ahead", "corridor blocked")
+class AlphaBetaFilter:
+    """An alpha-beta filter on the state (heading, offset): position ``x``, rate ``v``.
 
-#: reasons of a two-edge measurement whose pair is implausible (one edge may still be right)
-_PAIR_FAILURES = ("edges cross", "edge directions disagree", "implausible corridor width")
+    ``x`` is None until :meth:`start`; rates are bounded to 1 rad/s and 0.5 m/s."""
+
+    RATE_LIMIT = (np.array([-1.0, -0.5]), np.array([1.0, 0.5]))
+
+    def __init__(self, alpha: float, beta: float):
+        self.alpha, self.beta = alpha, beta
+        self.reset()
+
+    def reset(self) -> None:
+        self.x: Optional[np.ndarray] = None
+        self.v = np.zeros(2)
+        self.t: Optional[float] = None
+
+    @property
+    def started(self) -> bool:
+        return self.x is not None
+
+    def dt(self, timestamp: Optional[float]) -> float:
+        """Seconds since the last update (1/30 s without timestamps), clipped to [1 ms, 1 s]."""
+        if timestamp is not None and self.t is not None:
+            return float(np.clip(timestamp - self.t, 1e-3, 1.0))
+        return 1.0 / 30.0
+
+    def predict(self, dt: float) -> np.ndarray:
+        return self.x + self.v * dt
+
+    def start(self, z: np.ndarray, timestamp: Optional[float]) -> None:
+        """Restart on the measurement z, at rest."""
+        self.x = z.astype(np.float64)
+        self.v = np.zeros(2)
+        self.t = timestamp
+
+    def coast(self, xp: np.ndarray, timestamp: Optional[float]) -> None:
+        """Move to the prediction xp without a measurement (the rate is kept)."""
+        self.x, self.t = xp, timestamp
+
+    def correct(self, xp: np.ndarray, r: np.ndarray, dt: float, timestamp: Optional[float]) -> None:
+        """The alpha-beta step from the prediction xp with the innovation r."""
+        self.x = xp + self.alpha * r
+        self.v = self.v + (self.beta / dt) * r
+        self.v = np.clip(self.v, *self.RATE_LIMIT)
+        self.t = timestamp
+
+    def nudge(self, xp: np.ndarray, r: np.ndarray, timestamp: Optional[float]) -> None:
+        """Half-way from the prediction xp toward a weak (held) measurement; the rate is kept."""
+        self.x = xp + 0.5 * r
+        self.t = timestamp
+
+
+class OutlierGate:
+    """The gates (``gate_heading_deg``, ``gate_offset_m``) around the filter's prediction and
+    the count of consecutive outliers; after ``outlier_reset_frames`` the scene really changed."""
+
+    def __init__(self, gate_heading_deg: float, gate_offset_m: float, reset_frames: int):
+        self.gate = np.array([math.radians(gate_heading_deg), gate_offset_m])
+        self.reset_frames = reset_frames
+        self.outliers = 0
+
+    def jump(self, r: np.ndarray) -> float:
+        """The innovation in gate units (the largest of heading and offset); > 1 is an outlier."""
+        return float(np.max(np.abs(r) / self.gate))
+
+    def within(self, r: np.ndarray) -> bool:
+        return bool(np.all(np.abs(r) <= self.gate))
+
+    def outlier(self) -> bool:
+        """Count one more outlier; True when the filter should restart on it."""
+        self.outliers += 1
+        return self.outliers >= self.reset_frames
+
+    def clear(self) -> None:
+        self.outliers = 0
+
+
+class HoldPolicy:
+    """Bounded hold from one edge: frames since the last good two-edge estimate, the smoothed
+    corridor width, and how a single edge places the centre line."""
+
+    def __init__(self, hold_frames: int, min_edge_length_m: float):
+        self.hold_frames = hold_frames
+        self.min_edge_length_m = min_edge_length_m
+        self.reset()
+
+    def reset(self) -> None:
+        self.since_good = 10 ** 9
+        self.width: Optional[float] = None
+
+    def good(self) -> None:
+        self.since_good = 0
+
+    def miss(self) -> None:
+        self.since_good += 1
+
+    @property
+    def expired(self) -> bool:
+        return self.since_good > self.hold_frames
+
+    def note_width(self, width: Optional[float]) -> None:
+        """Smooth the measured corridor width (0.7 old, 0.3 new)."""
+        if width is not None and width > 0:
+            self.width = width if self.width is None else 0.7 * self.width + 0.3 * width
+
+    def centre_from(self, side: Side, line: FloorLine) -> np.ndarray:
+        """(heading, offset) of the centre line half the remembered width from one edge."""
+        heading = line.heading
+        return np.array([heading, line.x0 + side.sign * 0.5 * self.width / max(math.cos(heading), 0.5)])
+
+    def side_to_hold(self, est: Estimate, xp: np.ndarray, gate: OutlierGate) -> Optional[Side]:
+        """The edge to hold on: the only one seen, or, of an implausible pair, the one the track
+        predicts (within half the gates) while the other is outside them; None otherwise."""
+        if (est.left is None) != (est.right is None):
+            return Side.LEFT if est.left is not None else Side.RIGHT
+        if est.left is None or not est.reason.pair_failure:
+            return None
+        jumps = {side: gate.jump(self.centre_from(side, est.line(side)) - xp) for side in SIDES}
+        good = min(jumps, key=jumps.get)
+        if jumps[good] <= 0.5 and jumps[good.other] > 1.0:
+            return good
+        return None
+
+    def confidence(self, line: FloorLine) -> float:
+        """Half, falling to a quarter over the hold, times the held edge's length factor."""
+        frac = 1.0 - 0.5 * (self.since_good - 1) / max(self.hold_frames, 1)  # 1 .. 0.5
+        return 0.5 * frac * _ramp(line.length, 0.3 * self.min_edge_length_m, self.min_edge_length_m)
 
 
 class Steering:
-    """Heading/offset with confidence and a temporal alpha-beta filter (one sequence)."""
+    """Heading/offset with confidence and a temporal filter (one sequence): the single-frame
+    :meth:`measure`, an :class:`AlphaBetaFilter` behind an :class:`OutlierGate`, and a
+    :class:`HoldPolicy` for frames with one usable edge."""
 
     def __init__(self, cfg: SteeringConfig, calibration: Calibration):
         self.cfg = cfg
         self.calibration = calibration
-        self.reset()
+        self.filter = AlphaBetaFilter(cfg.filter_alpha, cfg.filter_beta)
+        self.gate = OutlierGate(cfg.gate_heading_deg, cfg.gate_offset_m, cfg.outlier_reset_frames)
+        self.hold = HoldPolicy(cfg.hold_frames, cfg.min_edge_length_m)
 
     def reset(self) -> None:
-        self._x: Optional[np.ndarray] = None   # (heading, offset)
-        self._v = np.zeros(2)
-        self._t: Optional[float] = None
-        self._since_good = 10 ** 9
-        self._outliers = 0
-        self._width: Optional[float] = None
+        self.filter.reset()
+        self.gate.clear()
+        self.hold.reset()
 
     def skip(self) -> None:
         """A frame without data (bad frame): it counts towards the hold limit."""
-        self._since_good += 1
+        self.hold.miss()
+
+    @property
+    def track(self) -> Optional[tuple[float, float]]:
+        """The filter's current (heading_rad, offset_m), None without a track."""
+        x = self.filter.x
+        return None if x is None else (float(x[0]), float(x[1]))
 
     # ------------------------------------------------------------------ measurement
     def measure(self, det) -> Estimate:
-        """The single-frame estimate (no filter) from a Detection."""
+        """The single-frame estimate (no filter) from a Detection; its confidence includes the
+        detector's verification score ``det.score``."""
         cfg = self.cfg
         h = det.edges.shape[0]
-        calib = self.calibration
-        if calib.color.height != h:
-            calib = calib.__class__(calib.color.scaled(det.edges.shape[1], h), calib.mount,
-                                    calib.depth, calib.depth_to_color)
+        calib = self.calibration.scaled_to(det.edges.shape[1], h)
         L = floor_line(det.left.line, calib, h, det.horizon_row)
         R = floor_line(det.right.line, calib, h, det.horizon_row)
         if L is None or R is None:
-            reason = "no edges" if L is None and R is None else ("no left edge" if L is None else "no right edge")
+            reason = Reason.NO_EDGES if L is None and R is None else Reason.missing(Side.LEFT if L is None
+                                                                                     else Side.RIGHT)
             return Estimate(False, None, None, 0.0, reason=reason, left=L, right=R)
         hl, hr = L.heading, R.heading
         heading = 0.5 * (hl + hr)
         # lateral position of each edge at the sensor, measured perpendicular to the centre line
-        c, s_ = math.cos(heading), math.sin(heading)
-        # a point (X, Y) is at signed distance X*c - Y*s from the centre line's direction through the origin
-        dl = L.x0 * c
-        dr = R.x0 * c
-        width = dl - dr
+        c = math.cos(heading)
+        width = L.x0 * c - R.x0 * c
         offset = 0.5 * (L.x0 + R.x0)
         # confidence factors
         min_len = max(cfg.min_edge_length_m, 1e-6)
@@ -189,130 +363,104 @@ class Steering:
         f_w = min(_ramp(width, wmin, wmin + margin), 1.0 - _ramp(width, wmax - margin, wmax))
         f_fit = min(_ramp(L.inlier_ratio, 0.15, 0.5), _ramp(R.inlier_ratio, 0.15, 0.5))
         conf = f_len * f_dir * f_w * (0.4 + 0.6 * f_fit)  # a ragged (leafy) edge is still an edge
+        conf *= det.score
         est = Estimate(True, heading, offset, conf, width, raw_heading_rad=heading, raw_offset_m=offset,
                        left=L, right=R)
         if width <= 0 or ddir > cfg.max_direction_diff_deg or not (wmin <= width <= wmax):
             est.detected = False
-            est.reason = ("edges cross" if width <= 0 else
-                          "edge directions disagree" if ddir > cfg.max_direction_diff_deg else
-                          "implausible corridor width")
+            est.reason = (Reason.EDGES_CROSS if width <= 0 else
+                          Reason.DIRECTIONS_DISAGREE if ddir > cfg.max_direction_diff_deg else
+                          Reason.IMPLAUSIBLE_WIDTH)
         elif f_len == 0.0:
             est.detected = False
-            est.reason = "edges too short"
+            est.reason = Reason.EDGES_TOO_SHORT
         elif det.blocked is not None and det.blocked > cfg.max_corridor_blocked:
             est.detected = False
-            est.reason = "corridor blocked"
+            est.reason = Reason.CORRIDOR_BLOCKED
 
         if det.blocked is not None:
             est.confidence *= 1.0 - _ramp(det.blocked, 0.5 * cfg.max_corridor_blocked, cfg.max_corridor_blocked)
         if det.obstacle_m is not None:
             # whatever else is wrong with the pair: something fills the corridor ahead
             est.detected = False
-            est.reason = "obstacle ahead"
+            est.reason = Reason.OBSTACLE_AHEAD
         return est
 
     # ------------------------------------------------------------------ filter
     def update(self, det, timestamp: float | None = None) -> Estimate:
-        cfg = self.cfg
+        """The filtered estimate of this frame: a two-edge measurement goes through the gate
+        into the filter; without one, the hold policy may place the centre from one edge."""
         est = self.measure(det)
-        dt = 1.0 / 30.0
-        if timestamp is not None and self._t is not None:
-            dt = float(np.clip(timestamp - self._t, 1e-3, 1.0))
+        dt = self.filter.dt(timestamp)
         if est.detected:
-            z = np.array([est.heading_rad, est.offset_m])
-            if not cfg.filter or self._x is None or self._since_good > cfg.hold_frames:
-                self._init(z, timestamp)
-                est.width_m = est.width_m
-            else:
-                xp = self._x + self._v * dt
-                r = z - xp
-                gate = np.array([math.radians(cfg.gate_heading_deg), cfg.gate_offset_m])
-                jump = float(np.max(np.abs(r) / gate))
-                if jump > 1.0:
-                    self._outliers += 1
-                    if self._outliers >= cfg.outlier_reset_frames:
-                        self._init(z, timestamp)
-                        est.confidence *= 0.5
-                    else:
-                        # an outlier: the filter keeps its state; the frame reports its own
-                        # measurement (a sudden real change must not be masked by a stale
-                        # prediction) at a confidence that says it disagrees with the track
-                        self._x, self._t = xp, timestamp
-                        est.confidence *= 0.5
-                        est.outlier = True
-                        return self._final(est)
-                else:
-                    self._outliers = 0
-                    a, b = cfg.filter_alpha, cfg.filter_beta
-                    self._x = xp + a * r
-                    self._v = self._v + (b / dt) * r
-                    self._v = np.clip(self._v, [-1.0, -0.5], [1.0, 0.5])  # rad/s, m/s: bounded rates
-                    self._t = timestamp
-                    self._since_good = 0
-                    est.heading_rad, est.offset_m = float(self._x[0]), float(self._x[1])
-                    est.confidence *= 1.0 - 0.5 * jump ** 2
-            if est.width_m is not None and est.width_m > 0:
-                self._width = est.width_m if self._width is None else 0.7 * self._width + 0.3 * est.width_m
-            return self._final(est)
-        # not detected this frame: bounded hold from one edge (never over an obstacle)
-        self._since_good += 1
-        usable = cfg.filter and self._x is not None and self._width is not None \
-            and self._since_good <= cfg.hold_frames and est.reason not in _NO_HOLD
-        one = None
-        if usable and (est.left is None) != (est.right is None):
-            one = "left" if est.left is not None else "right"
-        elif usable and est.left is not None and est.right is not None and est.reason in _PAIR_FAILURES:
-            # both edges seen but the pair is implausible: one of them is not the corridor's
-            # (a bench's back, a leaf, a bag line); the one the track predicts can be held on
-            one = self._track_side(est, dt)
-        if one is not None:
-            line = est.left if one == "left" else est.right
-            sign = -1.0 if one == "left" else 1.0
-            heading = line.heading
-            offset = line.x0 + sign * 0.5 * self._width / max(math.cos(heading), 0.5)
-            xp = self._x + self._v * dt
-            r = np.array([heading, offset]) - xp
-            gate = np.array([math.radians(cfg.gate_heading_deg), cfg.gate_offset_m])
-            if np.all(np.abs(r) <= gate):
-                frac = 1.0 - 0.5 * (self._since_good - 1) / max(cfg.hold_frames, 1)  # 1 .. 0.5
-                self._x = xp + 0.5 * r
-                self._t = timestamp
-                conf = 0.5 * frac * _ramp(line.length, 0.3 * cfg.min_edge_length_m, cfg.min_edge_length_m)
-                held = Estimate(True, float(self._x[0]), float(self._x[1]), conf, self._width, held=True,
-                                raw_heading_rad=heading, raw_offset_m=offset, left=est.left, right=est.right)
-                return self._final(held)
-        if self._since_good > cfg.hold_frames:
-            self._x = None
+            return self._final(self._filtered(est, dt, timestamp))
+        self.hold.miss()
+        held = self._held(est, dt, timestamp)
+        if held is not None:
+            return self._final(held)
+        if self.hold.expired:
+            self.filter.reset()
         return est
 
-    def _track_side(self, est: Estimate, dt: float) -> Optional[str]:
-        """Of two edges that do not make a plausible pair, the one the track predicts (within
-        half the gates) while the other is outside the gates; None when that is not clear."""
-        cfg = self.cfg
-        xp = self._x + self._v * dt
-        gate = np.array([math.radians(cfg.gate_heading_deg), cfg.gate_offset_m])
-        jumps = {}
-        for name, line, sign in (("left", est.left, -1.0), ("right", est.right, 1.0)):
-            off = line.x0 + sign * 0.5 * self._width / max(math.cos(line.heading), 0.5)
-            jumps[name] = float(np.max(np.abs(np.array([line.heading, off]) - xp) / gate))
-        good = min(jumps, key=jumps.get)
-        bad = "right" if good == "left" else "left"
-        if jumps[good] <= 0.5 and jumps[bad] > 1.0:
-            return good
-        return None
+    def _filtered(self, est: Estimate, dt: float, timestamp) -> Estimate:
+        """A detected measurement through the gate and the filter."""
+        f, gate = self.filter, self.gate
+        z = np.array([est.heading_rad, est.offset_m])
+        if not self.cfg.filter or not f.started or self.hold.expired:
+            self._restart(z, timestamp)
+        else:
+            xp = f.predict(dt)
+            r = z - xp
+            jump = gate.jump(r)
+            if jump > 1.0:
+                est.confidence *= 0.5
+                if gate.outlier():
+                    self._restart(z, timestamp)
+                else:
+                    # an outlier: the filter keeps its state; the frame reports its own
+                    # measurement (a sudden real change must not be masked by a stale
+                    # prediction) at a confidence that says it disagrees with the track
+                    f.coast(xp, timestamp)
+                    est.outlier = True
+                    return est
+            else:
+                gate.clear()
+                f.correct(xp, r, dt, timestamp)
+                self.hold.good()
+                est.heading_rad, est.offset_m = float(f.x[0]), float(f.x[1])
+                est.confidence *= 1.0 - 0.5 * jump ** 2
+        self.hold.note_width(est.width_m)
+        return est
 
-    def _init(self, z: np.ndarray, timestamp) -> None:
-        self._x = z.astype(np.float64)
-        self._v = np.zeros(2)
-        self._t = timestamp
-        self._since_good = 0
-        self._outliers = 0
+    def _held(self, est: Estimate, dt: float, timestamp) -> Optional[Estimate]:
+        """The bounded hold (never over what ends the corridor), or None."""
+        hold, f = self.hold, self.filter
+        if not (self.cfg.filter and f.started and hold.width is not None and not hold.expired
+                and not est.reason.ends_corridor):
+            return None
+        xp = f.predict(dt)
+        side = hold.side_to_hold(est, xp, self.gate)
+        if side is None:
+            return None
+        line = est.line(side)
+        z = hold.centre_from(side, line)
+        r = z - xp
+        if not self.gate.within(r):
+            return None
+        f.nudge(xp, r, timestamp)
+        return Estimate(True, float(f.x[0]), float(f.x[1]), hold.confidence(line), hold.width, held=True,
+                        raw_heading_rad=float(z[0]), raw_offset_m=float(z[1]), left=est.left, right=est.right)
+
+    def _restart(self, z: np.ndarray, timestamp) -> None:
+        self.filter.start(z, timestamp)
+        self.hold.good()
+        self.gate.clear()
 
     def _final(self, est: Estimate) -> Estimate:
         est.confidence = float(min(1.0, max(0.0, est.confidence)))
         if est.detected and est.confidence < self.cfg.min_confidence:
             est.detected = False
-            est.reason = est.reason or "low confidence"
+            est.reason = est.reason or Reason.LOW_CONFIDENCE
         if not est.detected:
-            est.heading_rad = est.offset_m = None if not est.detected else est.heading_rad
+            est.heading_rad = est.offset_m = None
         return est

@@ -12,7 +12,8 @@ from kinect_nav.detect.detector import Detection, EdgeSide
 from kinect_nav.detect.simple_scene import SimpleScene, render
 from kinect_nav.geometry import Mount, world_to_pixel
 from kinect_nav.recordings import default_calibration
-from kinect_nav.steering import Steering, floor_line
+from kinect_nav.side import Side
+from kinect_nav.steering import AlphaBetaFilter, FloorLine, HoldPolicy, OutlierGate, Reason, Steering, floor_line
 
 CAL = default_calibration("tum")
 
@@ -89,7 +90,7 @@ def test_filter_gates_an_outlier_and_restarts_on_a_real_change():
         st.update(_det(_line_through(0.45, 0), _line_through(-0.45, 0)), timestamp=i / 30)
     jump = st.update(_det(_line_through(0.85, 0), _line_through(-0.05, 0)), timestamp=5 / 30)  # offset +0.4
     assert jump.outlier and jump.confidence < 0.6
-    assert st._x[1] == pytest.approx(0.0, abs=0.01)          # the track did not follow the outlier
+    assert st.track[1] == pytest.approx(0.0, abs=0.01)        # the track did not follow the outlier
     for i in range(6, 6 + cfg.outlier_reset_frames):
         e = st.update(_det(_line_through(0.85, 0), _line_through(-0.05, 0)), timestamp=i / 30)
     assert not e.outlier and e.offset_m == pytest.approx(0.4, abs=0.01)
@@ -167,3 +168,84 @@ def test_no_hold_over_an_obstacle_ahead():
     one.obstacle_m = 1.8
     est = st.update(one, timestamp=6 / 30)
     assert not est.detected and est.reason == "obstacle ahead"
+
+
+def test_the_verification_score_scales_the_confidence():
+    cfg = load_config(None).steering
+    pair = (_line_through(0.45, 0), _line_through(-0.45, 0))
+    full = Steering(cfg, CAL).measure(_det(*pair))
+    half = _det(*pair)
+    half.score = 0.5
+    est = Steering(cfg, CAL).measure(half)
+    assert est.detected and est.confidence == pytest.approx(0.5 * full.confidence)
+    low = _det(*pair)
+    low.score = 0.1                                           # below steering.min_confidence (0.15)
+    e = Steering(cfg, CAL).update(low)
+    assert not e.detected and e.reason == Reason.LOW_CONFIDENCE and e.extras()["reason"] == "low confidence"
+
+
+def test_reasons_keep_their_replay_strings():
+    st = Steering(load_config(None).steering, CAL)
+    assert st.update(_det(None, None)).extras()["reason"] == "no edges"
+    assert st.update(_det(_line_through(0.45, 0), None)).reason is Reason.NO_RIGHT_EDGE
+    assert st.update(_det(None, _line_through(-0.45, 0))).extras()["reason"] == "no left edge"
+    assert Reason.OBSTACLE_AHEAD.ends_corridor and Reason.CORRIDOR_BLOCKED.ends_corridor
+    assert Reason.IMPLAUSIBLE_WIDTH.pair_failure and not Reason.NO_EDGES.pair_failure
+    assert Reason.missing(Side.LEFT) == "no left edge" and str(Reason.EDGES_CROSS) == "edges cross"
+
+
+def test_calibration_scaled_to_the_frame_size():
+    assert CAL.scaled_to(640, 480) is CAL
+    half = CAL.scaled_to(320, 240)
+    assert (half.color.width, half.color.height) == (320, 240)
+    assert half.color.fx == pytest.approx(CAL.color.fx / 2) and half.mount == CAL.mount
+    raw = default_calibration("fakenect").scaled_to(320, 240)
+    assert raw.depth == default_calibration("fakenect").depth              # the IR camera is not rescaled
+    # steering on a half-size edge map gives the same corridor as on the full-size one
+    e = np.zeros((240, 320), np.uint8)
+    empty = np.zeros(0, np.intp)
+    full_l, full_r = _line_through(0.45, 0.05), _line_through(-0.45, 0.05)
+
+    def halve(line):
+        return ImageLine(line.a, line.b / 2, line.n, line.n_inliers, line.row_min // 2, line.row_max // 2, 0.5)
+
+    small = Detection(e, EdgeSide(empty, empty, halve(full_l), 50), EdgeSide(empty, empty, halve(full_r), 50),
+                      119.75, 5000, blocked=0.0)
+    big = Steering(load_config(None).steering, CAL).measure(_det(full_l, full_r))
+    est = Steering(load_config(None).steering, CAL).measure(small)
+    assert est.detected and est.heading_rad == pytest.approx(big.heading_rad, abs=0.01)
+    assert est.offset_m == pytest.approx(big.offset_m, abs=0.01)
+
+
+def test_alpha_beta_filter_gate_and_hold_policy():
+    f = AlphaBetaFilter(0.5, 0.1)
+    assert not f.started and f.dt(1.0) == pytest.approx(1 / 30)
+    f.start(np.array([0.0, 0.0]), 1.0)
+    assert f.dt(1.1) == pytest.approx(0.1) and f.dt(5.0) == 1.0            # clipped to 1 s
+    xp = f.predict(0.1)
+    f.correct(xp, np.array([0.1, 0.2]) - xp, 0.1, 1.1)
+    assert f.x == pytest.approx([0.05, 0.1]) and f.v == pytest.approx([0.1, 0.2])
+    f.correct(f.predict(0.1), np.array([100.0, 100.0]), 0.1, 1.2)
+    assert f.v == pytest.approx([1.0, 0.5])                                  # bounded rates
+    g = OutlierGate(10.0, 0.25, reset_frames=2)
+    assert g.jump(np.array([math.radians(5.0), 0.5])) == pytest.approx(2.0)
+    assert g.within(np.array([0.1, 0.2])) and not g.within(np.array([0.0, 0.3]))
+    assert not g.outlier() and g.outlier()                                   # the second restarts
+    g.clear()
+    assert not g.outlier()
+    h = HoldPolicy(hold_frames=2, min_edge_length_m=1.0)
+    assert h.expired                                                         # no good frame yet
+    h.good()
+    h.note_width(1.0)
+    h.note_width(0.0)                                                        # ignored
+    h.note_width(2.0)
+    assert h.width == pytest.approx(1.3)
+    line = FloorLine(0.65, 0.0, 1.0, 3.0, 0.5)                               # a left edge 0.65 m left
+    assert h.centre_from(Side.LEFT, line) == pytest.approx([0.0, 0.0])
+    assert h.centre_from(Side.RIGHT, line) == pytest.approx([0.0, 1.3])
+    h.miss()
+    assert h.confidence(line) == pytest.approx(0.5) and not h.expired
+    h.miss()
+    assert h.confidence(line) == pytest.approx(0.375)
+    h.miss()
+    assert h.expired

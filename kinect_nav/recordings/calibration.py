@@ -41,6 +41,13 @@ class Calibration:
     def with_mount(self, mount: Mount) -> "Calibration":
         return dataclasses.replace(self, mount=mount)
 
+    def scaled_to(self, width: int, height: int) -> "Calibration":
+        """This calibration for a colour image of width x height (the colour intrinsics scaled;
+        the IR camera and the extrinsics are unchanged); itself when the size already matches."""
+        if (self.color.width, self.color.height) == (width, height):
+            return self
+        return dataclasses.replace(self, color=self.color.scaled(width, height))
+
     def to_dict(self, raw: bool | None = None) -> dict:
         c = self.color
         out: dict[str, Any] = {

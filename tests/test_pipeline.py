@@ -70,7 +70,7 @@ def test_debug_maps_and_reset(scene):
     assert {"candidates", "dominant_map", "canny", "estimate"} <= set(r.debug)
     assert p.process(Frame(1, 0.03, rgb, depth)).debug is None
     p.reset()
-    assert p.steering._x is None
+    assert p.steering.track is None
 
 
 def test_same_frames_same_results(scene):

@@ -11,6 +11,7 @@ within 0.7 cm, tilt and roll within 0.4 deg).
 
     .venv/bin/python benchmarks/calib_accuracy.py                 # the default grid
     .venv/bin/python benchmarks/calib_accuracy.py --frames 5 --json out/calib_accuracy.json
+    .venv/bin/python benchmarks/calib_accuracy.py --extra-noise 2     # twice the Kinect's depth step on top
 
 Exit status 1 when a case misses a target (so ``make`` can gate on it).
 """
@@ -28,7 +29,9 @@ import cv2
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from kinect_nav.calibrate import fit_floor  # noqa: E402
+import numpy as np  # noqa: E402
+
+from kinect_nav.calibrate import DEPTH_STEP_K, fit_floor  # noqa: E402
 from kinect_nav.geometry import Mount, raw_to_metres, register_depth  # noqa: E402
 from kinect_nav.recordings.frame import Frame  # noqa: E402
 
@@ -73,8 +76,22 @@ def render_frames(scenario: str, layout: str, mount: Mount, frames: int, seed: i
     return out, c.color
 
 
-def run_case(scenario, layout, mount, frames, seed):
+def add_noise(frames, k: float, seed: int):
+    """Extra depth noise along the ray, Gaussian with sigma = k * 0.0031 z^2 (k disparity steps)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for f in frames:
+        z = f.depth.copy()
+        ok = z > 0
+        z[ok] += rng.normal(0.0, 1.0, int(ok.sum())) * k * DEPTH_STEP_K * z[ok] ** 2
+        out.append(dataclasses.replace(f, depth=z.astype(np.float32)))
+    return out
+
+
+def run_case(scenario, layout, mount, frames, seed, extra_noise=0.0):
     fs, intr = render_frames(scenario, layout, mount, frames, seed)
+    if extra_noise > 0:
+        fs = add_noise(fs, extra_noise, seed)
     t0 = time.perf_counter()
     fit = fit_floor(fs, intr)
     fit_s = time.perf_counter() - t0
@@ -91,6 +108,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=4, help="frames per fit (default 4)")
     ap.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
+    ap.add_argument("--extra-noise", type=float, default=0.0, metavar="K",
+                    help="add Gaussian depth noise of K disparity steps (sigma K * 0.0031 z^2) on top of the "
+                         "sensor model (default 0)")
     ap.add_argument("--only", metavar="A,B", help="only the cases of these scenarios (comma-separated)")
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
     args = ap.parse_args(argv)
@@ -101,7 +121,7 @@ def main(argv=None) -> int:
     for scenario, layout, h, t, r in GRID:
         if args.only and scenario not in args.only.split(","):
             continue
-        row = run_case(scenario, layout, Mount(h, t, r), args.frames, args.seed)
+        row = run_case(scenario, layout, Mount(h, t, r), args.frames, args.seed, args.extra_noise)
         rows.append(row)
         print(f"{scenario:18s} {layout:8s} {h:5.2f} {t:5.1f} {r:5.1f} | {row['height_err_cm']:+6.2f} "
               f"{row['tilt_err_deg']:+6.2f} {row['roll_err_deg']:+6.2f} {row['rms_mm']:6.1f} "

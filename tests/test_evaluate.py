@@ -176,4 +176,6 @@ def test_family_selection_several_suites_and_plot(suite, tmp_path, capsys):
     rep = json.loads(out.read_text())
     assert rep["overall"]["wrong_steer_rate"] == 0.0 and len(rep["reliability"]) == 20
     assert main(["eval", str(suite), "--families", "nope"]) == 2
+    assert main(["eval", str(suite), "--plot", str(tmp_path / "no" / "dir.png")]) == 2
+    assert main(["eval", str(suite), "--plot", str(tmp_path / "plot.jpg")]) == 2
     assert main(["eval", str(suite), str(suite), "--replay-dir", str(tmp_path)]) == 2

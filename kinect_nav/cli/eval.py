@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from kinect_nav.cli import add_config_options, load_config_from_args
 
@@ -61,6 +62,11 @@ def _run(args: argparse.Namespace) -> int:
         cfg = cfg.replace(detect=dataclasses.replace(cfg.detect, mode=args.baseline))
     if args.compare and args.replay_dir:
         raise UsageError("--compare replays the suite itself; it cannot be combined with --replay-dir")
+    for opt, path in (("--plot", args.plot), ("--out", args.out)):   # refuse before a long evaluation
+        if path and not Path(path).resolve().parent.is_dir():
+            raise UsageError(f"{opt} {path}: no such directory")
+    if args.plot and Path(args.plot).suffix.lower() != ".png":
+        raise UsageError(f"--plot {args.plot}: the plot is a PNG (name it .png)")
     cfgs = [cfg]
     if args.compare:
         cfgs += [cfg.replace(detect=dataclasses.replace(cfg.detect, mode=m))

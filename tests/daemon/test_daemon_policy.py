@@ -26,7 +26,7 @@ from kinect_nav.recordings.frame import Frame
 def _res(detected=True, heading=0.1, offset=-0.05, confidence=0.9, error=None):
     return SimpleNamespace(detected=detected, heading_rad=heading if detected else None,
                            offset_m=offset if detected else None, confidence=confidence,
-                           left_seen=detected, right_seen=detected, error=error)
+                           left_seen=detected, right_seen=detected, error=error, extras={})
 
 
 def test_daemon_speed_limit_falls_with_confidence():

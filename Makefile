@@ -32,9 +32,20 @@ bench: $(STAMP) $(SUITE)/suite.json
 	$(PY) benchmarks/bench_detect.py $(SUITE) --repeat 3
 	$(PY) benchmarks/bench_link.py
 
-## Accuracy per scenario family, with the depth-only and colour-only baselines (docs/accuracy.md).
-accuracy: $(STAMP) $(SUITE)/suite.json
-	$(VENV)/bin/kinect-nav eval $(SUITE) --compare --out out/accuracy.json
+# accuracy protocol (docs/accuracy.md): the detector is tuned only on the named tuning seeds there;
+# it is reported on randomised suites whose seeds were drawn after the last detector change
+HELDOUT_SEEDS ?= 7101 7102
+HELDOUT_N     ?= 40
+HELDOUT       := $(foreach s,$(HELDOUT_SEEDS),out/heldout/random-$(s))
+
+out/heldout/random-%/suite.json: | $(STAMP)
+	$(VENV)/bin/kinect-nav synth out/heldout/random-$* --random $(HELDOUT_N) --seed $*
+
+## Accuracy: per family on the held-out randomised suites, against the depth-only and colour-only
+## baselines, with the reliability table and plot; then the named suite (docs/accuracy.md).
+accuracy: $(STAMP) $(SUITE)/suite.json $(foreach d,$(HELDOUT),$(d)/suite.json)
+	$(VENV)/bin/kinect-nav eval $(HELDOUT) --compare --out out/accuracy-heldout.json --plot out/reliability.png
+	$(VENV)/bin/kinect-nav eval $(SUITE) --out out/accuracy-named.json
 
 ## An hour of simulated driving: memory growth, watchdog pings, latency (docs/performance.md).
 soak: $(STAMP)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import cv2
+import math
+
 import numpy as np
 
 
@@ -187,3 +189,21 @@ def split_by_centre(left: np.ndarray, right: np.ndarray, line: tuple[float, floa
     cols = np.arange(w, dtype=np.float32)
     is_left = cols[None, :] < centre[:, None]
     return left & is_left, right & ~is_left
+
+
+def canny_on_line(canny, line, lo, hi, tol):
+    """The Canny pixels within ``tol`` of ``line`` in rows lo..hi (an edge placed by depth takes the
+    image's own edge pixels along it, wherever the colour regions end).  Only the few columns
+    around the line are read in each row."""
+    lo, hi = max(int(lo), 0), min(int(hi), canny.shape[0] - 1)
+    if hi < lo:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    rows = np.arange(lo, hi + 1)
+    centre = line.col(rows)
+    k = int(math.ceil(tol))
+    cols = np.rint(centre).astype(np.intp)[:, None] + np.arange(-k, k + 1)[None, :]
+    rr = np.broadcast_to(rows[:, None], cols.shape)
+    ok = (cols >= 0) & (cols < canny.shape[1]) & (np.abs(cols - centre[:, None]) <= tol)
+    rr, cols = rr[ok], cols[ok]
+    hit = canny[rr, cols] > 0
+    return rr[hit], cols[hit]

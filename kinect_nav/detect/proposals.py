@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from kinect_nav.detect.bridge import ImageLine, fit_line
-from kinect_nav.detect.edges import side_boundaries
+from kinect_nav.detect.edges import canny_on_line, side_boundaries
 from kinect_nav.detect.regions import largest_component
 
 
@@ -30,17 +30,17 @@ def _line_from_segment(x1, y1, x2, y2) -> ImageLine | None:
     return ImageLine(a, b, 0, 0, int(min(y1, y2)), int(max(y1, y2)), 0.0)
 
 
-def _refit(seg: ImageLine, rows: np.ndarray, cols: np.ndarray, tolerance: float) -> ImageLine | None:
-    """Least squares on the pixels within ``tolerance`` of ``seg``, twice (the second round on the
-    refitted line's own band): the segment is a good start, so no random sampling is needed."""
+def _refit(seg: ImageLine, pixels, tolerance: float) -> ImageLine | None:
+    """Least squares on the pixels along ``seg`` (``pixels(line)`` gives them), twice (the second
+    round on the refitted line's own band): the segment is a good start, so no random sampling."""
     line = seg
     for _ in range(2):
-        near = np.abs(cols - line.col(rows)) <= tolerance
-        n = int(near.sum())
+        r, c = pixels(line)
+        n = int(r.size)
         if n < 8:
             return None
-        r = rows[near].astype(np.float64)
-        c = cols[near].astype(np.float64)
+        r = r.astype(np.float64)
+        c = c.astype(np.float64)
         rm, cm = r.mean(), c.mean()
         dr = r - rm
         den = float(np.dot(dr, dr))
@@ -62,31 +62,32 @@ def floor_segments(canny: np.ndarray, above_floor: np.ndarray, s: int, r0: int, 
     pixels within ``tolerance`` of it over the whole ROI, so a line broken by a leaf
     or a shadow is one line; near-duplicates are merged (the longer support wins)."""
     hh, ww = canny.shape
-    block = cv2.resize(above_floor.view(np.uint8), (above_floor.shape[1] * s, above_floor.shape[0] * s),
-                       interpolation=cv2.INTER_NEAREST)
-    if block.shape != (hh, ww):
-        block = cv2.copyMakeBorder(block, 0, max(0, hh - block.shape[0]), 0, max(0, ww - block.shape[1]),
-                                   cv2.BORDER_REPLICATE)[:hh, :ww]
-    on_floor = cv2.bitwise_and(canny, canny, mask=(1 - block).astype(np.uint8))
-    # the Hough transform on the map max-pooled 2x (a quarter of the pixels to vote; the lines are
-    # refitted on the full-resolution pixels below)
-    hh2, ww2 = hh // 2, ww // 2
-    pooled = on_floor[: 2 * hh2, : 2 * ww2].reshape(hh2, 2, ww2, 2).max(axis=(1, 3))
-    segs = cv2.HoughLinesP(pooled, 1, np.pi / 180, threshold=15, minLineLength=min_length // 2, maxLineGap=5)
+    hs, ws = above_floor.shape
+    # the Hough transform on the reduced grid (the Canny map pooled to it, a quarter of the pixels to
+    # vote), without the cells that stand above the floor; the lines are refitted at full resolution
+    pooled = cv2.resize(canny[: hs * s, : ws * s], (ws, hs), interpolation=cv2.INTER_AREA)
+    pooled = np.where((pooled > 0) & ~above_floor, np.uint8(255), np.uint8(0))
+    segs = cv2.HoughLinesP(pooled, 1, np.pi / 180, threshold=15, minLineLength=min_length // s, maxLineGap=5)
     if segs is None:
         return []
-    segs = np.asarray(segs).reshape(-1, 4).astype(np.float64) * 2.0 + 0.5
+    segs = np.asarray(segs).reshape(-1, 4).astype(np.float64) * s + (s - 1) / 2.0
     length = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
     order = np.argsort(-length)
-    rows, cols = np.nonzero(on_floor)
+
+    def on_floor_pixels(line):
+        """The full-resolution Canny pixels along ``line`` that do not stand above the floor."""
+        rr, cc = canny_on_line(canny, line, 0, hh - 1, tolerance)
+        keep = ~above_floor[np.minimum(rr // s, hs - 1), np.minimum(cc // s, ws - 1)]
+        return rr[keep], cc[keep]
+
     out: list[ImageLine] = []
     probe = np.array([0.25 * hh, 0.75 * hh])
-    for k in order[: 4 * max_lines]:
+    for k in order[: 2 * max_lines]:
         x1, y1, x2, y2 = (float(x) for x in segs[k])
         seg = _line_from_segment(x1, y1, x2, y2)
         if seg is None or any(np.all(np.abs(seg.col(probe) - o.col(probe)) < 4.0) for o in out):
             continue    # near-horizontal, or a piece of a line already found
-        line = _refit(seg, rows, cols, tolerance)
+        line = _refit(seg, on_floor_pixels, tolerance)
         if line is None or line.n < min_length // 2 or abs(line.a) > 6.0:
             continue
         if any(np.all(np.abs(line.col(probe) - o.col(probe)) < 4.0) for o in out):

@@ -178,6 +178,17 @@ _INWARD_RIGHT = [0, 3, 4]
 
 # --------------------------------------------------------------------------- appearance
 
+def _med(x: np.ndarray, axis=None):
+    """The (upper) median by one partial sort: np.median's general machinery costs more than the
+    few dozen samples it is asked about here."""
+    x = np.asarray(x)
+    if axis is None:
+        x = x.ravel()
+        return x[np.argpartition(x, x.size // 2)[x.size // 2]] if x.size else np.nan
+    k = x.shape[axis] // 2
+    return np.take(np.partition(x, k, axis=axis), k, axis=axis)
+
+
 def _appearance(rgb: np.ndarray):
     """(brightness, chromaticity) of samples (N, 3 or 4): brightness kept, not thrown away."""
     x = rgb[:, :3].astype(np.float32) + 1.0
@@ -188,7 +199,7 @@ def _appearance(rgb: np.ndarray):
 def local_texture(rgb: np.ndarray, k: int = 5) -> np.ndarray:
     """Local contrast of the grey level (std / mean over k x k), float32: a cast shadow scales the
     brightness and keeps it; gravel beside paving, or smooth foil beside concrete, changes it."""
-    g = rgb.astype(np.float32).mean(axis=2)
+    g = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY).astype(np.float32)
     mu = cv2.blur(g, (k, k))
     mu2 = cv2.blur(g * g, (k, k))
     sd = np.sqrt(np.maximum(mu2 - mu * mu, 0.0))
@@ -199,9 +210,9 @@ def _texture_ratio(a: np.ndarray, b: np.ndarray) -> float:
     """How many times more textured one sample set (4th column) is than the other (1 = alike)."""
     if a.shape[1] < 4 or b.shape[1] < 4:
         return 1.0
-    if _saturated(np.median(a[:, :3], axis=0)) or _saturated(np.median(b[:, :3], axis=0)):
+    if _saturated(_med(a[:, :3], axis=0)) or _saturated(_med(b[:, :3], axis=0)):
         return 1.0   # clipped by the sun: no texture left to compare
-    ta, tb = float(np.median(a[:, 3])) + 0.01, float(np.median(b[:, 3])) + 0.01
+    ta, tb = float(_med(a[:, 3])) + 0.01, float(_med(b[:, 3])) + 0.01
     return max(ta, tb) / min(ta, tb)
 
 
@@ -216,8 +227,8 @@ def appearance_relation(inner: np.ndarray, outer: np.ndarray) -> str:
     Read on medians, so a few saturated or textured samples do not decide."""
     La, ca = _appearance(inner)
     Lb, cb = _appearance(outer)
-    la, lb = float(np.median(La)), float(np.median(Lb))
-    dc = float(np.abs(np.median(ca, axis=0) - np.median(cb, axis=0)).sum())
+    la, lb = float(_med(La)), float(_med(Lb))
+    dc = float(np.abs(_med(ca, axis=0) - _med(cb, axis=0)).sum())
     q = lb / max(la, 1e-6)
     if _texture_ratio(inner, outer) > TEXTURE_RATIO:
         return "different"   # another surface: a shadow keeps the texture's contrast
@@ -368,7 +379,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     high = np.abs(h[dv]) > np.float32(block_height_m)
     in_floor = 1.0 - (float(high.mean()) if n_dv else 0.0)
     cin = col[inside]
-    ref = np.median(cin, axis=0)
+    ref = _med(cin, axis=0)
     # one material: every strip along the corridor (a column of the grid) mostly of the corridor's
     # material; scattered weeds or debris lower every strip a little, a strip of another material
     # (foil inside the pair) empties one

@@ -26,29 +26,11 @@ import numpy as np
 
 from kinect_nav.config import DetectConfig
 from kinect_nav.detect.bridge import ImageLine, bridge_gaps, fit_line
-from kinect_nav.detect.edges import side_boundaries, split_by_centre
+from kinect_nav.detect.edges import canny_on_line, side_boundaries, split_by_centre
 from kinect_nav.detect.footpoints import face_foot_points
 from kinect_nav.detect.refine import refined_line
 from kinect_nav.detect.state import FrameState
 from kinect_nav.side import SIDES
-
-
-def canny_on_line(canny, line, lo, hi, tol):
-    """The Canny pixels within ``tol`` of ``line`` in rows lo..hi (an edge placed by depth takes the
-    image's own edge pixels along it, wherever the colour regions end).  Only the few columns
-    around the line are read in each row."""
-    lo, hi = max(int(lo), 0), min(int(hi), canny.shape[0] - 1)
-    if hi < lo:
-        return np.zeros(0, np.intp), np.zeros(0, np.intp)
-    rows = np.arange(lo, hi + 1)
-    centre = line.col(rows)
-    k = int(math.ceil(tol))
-    cols = np.rint(centre).astype(np.intp)[:, None] + np.arange(-k, k + 1)[None, :]
-    rr = np.broadcast_to(rows[:, None], cols.shape)
-    ok = (cols >= 0) & (cols < canny.shape[1]) & (np.abs(cols - centre[:, None]) <= tol)
-    rr, cols = rr[ok], cols[ok]
-    hit = canny[rr, cols] > 0
-    return rr[hit], cols[hit]
 
 
 class Bridge:

@@ -23,7 +23,7 @@ import numpy as np
 from kinect_nav.config import DetectConfig
 from kinect_nav.detect.bridge import fit_line
 from kinect_nav.detect.proposals import boundary_lines, floor_segments
-from kinect_nav.detect.stages.bridge import canny_on_line
+from kinect_nav.detect.edges import canny_on_line
 from kinect_nav.detect.state import EMPTY, FrameState
 from kinect_nav.detect.verify import (FloorMaps, choose_pair, effective_mount, floor_edges, local_texture,
                                       mount_drift, score_pair)

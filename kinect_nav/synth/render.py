@@ -308,7 +308,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             best.offer_idx(sel[w], tn[w], _BOX0 + bi * 3 + ax)
 
     # ---- polygons
-    poly_id, poly_lam, poly_uv = _raster_polys(scene, o, M, intr, local=want_rgb)
+    poly_id, poly_lam, poly_uv = _raster_polys(scene, o, M, intr, local=want_rgb, zbuf=best.lam)
     best.offer(poly_lam, _POLY)
     surf = best.surf
     lam = best.lam
@@ -593,9 +593,61 @@ def _box_pixels(lo, hi, o: np.ndarray, M: np.ndarray, intr: Intrinsics):
     return (rows + np.arange(u0, u1, dtype=np.int64)[None, :]).reshape(-1)
 
 
-def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics, local: bool = True):
+#: side of the tiles of the occlusion-cull depth pyramid (pixels) and its deepest level
+_CULL_TILE = 8
+_CULL_LEVELS = 5
+
+
+def _tile_max_pyramid(zbuf: np.ndarray, H: int, W: int) -> list[np.ndarray]:
+    """Level k: the maximum of ``zbuf`` (H*W, inf = nothing) over the square of 2^k x 2^k
+    tiles anchored at each tile (clipped at the border), tiles of ``_CULL_TILE`` pixels."""
+    T = _CULL_TILE
+    ht, wt = -(-H // T), -(-W // T)
+    if H % T or W % T:
+        z = np.full((ht * T, wt * T), INF, np.float32)
+        z[:H, :W] = zbuf.reshape(H, W)
+    else:
+        z = zbuf
+    lev = [z.reshape(ht * T * wt, T).max(axis=1).reshape(ht, T, wt).max(axis=1)]
+    for k in range(1, _CULL_LEVELS):
+        s = 1 << (k - 1)
+        a = lev[-1].copy()
+        np.maximum(a[:-s], lev[-1][s:], out=a[:-s])
+        np.maximum(a[:, :-s], a[:, s:].copy(), out=a[:, :-s])
+        lev.append(a)
+    return lev
+
+
+def _occluded(zbuf: np.ndarray, H: int, W: int, box: tuple, zmin: np.ndarray) -> np.ndarray:
+    """Polygons (projected bounding boxes ``box`` = (umin, umax, vmin, vmax), nearest vertex depth zmin) that lie entirely
+    behind what ``zbuf`` (the analytic surfaces' depth per pixel) already shows over their
+    whole bounding box: drawing them could never win a pixel, so they are skipped (exact)."""
+    T = _CULL_TILE
+    lev = _tile_max_pyramid(zbuf, H, W)
+    ht, wt = lev[0].shape
+    umin, umax, vmin, vmax = box
+    tx0 = np.clip((umin - 1) * (1.0 / T), 0, wt - 1).astype(np.int64)
+    tx1 = np.clip((umax + 1) * (1.0 / T), 0, wt - 1).astype(np.int64)
+    ty0 = np.clip((vmin - 1) * (1.0 / T), 0, ht - 1).astype(np.int64)
+    ty1 = np.clip((vmax + 1) * (1.0 / T), 0, ht - 1).astype(np.int64)
+    span = np.maximum(tx1 - tx0, ty1 - ty0) + 1
+    # the smallest level whose square (2^k tiles) covers the span
+    k = np.searchsorted(1 << np.arange(_CULL_LEVELS), span)
+    hidden = np.zeros(zmin.shape[0], bool)
+    for lv in range(_CULL_LEVELS):
+        w = np.nonzero(k == lv)[0]
+        if w.size:
+            hidden[w] = zmin[w] > lev[lv][ty0[w], tx0[w]]
+    return hidden
+
+
+def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics, local: bool = True,
+                  zbuf: np.ndarray | None = None):
     """Painter's-order ID buffer of the scene's polygons, with exact per-pixel depth.
 
+    ``zbuf`` (H*W), the depth of what the analytic surfaces show, lets polygons that are
+    entirely behind it be skipped, and the leaf-local coordinates are then only computed
+    where a polygon is nearer than it (the only pixels where a polygon can show).
     Returns (poly index per pixel (N,), lambda per pixel (N,) inf where none,
     (along, across) leaf-local coordinates per pixel).
     """
@@ -636,6 +688,12 @@ def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics
         return none
     keep = keep[sel]
     u, v, zz, Pc = u[sel], v[sel], zz[sel], Pc[sel]
+    if zbuf is not None:
+        vis = np.nonzero(~_occluded(zbuf, H, W, (umin[sel], umax[sel], vmin[sel], vmax[sel]),
+                                    zz.min(axis=1)))[0]
+        if vis.size == 0:
+            return none
+        keep, u, v, zz, Pc = keep[vis], u[vis], v[vis], zz[vis], Pc[vis]
     order = np.argsort(-zz.mean(axis=1), kind="stable")
     pts = np.stack([u, v], axis=-1)
     pts = np.rint(pts * 4.0).astype(np.int32)
@@ -669,6 +727,9 @@ def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics
     out_id[pix] = keep.take(j)
     if not local:
         return out_id, lam, (local_a, local_c)
+    if zbuf is not None:
+        win = lz < zbuf[pix]          # where the polygon shows (render's z-test: strictly nearer)
+        pix, j = pix[win], j[win]
     # leaf-local coordinates from the projected outline (vertex 0 = tip, K/4 = side)
     cu, cv = u.mean(axis=1), v.mean(axis=1)
     e1 = np.stack([u[:, 0] - cu, v[:, 0] - cv], axis=1)

@@ -24,8 +24,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="recording layout (default: the scenario's layout in the suite)")
     p.add_argument("--list", action="store_true", help="list the scenarios with family and description, then exit")
     p.add_argument("--suite", action="store_true", help="render every scenario of the default suite into OUTDIR/<name>/")
+    p.add_argument("--random", type=int, default=None, metavar="N",
+                   help="render N randomised recordings (every parameter drawn from wide ranges; "
+                        "--seed picks the draw) into OUTDIR/<name>/ with suite.json")
     p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="processes for --suite (default: the number of CPUs)")
+                   help="processes for --suite and --random (default: the number of CPUs)")
     p.set_defaults(func=_run)
 
 
@@ -45,9 +48,20 @@ def _run(args: argparse.Namespace) -> int:
         raise UsageError(f"synth: --frames must be at least 1, got {args.frames}")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"synth: --workers must be at least 1, got {args.workers}")
-    from kinect_nav.synth.suite import generate, generate_suite
+    if args.random is not None and args.random < 1:
+        raise UsageError(f"synth: --random must be at least 1, got {args.random}")
+    if args.random is not None and (args.suite or args.layout):
+        raise UsageError("synth: --random draws the layout of each recording; it takes no --suite or --layout")
+    from kinect_nav.synth.suite import generate, generate_random, generate_suite
 
     t0 = time.monotonic()
+    if args.random is not None:
+        entries = generate_random(args.outdir, args.random, seed=args.seed, frames=args.frames, workers=args.workers)
+        n = sum(e["frames"] for e in entries)
+        neg = sum(not e["positive"] for e in entries)
+        print(f"{args.outdir}: {len(entries)} random recordings ({neg} negative), {n} frames in "
+              f"{time.monotonic() - t0:.1f} s (suite.json)", file=sys.stderr)
+        return 0
     if args.suite:
         entries = generate_suite(args.outdir, seed=args.seed, frames=args.frames, layout=args.layout,
                                  workers=args.workers)

@@ -81,7 +81,7 @@ def sun_visibility(scene: S.Scene, P: np.ndarray, light: Lighting) -> np.ndarray
         sx = s[0] * side
         if sx <= 1e-3:
             continue
-        face = side * (hw + 0.05)
+        face = side * (scene.base_x + 0.05)
         t = (face - X) / s[0]
         ok = t > 0
         yh = Y + t * s[1]
@@ -93,7 +93,7 @@ def sun_visibility(scene: S.Scene, P: np.ndarray, light: Lighting) -> np.ndarray
         shadow = ok & (zh < canopy) & (nz < 0.55)
         vis = np.where(shadow, vis * np.float32(0.08), vis)
         # inside the row itself
-        inside = (X * side) > (hw + 0.1)
+        inside = (X * side) > (scene.base_x + 0.1)
         vis = np.where(inside & (Z < scene.lookup(scene.canopy_height[side], Y)), vis * 0.3, vis)
     # roof structure: trusses across, gutters along, glazing bars
     if s[2] > 0.05:
@@ -225,14 +225,13 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
     for side, c_body, c_back, c_bf, c_bt, c_head in ((1, _BODY_L, _BACK_L, _BAGF_L, _BAGT_L, _HEAD_L),
                                                      (-1, _BODY_R, _BACK_R, _BAGF_R, _BAGT_R, _HEAD_R)):
         idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.body_inset))
-        ok = (Z >= 0) & (Z < scene.lookup(scene.body_top[side], Y))     # body_top: ragged top outline
+        ok = (Z >= scene.body_floor) & (Z < scene.lookup(scene.body_top[side], Y))     # body_top: ragged top
         ok &= _inside_row_ends(scene, Y, Z, 5.0)
         best.offer_idx(idx[ok], lam[ok], c_body)
         idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.row_depth))
         ok = (Z >= 0) & (Z < np.maximum(scene.lookup(scene.canopy_height[side], Y) * 1.05, 0.3))
         ok &= _inside_row_ends(scene, Y, Z, 9.0)
-        if p.side_path is not None and p.side_path[0] == side:
-            ok &= ~((Y > p.side_path[1]) & (Y < p.side_path[2]))     # the cross path goes on through
+        ok &= ~scene.in_side_path(side, Y)     # the side path goes on through
         best.offer_idx(idx[ok], lam[ok], c_back)
         # the further rows of the house (seen over low crops): the same backdrop, repeated
         pitch = p.corridor_width + 2 * scene.row_depth
@@ -240,6 +239,8 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.row_depth + k * pitch))
             ok = (Z >= 0) & (Z < np.maximum(scene.lookup(scene.canopy_height[side], Y + 3.7 * k) * 1.05, 0.3))
             ok &= _inside_row_ends(scene, Y, Z, 9.0 + k)
+            if p.side_path is not None and p.side_path[0] == 0:
+                ok &= ~scene.in_side_path(side, Y)     # a cross aisle runs through the whole house
             best.offer_idx(idx[ok], lam[ok], c_back)
         for yh in (p.row_start + ROW_END_INSET, p.row_end - ROW_END_INSET):
             idx, lam, (X, Y, Z) = plane_cands(1, yh)
@@ -257,12 +258,12 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
                 k = k[good]
             best.offer_idx(idx[k], lam[k], c_head)
         if scene.base_height > 0:
-            idx, lam, (X, Y, Z) = plane_cands(0, side * scene.half_width)
+            idx, lam, (X, Y, Z) = plane_cands(0, side * scene.base_x)
             ok = (Z >= 0) & (Z < scene.base_height) & scene.lookup(scene.bag_present[side], Y)
             best.offer_idx(idx[ok], lam[ok], c_bf)
             idx, lam, (X, Y, Z) = plane_cands(2, scene.base_height)
             X = X * side
-            ok = (X >= scene.half_width) & (X < scene.half_width + scene.base_depth)
+            ok = (X >= scene.base_x) & (X < scene.base_x + scene.base_depth)
             ok &= scene.lookup(scene.bag_present[side], Y)
             best.offer_idx(idx[ok], lam[ok], c_bt)
     # ---- pipe-rails (cylinders along Y)
@@ -353,8 +354,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
         c[bed] = S.ROW_BED
         use_cover = side_floor.copy()
         if p.side_path is not None:
-            sp_side, sy0, sy1 = p.side_path
-            path = side_floor & (X * sp_side > 0) & (Y > sy0) & (Y < sy1)
+            path = side_floor & np.where(X > 0, scene.in_side_path(1, Y), scene.in_side_path(-1, Y))
             use_cover &= ~path
         if p.bench_side:
             bench = side_floor & (X * p.bench_side > 0) & (np.abs(X) < hw + scene.row_depth)
@@ -368,6 +368,8 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             wet &= _noise(scene, X * 3, Y * 3, 0.05) > -0.3
             wet_any |= wet
         g[wet_any] = 0.9
+        if p.cover in ("foil_white", "foil_black"):
+            g[use_cover] = 0.3 if p.cover == "foil_white" else 0.7       # smooth plastic: specular
         gloss[m] = g
         if want_rgb:
             col = scene.floor_tex.sample(X, Y, footprint[m])
@@ -375,6 +377,15 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
                 k = np.nonzero(use_cover)[0]
                 col[k] = scene.cover_tex.sample(X[k], Y[k], footprint[m][k])
             col[wet_any] *= 0.55
+            for mx, my, rx_, ry_ in scene.moss:
+                # flat moss / algae: green, patchy; still the corridor's floor
+                k = np.nonzero(corridor & (np.abs(X - mx) < rx_) & (np.abs(Y - my) < ry_))[0]
+                if k.size:
+                    r = ((X[k] - mx) / rx_) ** 2 + ((Y[k] - my) / ry_) ** 2
+                    dens = np.clip((1.0 - r) * 1.5 + 0.8 * _noise(scene, X[k] * 4 + mx, Y[k] * 4, 0.03), 0, 1)
+                    moss_c = np.array([0.05, 0.10, 0.025], np.float32) * (
+                        1.0 + 0.3 * _noise(scene, X[k] * 9, Y[k] * 9 + my, 0.01))[:, None]
+                    col[k] = col[k] * (1 - dens[:, None]) + moss_c * dens[:, None]
             # large-scale variation (wear, dirt, damp) so the tiled texture does not repeat visibly
             col *= (1.0 + 0.09 * _noise(scene, X + 31.0, Y * 0.5, 0.06))[:, None]
             if p.floor != "soil":
@@ -536,7 +547,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
     if not white:
         for code in (_BAGF_L, _BAGF_R, _BAGT_L, _BAGT_R):
             ir[sel(code)] = 0.06
-    if p.cover == "black":
+    if p.cover in ("black", "foil_black"):
         ir[(cls == S.FLOOR_SIDE) | (cls == S.ROW_BED)] = 0.06
 
     sunlit = np.zeros(n, np.float32)

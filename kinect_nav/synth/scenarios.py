@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -39,6 +39,8 @@ class Scenario:
     exposure_jitter: float = 0.08
     wb_jitter: float = 0.03
     start_y: float = 0.0          # where the sensor starts along the corridor
+    timestamp_base: Optional[float] = None   # first timestamp (default: from the index in --list)
+    continuous: bool = False      # a continuous drive: auto-exposure adapts with a lag, like the camera
 
     def parameters(self) -> dict:
         """JSON-able description of everything that defines the scenario (scenario.json)."""
@@ -203,7 +205,7 @@ SCENARIOS: list[Scenario] = [
     Scenario("drive", "drive",
              "a continuous 0.4 m/s drive at 30 fps, weaving slowly: heading and offset change smoothly",
              dataclasses.replace(_P, row_end=30.0), poses=drive_path(), frames=150, suite_frames=100,
-             exposure_jitter=0.02, wb_jitter=0.005),
+             exposure_jitter=0.02, wb_jitter=0.005, continuous=True),
     Scenario("neg_end_wall", "negative", "end of the row: the end wall with its door 1.5-2 m ahead",
              dataclasses.replace(_P, row_end=8.0, headland=1.6), poses=fixed_path(0.0, 7.7, 0.0),
              positive=False, suite_frames=6),
@@ -218,8 +220,99 @@ SCENARIOS: list[Scenario] = [
              positive=False, suite_frames=6),
 ]
 
+# --------------------------------------------------------------------------- conditions of real greenhouses
+# (issue 10): ground foil at path height, strong tilt with roll, hard sun, low green on the path,
+# a cross aisle of the corridor's own material, and more path materials.
+
+#: tomatoes standing on white ground foil that lies at path height on both sides of the path;
+#: the stems stand back from the foil's edge (the edge is a change of material only)
+_FOIL = dataclasses.replace(_P, cover="foil_white", base="none", row_setback=0.32, corridor_width=0.8,
+                            overhang=0.04)
+_WIDE = dict(offset_sd=0.08, heading_sd_deg=5.0)
+_NOON_DEPTH = dataclasses.replace(_PAPER_DEPTH, sun_washout=2.6, washout_cells=(7, 5))
+
+SCENARIOS += [
+    Scenario("foil_white_concrete", "foil",
+             "concrete path with white ground foil at path height on both sides, tomato stems 0.3 m back on it",
+             _FOIL, poses=jitter_path(**_WIDE), suite_layout="fakenect"),
+    Scenario("foil_black_paving", "foil",
+             "paving path between black ground foil at path height, black pots standing 0.2 m back on it",
+             dataclasses.replace(_FOIL, floor="paving", cover="foil_black", base="pots", base_colour="black",
+                                 row_setback=0.2, plant_left="pepper", plant_right="pepper",
+                                 height_left=(0.8, 1.3), height_right=(0.8, 1.3), corridor_width=0.9),
+             poses=jitter_path(**_WIDE)),
+    Scenario("foil_white_gravel", "foil",
+             "gravel path between white foil, white grow-bags 0.25 m back on the foil, cucumbers",
+             dataclasses.replace(_FOIL, floor="gravel", base="bags", row_setback=0.25, plant_left="cucumber",
+                                 plant_right="cucumber", corridor_width=1.0, overhang=0.06),
+             poses=jitter_path(**_WIDE), suite_layout="fakenect"),
+    Scenario("foil_drive", "foil",
+             "a continuous 0.4 m/s drive (30 fps) along a concrete path between white foil with tomato stems on it",
+             dataclasses.replace(_FOIL, row_end=30.0), poses=drive_path(), frames=60, suite_frames=30,
+             exposure_jitter=0.02, wb_jitter=0.005, continuous=True),
+    Scenario("tilt14_roll_foil", "tilt_roll",
+             "14 deg down and -3 deg roll at 0.75 m over a concrete path between white foil with tomato stems",
+             _FOIL, mount=Mount(0.75, 14.0, -3.0), poses=jitter_path(**_WIDE)),
+    Scenario("roll4_left", "tilt_roll", "roll +4 deg at a small tilt (3 deg), 0.5 m, paving path",
+             dataclasses.replace(_P, floor="paving"), mount=Mount(0.5, 3.0, 4.0), poses=jitter_path(**_WIDE),
+             suite_layout="fakenect"),
+    Scenario("roll4_right", "tilt_roll", "roll -4 deg at a small tilt (2 deg), 0.45 m, white foil beside concrete",
+             _FOIL, mount=Mount(0.45, 2.0, -4.0), poses=jitter_path(**_WIDE)),
+    Scenario("sun_saturated_along", "hard_sun",
+             "hard sun along the corridor: the path clips to white, the rows' shadows run along its edges",
+             dataclasses.replace(_SUN, sun_elev_deg=38.0, sun_azim_deg=8.0), poses=jitter_path(**_WIDE),
+             depth=dataclasses.replace(_PAPER_DEPTH, sun_washout=1.2),
+             colour=ColourModel(exposure=2.4, target_grey=0.26), suite_layout="fakenect"),
+    Scenario("sun_across", "hard_sun",
+             "low hard sun from the left: the left row's shadow falls across the corridor, roof bars too",
+             dataclasses.replace(_SUN, sun_elev_deg=30.0, sun_azim_deg=75.0, floor="paving"),
+             poses=jitter_path(**_WIDE), depth=dataclasses.replace(_PAPER_DEPTH, sun_washout=1.2),
+             colour=ColourModel(exposure=1.8, target_grey=0.24)),
+    Scenario("sun_noon_depth_loss", "hard_sun",
+             "noon sun on a bright path between white foil: saturated colour, large holes in the depth",
+             dataclasses.replace(_FOIL, light="sun", sun_elev_deg=72.0, sun_azim_deg=20.0, warmth=0.03),
+             poses=jitter_path(**_WIDE), depth=_NOON_DEPTH, colour=ColourModel(exposure=2.2, target_grey=0.26),
+             suite_layout="fakenect"),
+    Scenario("low_green_trays", "low_green",
+             "trays of seedlings (5 cm high) standing in the corridor, most along a row's edge",
+             dataclasses.replace(_P, trays=5), poses=jitter_path(**_WIDE)),
+    Scenario("low_green_moss", "low_green",
+             "moss and algae patches on a paving path, small weeds in the joints",
+             dataclasses.replace(_P, floor="paving", moss=7, weeds=12), poses=jitter_path(**_WIDE),
+             suite_layout="fakenect"),
+    Scenario("low_green_weeds_foil", "low_green",
+             "weeds and a seedling tray on a concrete path between white foil",
+             dataclasses.replace(_FOIL, weeds=30, trays=1, moss=3), poses=jitter_path(**_WIDE)),
+    Scenario("cross_aisle", "side_path",
+             "a cross aisle of the corridor's own concrete: the floor continues left and right through a gap "
+             "in both rows, 2-3.5 m ahead",
+             dataclasses.replace(_P, side_path=(0, 2.6, 3.8)), poses=jitter_path(step=0.05),
+             suite_layout="fakenect"),
+    Scenario("cross_aisle_paving", "side_path",
+             "a paving cross aisle through both rows, 10 deg tilt at 0.6 m, white foil beside the path",
+             dataclasses.replace(_FOIL, floor="paving", side_path=(0, 2.4, 3.5)), mount=Mount(0.6, 10.0, 0.0),
+             poses=jitter_path(step=0.05)),
+    Scenario("path_paving", "materials", "a paving path (joints) with white grow-bags on soil",
+             dataclasses.replace(_P, floor="paving", cover="soil"), poses=jitter_path(**_WIDE)),
+    Scenario("path_brick", "materials", "a brick path between white grow-bags on black mats",
+             dataclasses.replace(_P, floor="brick", cover="black"), poses=jitter_path(**_WIDE),
+             suite_layout="fakenect"),
+    Scenario("path_asphalt_soil", "materials",
+             "an asphalt path with soil beside it at path height, peppers standing 0.2 m back in the soil",
+             dataclasses.replace(_P, floor="asphalt", cover="soil", base="none", row_setback=0.2,
+                                 plant_left="pepper", plant_right="pepper", height_left=(0.8, 1.3),
+                                 height_right=(0.8, 1.3)), poses=jitter_path(**_WIDE)),
+    Scenario("path_gravel_mats", "materials", "a gravel path between black mats at path height, tomatoes on the mats",
+             dataclasses.replace(_P, floor="gravel", cover="black", base="none", row_setback=0.25),
+             poses=jitter_path(**_WIDE), suite_layout="fakenect"),
+    Scenario("path_soil_slabs", "materials", "a soil path between substrate slabs on the soil, cucumbers",
+             dataclasses.replace(_P, floor="soil", cover="same", base="slab", plant_left="cucumber",
+                                 plant_right="cucumber", corridor_width=1.1), poses=jitter_path(**_WIDE)),
+]
+
 FAMILIES = ["paper", "sweep", "tilt_roll", "distractors", "corridor_colour_elsewhere", "pipe_rails", "sunlight",
-            "broken_edges", "depth_loss", "drive", "negative"]
+            "broken_edges", "depth_loss", "drive", "negative", "foil", "hard_sun", "low_green", "side_path",
+            "materials"]
 
 
 def scenario_names() -> list[str]:

@@ -51,6 +51,8 @@ CLASS_NAMES = {SKY: "sky", FLOOR_CORRIDOR: "floor_corridor", FLOOR_SIDE: "floor_
 #: classes whose boundary with the corridor floor is a corridor edge (the row side)
 ROW_SIDE_CLASSES = (PLANT, BASE, RAIL, BENCH_FLOOR, STRUCTURE, ROW_BED)
 BENCH_TOP = 0.78
+#: height of the rows' bases (m) by kind
+BASE_HEIGHT = {"bags": 0.11, "pots": 0.22, "ridge": 0.12, "slab": 0.075, "none": 0.0}
 
 
 @dataclass(frozen=True)
@@ -66,9 +68,11 @@ class SceneParams:
     height_left: tuple = (1.2, 1.9)       # plant heights (m), uniform range
     height_right: tuple = (1.2, 1.9)
     overhang: float = 0.06                # mean reach of leaves over the base line into the corridor (m)
-    floor: str = "concrete"               # concrete | soil | gravel
-    cover: str = "white"                  # ground cover under the rows: white | black | soil
-    base: str = "bags"                    # bags | pots | ridge (raised soil bed) | none
+    floor: str = "concrete"               # concrete | soil | gravel | paving | brick | asphalt
+    cover: str = "white"                  # beside the path, under the rows: white | black (woven ground cover,
+    #                                       black mats) | soil | gravel | foil_white | foil_black (smooth plastic
+    #                                       foil) | same (the path's own material)
+    base: str = "bags"                    # bags | pots | ridge (raised soil bed) | slab | none
     base_colour: str = "white"            # white | black
     rails: bool = False                   # heating pipe-rails along both rows
     gaps: tuple = ()                      # ((side, y0, y1), ...) side +1 left, -1 right: missing plants/bags
@@ -87,6 +91,16 @@ class SceneParams:
     house_half_width: float = 7.5
     roof_height: float = 4.2
     wet_patches: int = 0                  # dark specular wet patches on the corridor floor
+    row_setback: float = 0.0              # m from the corridor edge (the ground cover's edge) to the rows'
+    #                                       bases and plants: the cover lies bare in front of the row
+    floor_tint: tuple = (1.0, 1.0, 1.0)   # RGB gain on the path's material (its colour / brightness)
+    moss: int = 0                         # flat moss / algae patches on the corridor floor (still floor)
+    trays: int = 0                        # trays of seedlings (5 cm high) standing in the corridor
+
+
+def _floor_textures() -> dict:
+    return {"concrete": tx.concrete, "soil": tx.soil, "gravel": tx.gravel, "paving": tx.paving,
+            "brick": tx.brick, "asphalt": tx.asphalt}
 
 
 @dataclass
@@ -121,10 +135,13 @@ class Scene:
     base_depth: float
     body_inset: float
     row_depth: float
+    setback: float = 0.0                               # row_setback: bases and plants stand this far back
+    body_floor: float = 0.0                            # the foliage body starts this high (bare stems below)
     rails: list = field(default_factory=list)          # [(x, z, r)]
     boxes: list = field(default_factory=list)          # [(lo(3), hi(3), albedo(3), cls)]
     wet: list = field(default_factory=list)            # [(x, y, rx, ry)]
     noise_tex: Optional[np.ndarray] = None             # generic 256x256 tileable noise
+    moss: list = field(default_factory=list)           # [(x, y, rx, ry)] moss patches on the corridor floor
 
     @property
     def half_width(self) -> float:
@@ -137,6 +154,18 @@ class Scene:
             np.clip(f, 0, table.shape[0] - 1, out=f)
             i = f.astype(np.int32)
         return np.take(table, i, mode="clip")
+
+    @property
+    def base_x(self) -> float:
+        """|X| of the inner face of the rows' bases (and of their plants' base line)."""
+        return self.half_width + self.setback
+
+    def in_side_path(self, side: int, Y: np.ndarray) -> np.ndarray:
+        """Where (Y) the side path / cross aisle leaves the corridor on ``side`` (+1 left, -1 right)."""
+        sp = self.params.side_path
+        if sp is None or sp[0] not in (side, 0):
+            return np.zeros(np.shape(Y), bool)
+        return (Y > sp[1]) & (Y < sp[2])
 
     @property
     def end_wall_y(self) -> float:
@@ -188,7 +217,7 @@ def _leaves_for_row(rng: np.random.Generator, p: SceneParams, side: int, kind: s
                     z0: float = 0.0):
     """Leaves, stems, twine and fruit of one row (side +1 = left, -1 = right), standing at height z0."""
     k = _KINDS[kind]
-    hw = p.corridor_width / 2.0
+    hw = p.corridor_width / 2.0 + p.row_setback      # the rows' base line
     spacing = 0.45 if kind != "young" else 0.3
     ys = np.arange(y_lo + rng.uniform(0, spacing), y_hi, spacing)
     ys = ys + rng.uniform(-0.06, 0.06, ys.size)
@@ -197,7 +226,7 @@ def _leaves_for_row(rng: np.random.Generator, p: SceneParams, side: int, kind: s
         keep &= ~((ys > g0 - 0.15) & (ys < g1 + 0.15))
     ys = ys[keep]
     # two plant lines per row: inner (toward the corridor) and outer
-    lines = [(hw + 0.16, 1.0), (hw + row_depth - 0.18, 0.55)]
+    lines = [(hw + 0.16, 1.0), (hw - p.row_setback + row_depth - 0.18, 0.55)]
     leaf_c, leaf_m, leaf_a, leaf_len, leaf_aspect, leaf_col, leaf_shade, leaf_round = [], [], [], [], [], [], [], []
     stems = []
     fruit = []
@@ -341,17 +370,26 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0, cam_range: O
     rng = np.random.default_rng(seed)
     p = params
     hw = p.corridor_width / 2
-    floor_tex = {"concrete": tx.concrete, "soil": tx.soil, "gravel": tx.gravel}[p.floor](rng)
+    floor_tex = _floor_textures()[p.floor](rng)
+    if tuple(p.floor_tint) != (1.0, 1.0, 1.0):
+        floor_tex = tx.Texture(np.clip(floor_tex.pyramid[0] * np.asarray(p.floor_tint, np.float32), 0, 1),
+                               floor_tex.texel_m)
     if p.cover == "soil":
         cover_tex = tx.soil(rng)
+    elif p.cover == "same":
+        cover_tex = floor_tex
+    elif p.cover == "gravel":
+        cover_tex = tx.gravel(rng)
+    elif p.cover in ("foil_white", "foil_black"):
+        cover_tex = tx.foil(rng, white=(p.cover == "foil_white"))
     else:
         cover_tex = tx.ground_cover(rng, white=(p.cover == "white"))
     backdrop = tx.foliage_backdrop(rng)
     noise_tex = tx.tileable_noise(rng, 256, 6, 5)
-    row_depth = 0.75
-    base_h = {"bags": 0.11, "pots": 0.22, "ridge": 0.12, "none": 0.0}[p.base]
-    base_d = {"bags": 0.2, "pots": 0.24, "ridge": 0.6, "none": 0.0}[p.base]
-    body_inset = 0.12
+    row_depth = 0.75 + p.row_setback
+    base_h = BASE_HEIGHT[p.base]
+    base_d = {"bags": 0.2, "pots": 0.24, "ridge": 0.6, "slab": 0.16, "none": 0.0}[p.base]
+    body_inset = 0.12 + p.row_setback
     y_lo = p.row_start
     y_hi = p.row_end
     dy = 0.02
@@ -362,7 +400,7 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0, cam_range: O
     stems_all = []
     for side, kind, hr in ((1, p.plant_left, p.height_left), (-1, p.plant_right, p.height_right)):
         gaps = [(g0, g1) for (s, g0, g1) in p.gaps if s == side]
-        if p.side_path is not None and p.side_path[0] == side:
+        if p.side_path is not None and p.side_path[0] in (side, 0):
             gaps.append((p.side_path[1], p.side_path[2]))
         in_row = (ygrid >= y_lo) & (ygrid <= y_hi)
         for g0, g1 in gaps:
@@ -371,6 +409,8 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0, cam_range: O
             period, length = 1.0, 0.92
         elif p.base == "ridge":           # a raised soil bed along the whole row
             period, length = 1.0, 1.01
+        elif p.base == "slab":            # substrate slabs end to end on the gutter, thin joints
+            period, length = 1.0, 0.985
         else:
             period, length = 0.45, 0.26
         ph = rng.uniform(0, period)
@@ -401,7 +441,8 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0, cam_range: O
         stems_all.append((stems, side, kind))
         fruit_all.extend(fruit)
     # big overhanging leaves at the corridor edges
-    if p.big_leaves:
+    # (things placed along the rows ahead of the sensor need rows ahead of it)
+    if p.big_leaves and min(y_hi, cam_y + 7.0) > max(y_lo, cam_y + 0.8):
         nb = p.big_leaves
         side = np.where(rng.random(nb) < 0.5, 1, -1)
         by = rng.uniform(max(y_lo, cam_y + 0.8), min(y_hi, cam_y + 7.0), nb)
@@ -411,7 +452,7 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0, cam_range: O
         droop = np.radians(rng.uniform(15, 45, nb))
         mid = np.stack([np.cos(az) * np.cos(droop), np.sin(az) * np.cos(droop), -np.sin(droop)], axis=1)
         acr = np.stack([-np.sin(az), np.cos(az), np.zeros(nb)], axis=1)
-        cx = side * (hw + 0.05) + mid[:, 0] * L
+        cx = side * (hw + p.row_setback + 0.05) + mid[:, 0] * L
         centre = np.stack([cx, by + mid[:, 1] * L, bz + mid[:, 2] * L], axis=1)
         outline = _leaf_outline(np.full(nb, 0.8, np.float32), 1.0)
         v = _orient(centre, mid, acr, L, outline)
@@ -432,7 +473,7 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0, cam_range: O
         polys_parts.append(dict(v=v, col=fcol, n=nrm, cls=PLANT, kind=2, shade=np.full(fx.size, 0.8),
                                 gloss=np.full(fx.size, 0.5, np.float32)))
     # floor-height distractors in the corridor: weeds (rosettes) of other colours
-    if p.weeds:
+    if p.weeds and min(y_hi, cam_y + 4.5) > max(y_lo, cam_y + 0.9):
         nw = p.weeds
         wy = rng.uniform(max(y_lo, cam_y + 0.9), min(y_hi, cam_y + 4.5), nw)
         wx = rng.uniform(-hw + 0.05, hw - 0.05, nw)
@@ -489,6 +530,10 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0, cam_range: O
                                 (q.shape[0], 1)), cls=WEED, kind=3, shade=np.ones(q.shape[0]),
                                 gloss=np.full(q.shape[0], 0.4, np.float32)))
     polys_parts.extend(_row_details(rng, p, base_h, base_d, bag_present, ygrid, cam_range))
+    tray_boxes = []
+    if p.trays and min(y_hi, cam_y + 5.5) > max(y_lo, cam_y + 0.9):
+        tray_boxes, seedlings = _trays(rng, p, cam_y, y_lo, y_hi)
+        polys_parts.append(seedlings)
     polys = _concat_polys(polys_parts)
     rails = []
     if p.rails:
@@ -534,10 +579,16 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0, cam_range: O
     for _ in range(p.wet_patches):
         wet.append((rng.uniform(-hw, hw), rng.uniform(cam_y + 1.0, cam_y + 6.0), rng.uniform(0.1, 0.35),
                     rng.uniform(0.2, 0.8)))
+    boxes.extend(tray_boxes)
+    moss = []
+    for _ in range(p.moss):
+        moss.append((rng.uniform(-hw, hw), rng.uniform(cam_y + 0.8, cam_y + 6.0), rng.uniform(0.08, 0.4),
+                     rng.uniform(0.15, 1.2)))
     sc = Scene(params=p, seed=seed, floor_tex=floor_tex, cover_tex=cover_tex, backdrop_tex=backdrop, polys=polys,
                y0=float(ygrid[0]), dy=dy, bag_present=bag_present, body_present=body_present,
                body_height=body_height, body_top=body_top, canopy_height=canopy_height, base_height=base_h, base_depth=base_d,
-               body_inset=body_inset, row_depth=row_depth, rails=rails, boxes=boxes, wet=wet, noise_tex=noise_tex)
+               body_inset=body_inset, row_depth=row_depth, rails=rails, boxes=boxes, wet=wet, noise_tex=noise_tex,
+               setback=p.row_setback, moss=moss, body_floor=_body_floor(p))
     if p.bench_side:
         # the bench row: plants sit on the bench, no bags on the floor, floor visible beneath
         s = p.bench_side
@@ -546,6 +597,53 @@ def build_scene(params: SceneParams, seed: int, cam_y: float = 0.0, cam_range: O
         sc.body_top[s] = np.zeros_like(sc.body_top[s])
     log.debug("scene %d: %d polygons", seed, polys.verts.shape[0])
     return sc
+
+
+def _body_floor(p: SceneParams) -> float:
+    """Rows standing back on a ground cover without bases show their bare (de-leafed) stems:
+    the foliage body starts at 80 % of the lowest bare stem height (else at the floor)."""
+    if p.row_setback <= 0 or p.base != "none":
+        return 0.0
+    return 0.8 * min(_KINDS[k]["bare"] * h[0] for k, h in ((p.plant_left, p.height_left),
+                                                          (p.plant_right, p.height_right)))
+
+
+def _trays(rng: np.random.Generator, p: SceneParams, cam_y: float, y_lo: float, y_hi: float):
+    """Seedling trays standing in the corridor (black plastic, 0.6 x 0.4 m, 5 cm high), most of
+    them along a row's edge: the boxes and the seedlings (small leaves, < 3 cm above the tray)."""
+    hw = p.corridor_width / 2
+    boxes, parts = [], []
+    n = p.trays
+    ty = rng.uniform(max(y_lo, cam_y + 0.9), min(y_hi, cam_y + 5.5), n)
+    side = np.where(rng.random(n) < 0.5, 1.0, -1.0)
+    along_edge = rng.random(n) < 0.7
+    tw, tl, th = 0.4, 0.6, 0.05
+    tx_ = np.where(along_edge, side * (hw - tw / 2 - rng.uniform(-0.05, 0.08, n)),
+                   rng.uniform(-hw + tw / 2, hw - tw / 2, n))
+    tray_col = np.array([0.035, 0.035, 0.04])
+    cx, cy = [], []
+    for x, y in zip(tx_, ty):
+        boxes.append((np.array([x - tw / 2, y, 0.0]), np.array([x + tw / 2, y + tl, th]), tray_col, WEED))
+        gx, gy = np.meshgrid(np.linspace(-tw / 2 + 0.03, tw / 2 - 0.03, 6), np.linspace(0.03, tl - 0.03, 9))
+        cx.append(x + gx.ravel())
+        cy.append(y + gy.ravel())
+    cx, cy = np.concatenate(cx), np.concatenate(cy)
+    per = 3                                     # leaves per seedling
+    idx = np.repeat(np.arange(cx.size), per)
+    m = idx.size
+    az = rng.uniform(0, 2 * np.pi, m)
+    L = rng.uniform(0.008, 0.018, m)
+    mid = np.stack([np.cos(az), np.sin(az), np.full(m, 0.35)], axis=1)
+    mid /= np.linalg.norm(mid, axis=1, keepdims=True)
+    acr = np.stack([-np.sin(az), np.cos(az), np.zeros(m)], axis=1)
+    centre = np.stack([cx[idx] + mid[:, 0] * L, cy[idx] + mid[:, 1] * L, th + 0.012 + mid[:, 2] * L], axis=1)
+    v = _orient(centre, mid, acr, L, _leaf_outline(np.full(m, 0.7, np.float32), 0.5))
+    nrm = np.cross(mid, acr)
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    nrm[nrm[:, 2] < 0] *= -1
+    col = np.array([0.07, 0.16, 0.03])[None, :] * rng.uniform(0.75, 1.25, (m, 1))
+    parts = dict(v=v, col=col, n=nrm, cls=WEED, kind=3, shade=np.full(m, 0.9), gloss=np.full(m, 0.1, np.float32))
+    return boxes, parts
 
 
 def _quad_strip(xs: np.ndarray, ys: np.ndarray, zs: np.ndarray, half_w: float, vertical: bool) -> np.ndarray:
@@ -580,14 +678,14 @@ def _row_details(rng: np.random.Generator, p: SceneParams, base_h: float, base_d
     for side, kind in ((1, p.plant_left), (-1, p.plant_right)):
         if p.bench_side == side:
             continue
-        if p.base in ("bags", "pots"):
+        if p.base in ("bags", "pots", "slab"):
             ys = np.arange(y0, y1, 0.25)
-            xs = np.full(ys.size, side * (hw + 0.06)) + 0.01 * np.sin(ys * 3.0 + side)
+            xs = np.full(ys.size, side * (hw + p.row_setback + 0.06)) + 0.01 * np.sin(ys * 3.0 + side)
             zs = np.full(ys.size, base_h + 0.012)
             q = _quad_strip(xs, ys, zs, 0.008, vertical=False)
             on = bag_present[side][np.clip(((ys[:-1] - ygrid[0]) / (ygrid[1] - ygrid[0])).astype(int), 0,
                                            ygrid.size - 1)]
-            q = q[on] if p.base == "bags" else q
+            q = q[on] if p.base in ("bags", "slab") else q
             if q.shape[0]:
                 parts.append(dict(v=q, col=np.tile(np.array([0.02, 0.02, 0.022]), (q.shape[0], 1)),
                                   n=np.tile(np.array([0, 0, 1.0]), (q.shape[0], 1)), cls=BASE, kind=1,
@@ -597,7 +695,7 @@ def _row_details(rng: np.random.Generator, p: SceneParams, base_h: float, base_d
             for k in range(3):
                 ys = np.arange(y0, y1, 0.12)
                 zs = base_h + 0.12 + 0.1 * k + 0.05 * np.sin(ys * rng.uniform(1.5, 3.0) + rng.uniform(0, 6))
-                xs = side * (hw + 0.12 + 0.05 * k) + 0.02 * np.sin(ys * 2.3 + k)
+                xs = side * (hw + p.row_setback + 0.12 + 0.05 * k) + 0.02 * np.sin(ys * 2.3 + k)
                 q = _quad_strip(xs, ys, zs, 0.007, vertical=True)
                 col = np.array([0.07, 0.09, 0.03]) * rng.uniform(0.8, 1.2)
                 parts.append(dict(v=q, col=np.tile(col, (q.shape[0], 1)),

@@ -39,6 +39,7 @@ class DepthModel:
     sun_washout: float = 0.0          # 0..1: how strongly direct sun washes the pattern out
     random_drop: float = 0.003        # isolated missing pixels
     blob_drop: float = 0.0            # heavy loss: fraction of the image lost in blotches
+    washout_cells: tuple = (16, 12)   # cells (across, down) of the sunlight washout's patches: fewer = larger holes
 
 
 def _blobs(rng: np.random.Generator, shape: tuple[int, int], cells: tuple[int, int]) -> np.ndarray:
@@ -102,7 +103,7 @@ def kinect_raw_depth(z: np.ndarray, cls: np.ndarray, ir: np.ndarray, gloss: np.n
     valid &= ~((spec * blob2) > 0.35 + 0.3 * speck)
     # ---- sunlight washout
     if model.sun_washout > 0:
-        blob3 = _blobs(rng, (H, W), (16, 12)) * 0.5 + 0.5
+        blob3 = _blobs(rng, (H, W), tuple(model.washout_cells)) * 0.5 + 0.5
         wash = sunlit * refl * model.sun_washout
         valid &= ~(wash > 0.25 + 0.5 * blob3 * (0.7 + 0.3 * speck))
     # ---- heavy loss in blotches

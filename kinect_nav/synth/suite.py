@@ -58,9 +58,17 @@ def calibration_for(layout: str, mount, color_intrinsics=None) -> Calibration:
 
 
 class FrameRenderer:
-    """Renders the frames of one scenario (scene built once; a pose per frame)."""
+    """Renders the frames of one scenario (scene built once; a pose per frame).
 
-    def __init__(self, scenario: SC.Scenario, seed: int, layout: str, frames: int, color_intrinsics=None):
+    ``frame(i)`` renders the scenario's own i-th pose; :meth:`render_pose` renders the scene
+    from any sensor pose (``truth.Pose``: x offset, y along the corridor, yaw, mount), e.g. for a
+    closed-loop simulation.  ``y_range`` (min, max) is the stretch of corridor the sensor will
+    visit (default: that of the scenario's poses): plants far from it get fewer, larger leaves
+    and the distractors lie ahead of its middle.
+    """
+
+    def __init__(self, scenario: SC.Scenario, seed: int, layout: str, frames: int, color_intrinsics=None,
+                 y_range: Optional[tuple] = None):
         if layout not in LAYOUTS:
             raise UsageError(f"unknown layout '{layout}' (tum or fakenect)")
         self.scenario = scenario
@@ -69,14 +77,14 @@ class FrameRenderer:
         ss = scenario_seed(scenario.name, seed)
         pose_rng = np.random.default_rng(ss + [1])
         self.poses = scenario.poses(frames, scenario.mount, pose_rng)
-        cam_y = float(np.mean([p.y for p in self.poses])) if self.poses else 0.0
+        ys = [p.y for p in self.poses] if y_range is None else [float(y_range[0]), float(y_range[1])]
+        cam_y = float(np.mean(ys)) if y_range is None else 0.5 * (ys[0] + ys[1])
         params = scenario.scene
-        far = max(p.y for p in self.poses)
+        far = max(ys)
         if scenario.positive and far > params.row_end - 6.0:
             # a long drive: the rows go on (a long greenhouse) so the sensor never reaches the end wall
             params = dataclasses.replace(params, row_end=float(np.ceil(far + 8.0)))
         self.params = params
-        ys = [p.y for p in self.poses]
         self.scene = build_scene(params, seed=int(np.random.default_rng(ss + [0]).integers(2 ** 31)), cam_y=cam_y,
                                  cam_range=(min(ys), max(ys)))
         self.light = R.lighting_for(params)
@@ -89,15 +97,21 @@ class FrameRenderer:
     def frame(self, i: int) -> dict:
         """Render frame i: colour (uint8 RGB), depth (TUM: metres registered; fakenect: raw IR uint16),
         labels (uint8) and the truth record."""
+        return self.render_pose(self.poses[i], i)
+
+    def render_pose(self, pose: T.Pose, i: int = 0) -> dict:
+        """Render the scene from ``pose`` (``Pose(x, y, yaw_rad, mount)`` or
+        ``Pose.from_truth(heading_rad, offset_m, y, mount)``) as frame ``i`` (``i`` seeds the
+        sensor noise and gives the timestamp): the same dict as :meth:`frame`.  The mount is the
+        pose's own (calibration.yaml holds the scenario's)."""
         sc = self.scenario
-        pose = self.poses[i]
         rng = np.random.default_rng(scenario_seed(sc.name, self.seed) + [3, i])
         intr = self.calibration.color
         o, M = pose.colour_camera()
         rc = R.render(self.scene, o, M, intr, self.light, want_rgb=True)
         # colour camera: auto-exposure with lag, jitter, white balance drift
         target = SN.auto_exposure(rc.rgb, sc.colour.target_grey)
-        if self._gain is None or sc.family != "drive":
+        if self._gain is None or not sc.continuous:
             self._gain = target
         else:
             self._gain = 0.8 * self._gain + 0.2 * target
@@ -131,8 +145,9 @@ class FrameRenderer:
             "geometric_heading_rad": round(heading, 6),
             "geometric_offset_m": round(offset, 6),
             "corridor_width_m": sc.scene.corridor_width,
-            "mount": {"height_m": sc.mount.height_m, "tilt_down_deg": sc.mount.tilt_down_deg,
-                      "roll_deg": sc.mount.roll_deg},
+            # the frame's own mount (the nominal one of calibration.yaml, or jittered per frame)
+            "mount": {"height_m": round(pose.mount.height_m, 5), "tilt_down_deg": round(pose.mount.tilt_down_deg, 5),
+                      "roll_deg": round(pose.mount.roll_deg, 5)},
             "sensor_xy_m": [round(pose.x, 6), round(pose.y, 6)],
             "distance_to_row_end_m": round(self.params.row_end - pose.y, 3),
             "edge_pixels": [int((labels == 1).sum()), int((labels == 2).sum())],
@@ -140,12 +155,15 @@ class FrameRenderer:
             "floor_pixels": int((rc.cls == 1).sum()),
         }
         # the accelerometer at rest (the project's axis convention, kinect_motor.py), slightly noisy
-        a = np.asarray(tilt_roll_to_accel(sc.mount.tilt_down_deg, sc.mount.roll_deg)) + rng.normal(0, 0.02, 3)
+        a = np.asarray(tilt_roll_to_accel(pose.mount.tilt_down_deg, pose.mount.roll_deg)) + rng.normal(0, 0.02, 3)
         accel = tuple(float(round(v, 4)) for v in a)
         return {"color": colour, "depth": depth, "labels": labels, "truth": rec, "accel": accel}
 
     def timestamp(self, i: int) -> float:
-        return EPOCH + 1000.0 * SC.scenario_index(self.scenario.name) + i / FPS
+        base = self.scenario.timestamp_base
+        if base is None:
+            base = EPOCH + 1000.0 * SC.scenario_index(self.scenario.name)
+        return base + i / FPS
 
 
 def generate(outdir: str | Path, name: str, frames: Optional[int] = None, seed: int = 0,
@@ -154,7 +172,14 @@ def generate(outdir: str | Path, name: str, frames: Optional[int] = None, seed: 
 
     ``color_intrinsics`` overrides the layout's default colour camera (tests use it to
     render the same scene in both layouts on the same pixel grid)."""
-    sc = SC.get_scenario(name)
+    return generate_scenario(outdir, SC.get_scenario(name), frames, seed, layout, color_intrinsics)
+
+
+def generate_scenario(outdir: str | Path, sc: SC.Scenario, frames: Optional[int] = None, seed: int = 0,
+                      layout: Optional[str] = None, color_intrinsics=None, extra: Optional[dict] = None) -> dict:
+    """Write the recording of a :class:`Scenario` object (a registered one or a drawn one, see
+    :mod:`.randomized`) into ``outdir``; returns its suite entry.  ``extra`` is merged into
+    scenario.json (the random mode saves what it drew there)."""
     frames = sc.frames if frames is None else int(frames)
     if frames < 1:
         raise UsageError(f"--frames must be at least 1, got {frames}")
@@ -173,6 +198,7 @@ def generate(outdir: str | Path, name: str, frames: Optional[int] = None, seed: 
             "name": sc.name, "family": sc.family, "description": sc.description, "seed": int(seed),
             "layout": layout, "frames": frames, "fps": FPS, "positive": sc.positive,
             "parameters": {**sc.parameters(), "scene": SC._jsonable(dataclasses.asdict(fr.params))},
+            **(extra or {}),
         })
         with writer, open(out / "truth.jsonl", "w", encoding="utf-8") as tf:
             for i in range(frames):
@@ -216,18 +242,49 @@ def generate_suite(outdir: str | Path, seed: int = 0, frames: Optional[int] = No
     scen = SC.suite()
     jobs = [(str(out), s.name, frames if frames is not None else s.suite_frames, seed, layout or s.suite_layout)
             for s in scen]
-    # longest first for a better schedule; the results do not depend on the order
-    order = sorted(range(len(jobs)), key=lambda k: -jobs[k][2])
+    entries = _run_jobs(_suite_job, jobs, [j[2] for j in jobs], workers)
+    _write_json(out / "suite.json", {"seed": int(seed), "scenarios": entries})
+    return entries
+
+
+def _run_jobs(fn, jobs: list, sizes: list, workers: Optional[int]) -> list:
+    """``fn(job)`` for every job, in worker processes (one per CPU by default), largest first
+    for a better schedule; the results are returned in the jobs' order (they do not depend on
+    the schedule)."""
+    order = sorted(range(len(jobs)), key=lambda k: -sizes[k])
     workers = workers or max(1, min(len(jobs), os.cpu_count() or 1))
     results: dict[int, dict] = {}
     if workers == 1:
         for k in order:
-            results[k] = _suite_job(jobs[k])
+            results[k] = fn(jobs[k])
     else:
         with ProcessPoolExecutor(max_workers=workers, initializer=_single_threaded) as ex:
-            futs = {k: ex.submit(_suite_job, jobs[k]) for k in order}
+            futs = {k: ex.submit(fn, jobs[k]) for k in order}
             for k, f in futs.items():
                 results[k] = f.result()
-    entries = [results[k] for k in range(len(jobs))]
+    return [results[k] for k in range(len(jobs))]
+
+
+def _random_job(args):
+    outdir, seed, index, frames = args
+    from kinect_nav.synth.randomized import random_draw
+
+    sc, drawn = random_draw(seed, index)
+    return generate_scenario(Path(outdir) / sc.name, sc, frames, seed, sc.suite_layout, extra={"drawn": drawn})
+
+
+def generate_random(outdir: str | Path, count: int, seed: int = 0, frames: Optional[int] = None,
+                    workers: Optional[int] = None) -> list[dict]:
+    """``count`` random recordings (``randomized.random_draw(seed, index)`` for index 0..count-1)
+    into OUTDIR/<name>/, plus OUTDIR/suite.json in the format of :func:`generate_suite`."""
+    if count < 1:
+        raise UsageError(f"--random must be at least 1, got {count}")
+    out = Path(outdir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RecordingError(f"{out}: cannot create ({exc})") from exc
+    jobs = [(str(out), int(seed), i, frames) for i in range(int(count))]
+    entries = _run_jobs(_random_job, jobs, [1] * len(jobs), workers)
     _write_json(out / "suite.json", {"seed": int(seed), "scenarios": entries})
     return entries

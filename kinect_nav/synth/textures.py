@@ -175,6 +175,74 @@ def gravel(rng: np.random.Generator, size: int = 512, texel_m: float = 0.005) ->
     return Texture(np.clip(img, 0, 1), texel_m)
 
 
+def paving(rng: np.random.Generator, size: int = 512, texel_m: float = 0.01) -> Texture:
+    """Concrete paving slabs (30 or 60 cm, in a grid or with staggered rows) with dark sanded
+    joints, a tone per slab, grain, a few stains and soil in the joints."""
+    slab = int(rng.choice([32, 64]))          # texels: 0.32 m or 0.64 m slabs
+    base = np.array([0.44, 0.42, 0.39]) + rng.uniform(-0.02, 0.02, 3) + rng.uniform(-0.1, 0.06)
+    yy, xx = np.mgrid[0:size, 0:size]
+    row = yy // slab
+    stagger = rng.random() < 0.5
+    xs = xx + (row % 2) * (slab // 2) * stagger
+    tone = rng.uniform(0.88, 1.12, (size // slab + 2, size // slab + 2)).astype(np.float32)
+    per_slab = tone[row % tone.shape[0], (xs // slab) % tone.shape[1]]
+    grain = cv2.GaussianBlur(rng.normal(0, 1, (size, size)).astype(np.float32), (0, 0), 0.7)
+    var = per_slab * (1.0 + 0.12 * tileable_noise(rng, size, 6, 4) + 0.07 * grain)
+    joint = ((yy % slab) < 2) | ((xs % slab) < 2)
+    var = np.where(joint, 0.45, var).astype(np.float32)
+    return Texture(_rgb(base, var), texel_m)
+
+
+def brick(rng: np.random.Generator, size: int = 512, texel_m: float = 0.0125) -> Texture:
+    """Clay brick paving (20 x 10 cm, stretcher bond along or across the path), red-brown to
+    ochre, a tone per brick, sand in the joints."""
+    bw, bh = 16, 8                            # texels: 0.2 x 0.1 m
+    base = np.array([0.36, 0.16, 0.09]) * rng.uniform(0.8, 1.2)
+    if rng.random() < 0.3:
+        base = np.array([0.34, 0.26, 0.15]) * rng.uniform(0.85, 1.15)       # ochre / yellow brick
+    yy, xx = np.mgrid[0:size, 0:size]
+    if rng.random() < 0.5:
+        yy, xx = xx, yy
+    row = yy // bh
+    xs = xx + (row % 2) * (bw // 2)
+    tone = rng.uniform(0.75, 1.25, (size // bh + 1, size // bw + 2)).astype(np.float32)
+    var = tone[row % tone.shape[0], (xs // bw) % tone.shape[1]]
+    grain = cv2.GaussianBlur(rng.normal(0, 1, (size, size)).astype(np.float32), (0, 0), 0.8)
+    var = var * (1.0 + 0.08 * grain + 0.1 * tileable_noise(rng, size, 5, 3))
+    img = _rgb(base, var)
+    joint = ((yy % bh) < 1) | ((xs % bw) < 1)
+    img[joint] = np.array([0.30, 0.27, 0.22], np.float32) * float(rng.uniform(0.7, 1.1))
+    return Texture(img, texel_m)
+
+
+def asphalt(rng: np.random.Generator, size: int = 512, texel_m: float = 0.005) -> Texture:
+    """Dark asphalt: black binder with fine light aggregate, worn patches, a repair seam."""
+    base = np.array([0.10, 0.10, 0.105]) * rng.uniform(0.8, 1.4)
+    speck = rng.random((size, size)).astype(np.float32)
+    agg = np.where(speck > 0.93, rng.uniform(1.8, 2.6), 1.0).astype(np.float32)
+    grain = cv2.GaussianBlur(rng.normal(0, 1, (size, size)).astype(np.float32), (0, 0), 0.6)
+    var = agg * (1.0 + 0.12 * grain) * (1.0 + 0.2 * tileable_noise(rng, size, 4, 4))
+    img = _rgb(base, var)
+    j = int(rng.integers(0, size))
+    img[j:j + 3] *= 0.7
+    return Texture(img, texel_m)
+
+
+def foil(rng: np.random.Generator, white: bool, size: int = 256, texel_m: float = 0.01) -> Texture:
+    """Smooth plastic ground foil (white or black), with long wrinkles, overlaps and dirt."""
+    base = np.array([0.86, 0.86, 0.83]) if white else np.array([0.035, 0.035, 0.04])
+    yy, xx = np.mgrid[0:size, 0:size].astype(np.float32)
+    # wrinkles run mostly along the row (texture rows = world Y)
+    wr = tileable_noise(rng, size, 3, 3)
+    streak = np.sin(xx * (2 * np.pi / size) * rng.integers(3, 9) + 3.0 * wr)
+    dirt = np.clip(tileable_noise(rng, size, 5, 4), 0, 1)
+    var = 1.0 + 0.06 * streak + 0.05 * wr - (0.3 if white else 0.05) * dirt ** 2
+    img = _rgb(base, var)
+    if not white:
+        img += (0.05 * dirt ** 2)[..., None] * np.array([0.8, 0.7, 0.5], np.float32)   # dust shows on black
+    return Texture(np.clip(img, 0, 1), texel_m)
+
+
 def ground_cover(rng: np.random.Generator, white: bool, size: int = 256, texel_m: float = 0.01) -> Texture:
     """Woven plastic ground cover under the rows (white or black), with dirt."""
     base = np.array([0.78, 0.78, 0.74]) if white else np.array([0.07, 0.07, 0.075])

@@ -1,0 +1,147 @@
+"""The randomised mode: draws from wide ranges, family labels, exact truth for every draw,
+suite.json like --suite, deterministic files, rendering from any pose."""
+
+from __future__ import annotations
+
+import collections
+import json
+import math
+
+import numpy as np
+import pytest
+
+from kinect_nav.errors import UsageError
+from kinect_nav.geometry import TUM_DEFAULT_INTRINSICS, Mount
+from kinect_nav.synth import randomized as RZ
+from kinect_nav.synth import scene as S
+from kinect_nav.synth import truth as T
+from kinect_nav.synth.suite import FrameRenderer, generate_random, generate_scenario
+from kinect_nav.synth.truthcheck import check_scenario
+
+SMALL = TUM_DEFAULT_INTRINSICS.scaled(160, 120)
+
+
+@pytest.fixture(scope="module")
+def draws():
+    return [RZ.random_draw(11, i) for i in range(300)]
+
+
+def test_draw_is_a_pure_function_of_seed_and_index():
+    a, da = RZ.random_draw(4, 17)
+    b, db = RZ.random_draw(4, 17)
+    assert a.parameters() == b.parameters() and da == db and a.name == b.name
+    c, _ = RZ.random_draw(5, 17)
+    assert c.parameters() != a.parameters()
+    rng = np.random.default_rng(0)
+    pa = a.poses(6, a.mount, rng)
+    pb = b.poses(6, b.mount, np.random.default_rng(0))
+    assert [(p.x, p.y, p.yaw_rad, p.mount) for p in pa] == [(p.x, p.y, p.yaw_rad, p.mount) for p in pb]
+
+
+def test_draws_cover_the_ranges(draws):
+    fam = collections.Counter(d["family"] for _, d in draws)
+    assert set(fam) == set(RZ.FAMILY_WEIGHTS)
+    neg = fam["negative"] / len(draws)
+    assert 0.1 < neg < 0.25
+    assert all((not sc.positive) == (d["family"] == "negative") for sc, d in draws)
+    assert {d["floor"] for _, d in draws} == set(RZ.FLOORS)
+    assert {d["beside"] for _, d in draws} == set(RZ.BESIDE)
+    assert {d["light"] for _, d in draws} == set(RZ.LIGHTS)
+    assert {d["layout"] for _, d in draws} == {"tum", "fakenect"}
+    assert {d["negative"] for _, d in draws} - {None} == set(RZ.NEGATIVES)
+    assert set(RZ.ROWS) <= {d["rows"] for _, d in draws}
+    widths = [sc.scene.corridor_width for sc, _ in draws]
+    assert 0.6 <= min(widths) < 0.7 and 1.3 < max(widths) <= 1.4
+    tilts = [sc.mount.tilt_down_deg for sc, _ in draws]
+    rolls = [sc.mount.roll_deg for sc, _ in draws]
+    heights = [sc.mount.height_m for sc, _ in draws]
+    assert min(tilts) >= 0 and 22 < max(tilts) <= 25 and max(np.abs(rolls)) > 5 and max(np.abs(rolls)) <= 6
+    assert 0.3 <= min(heights) < 0.4 and 1.1 < max(heights) <= 1.2
+    # only the family's own condition is strong
+    for sc, d in draws:
+        if d["family"] != "tilt_roll":
+            assert sc.mount.tilt_down_deg <= 12 and abs(sc.mount.roll_deg) <= 2.5
+        if d["family"] != "foil":
+            assert not d["beside"].startswith("foil")
+        if d["family"] != "hard_sun":
+            assert d["light"] not in ("low_sun", "noon")
+        if d["family"] != "side_path":
+            assert sc.scene.side_path is None
+        assert (sc.scene.bench_side != 0) == (d["family"] == "benches")
+        # an edge needs a change of material, of height or something standing over it
+        if d["beside"] == "same" or d["beside"] == d["floor"]:
+            assert sc.scene.base != "none" or sc.scene.bench_side
+
+
+def test_poses_keep_the_corridor_in_view(draws):
+    hd, off = [], []
+    for sc, d in draws[:80]:
+        if not sc.positive:
+            continue
+        for p in sc.poses(8, sc.mount, np.random.default_rng(0)):
+            h, o = p.truth()
+            hd.append(h)
+            off.append(o)
+            assert abs(o) <= sc.scene.corridor_width / 2
+            assert p.mount != sc.mount            # per-frame jitter
+            assert abs(p.mount.tilt_down_deg - sc.mount.tilt_down_deg) < 2
+    assert max(np.abs(hd)) > math.radians(15) and max(np.abs(hd)) <= math.radians(25.5)
+    assert max(np.abs(off)) > 0.2
+
+
+@pytest.mark.parametrize("index", range(6))
+def test_random_truth_follows_the_definitions(index):
+    """Every drawn combination's labels follow the truth definition (truthcheck's invariants)."""
+    sc = RZ.random_scenario(3, index)
+    n, invisible, edges, _nb, problems = check_scenario(sc, 3, "tum", 3, SMALL)
+    assert problems == []
+    assert n == 3 and edges.shape == (3, 2)
+
+
+def test_random_suite_json_like_the_default_suite_and_deterministic(tmp_path):
+    entries = generate_random(tmp_path / "a", 2, seed=9, frames=1, workers=1)
+    suite = json.loads((tmp_path / "a" / "suite.json").read_text())
+    assert set(suite) == {"seed", "scenarios"} and suite["seed"] == 9
+    assert suite["scenarios"] == entries
+    assert [e["name"] for e in entries] == [RZ.random_scenario(9, i).name for i in range(2)]
+    assert all(set(e) == {"name", "family", "layout", "frames", "positive"} for e in entries)   # as --suite
+    for e in entries:
+        rec = tmp_path / "a" / e["name"]
+        meta = json.loads((rec / "scenario.json").read_text())
+        assert meta["family"] == e["family"] and meta["drawn"]["family"] == e["family"]
+        assert meta["layout"] == e["layout"]
+        truth = [json.loads(x) for x in (rec / "truth.jsonl").read_text().splitlines()]
+        assert len(truth) == 1 and truth[0]["family"] == e["family"]
+    # same seed, same files
+    sc, drawn = RZ.random_draw(9, 0)
+    generate_scenario(tmp_path / "b", sc, 1, 9, sc.suite_layout, extra={"drawn": drawn})
+    for f in sorted((tmp_path / "b").rglob("*")):
+        if f.is_file():
+            assert f.read_bytes() == (tmp_path / "a" / sc.name / f.relative_to(tmp_path / "b")).read_bytes(), f
+
+
+def test_random_count_must_be_positive(tmp_path):
+    with pytest.raises(UsageError):
+        generate_random(tmp_path, 0)
+
+
+def test_render_any_pose_of_a_random_scene():
+    """A simulator can render the scene from any pose: the truth is that pose's, the
+    labelled corridor moves with the offset."""
+    sc = next(s for s in (RZ.random_scenario(2, i) for i in range(40)) if s.positive and not s.scene.side_path)
+    fr = FrameRenderer(sc, 2, "tum", 1, SMALL, y_range=(0.0, 6.0))
+    centres = {}
+    for off in (-0.1, 0.1):
+        pose = T.Pose.from_truth(math.radians(4), off, 1.0, Mount(0.6, 8.0, 1.0))
+        f = fr.render_pose(pose, 5)
+        assert f["color"].shape == (120, 160, 3)
+        assert f["truth"]["geometric_heading_rad"] == pytest.approx(math.radians(4), abs=1e-6)
+        assert f["truth"]["geometric_offset_m"] == pytest.approx(off, abs=1e-6)
+        assert f["truth"]["mount"] == {"height_m": 0.6, "tilt_down_deg": 8.0, "roll_deg": 1.0}
+        o, M = pose.colour_camera()
+        from kinect_nav.synth import render as R
+
+        cls = R.render(fr.scene, o, M, SMALL, fr.light, want_rgb=False).cls
+        cols = np.nonzero(cls[100] == S.FLOOR_CORRIDOR)[0]
+        centres[off] = cols.mean()
+    assert centres[0.1] < centres[-0.1]         # the corridor to the left: seen further left

@@ -108,13 +108,35 @@ def sun_visibility(scene: S.Scene, P: np.ndarray, light: Lighting) -> np.ndarray
     return vis.astype(np.float32)
 
 
-def _plane_hits(o: np.ndarray, D: tuple, axis: int, value: float) -> np.ndarray:
-    """Ray parameter of the plane ``coord[axis] = value`` (inf where missed / behind)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lam = (np.float32(value) - np.float32(o[axis])) / D[axis]
-    lam[~(lam > 1e-3)] = INF
-    lam[np.isnan(lam)] = INF
-    return lam
+def _offer_house(best: "_Best", o: np.ndarray, D: tuple, xw: float, y_end: float, y_back: float,
+                 z_roof: float) -> None:
+    """Offer the side walls (X = +-xw), end and back walls and the roof: per axis only the plane
+    the ray heads for can be hit, so one division per axis (the same hits, ties resolved in the
+    order left, right, end, back, roof, as offering the five planes one by one)."""
+    lam = code = None
+    for axis, (hi, c_hi), (lo, c_lo) in ((0, (xw, _WALL_L), (-xw, _WALL_R)),
+                                         (1, (y_end, _WALL_END), (y_back, _WALL_BACK)),
+                                         (2, (z_roof, _ROOF), (None, 0))):
+        d = D[axis]
+        up = d > 0
+        if lo is None:
+            val = np.float32(hi)
+            c = np.int16(c_hi)
+        else:
+            val = np.where(up, np.float32(hi), np.float32(lo))
+            c = np.where(up, np.int16(c_hi), np.int16(c_lo))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            la = (val - np.float32(o[axis])) / d
+        la[~(la > 1e-3)] = INF
+        if lam is None:
+            lam, code = la, np.broadcast_to(c, la.shape).astype(np.int16)
+        else:
+            better = la < lam
+            np.copyto(lam, la, where=better)
+            np.copyto(code, c, where=better)
+    better = lam < best.lam
+    np.copyto(best.lam, lam, where=better)
+    np.copyto(best.surf, code, where=better)
 
 
 class _Best:
@@ -207,15 +229,20 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
     lam_floor[~(Dz < -1e-6)] = INF
     best.offer(lam_floor, _FLOOR)
     # ---- walls and roof
-    Xw = p.house_half_width
-    best.offer(_plane_hits(o, D, 0, Xw), _WALL_L)
-    best.offer(_plane_hits(o, D, 0, -Xw), _WALL_R)
-    best.offer(_plane_hits(o, D, 1, scene.end_wall_y), _WALL_END)
-    best.offer(_plane_hits(o, D, 1, p.row_start - 6.0), _WALL_BACK)
-    best.offer(_plane_hits(o, D, 2, p.roof_height), _ROOF)
+    _offer_house(best, o, D, p.house_half_width, scene.end_wall_y, p.row_start - 6.0, p.roof_height)
     # ---- row bodies (dense foliage inside the rows), backdrop of further rows, bags, row heads
     # (each plane is only evaluated where it could beat what is already nearest)
+    # a ray direction component is linear in the pixel, so its extremes over the image are at the
+    # corners: a plane on the side of the camera no ray heads for is not seen at all
+    corner = np.array([0, W - 1, n - W, n - 1])
+    d_lo = [float(d[corner].min()) for d in D]
+    d_hi = [float(d[corner].max()) for d in D]
+    no_hit = (np.zeros(0, np.int64), np.zeros(0, np.float32), (np.zeros(0, np.float32),) * 3)
+
     def plane_cands(axis: int, value: float):
+        ahead = float(np.float32(value) - o[axis])
+        if (ahead > 0 and d_hi[axis] <= 0) or (ahead < 0 and d_lo[axis] >= 0):
+            return no_hit
         with np.errstate(divide="ignore", invalid="ignore"):
             lam = (np.float32(value) - o[axis]) / D[axis]
         idx = np.nonzero((lam > 1e-3) & (lam < best.lam))[0]
@@ -665,9 +692,12 @@ def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics
     H, W = intr.height, intr.width
     n = H * W
     pol = scene.polys
-    none = (np.zeros(n, np.int64), np.full(n, INF, np.float32), (np.zeros(n, np.float32), np.zeros(n, np.float32)))
+
+    def none():
+        return np.zeros(n, np.int64), np.full(n, INF, np.float32), (np.zeros(n, np.float32), np.zeros(n, np.float32))
+
     if pol.verts.shape[0] == 0:
-        return none
+        return none()
     V = pol.verts
     # quick frustum cull on the centroids (with a margin for the polygon's size)
     cen = pol.__dict__.get("_centre")
@@ -683,7 +713,7 @@ def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics
     keep = np.nonzero((zc > 0.05) & (zc < 40.0) & (np.abs(cc[:, 0]) < mx * zc + rad * 1.5)
                       & (np.abs(cc[:, 1]) < my * zc + rad * 1.5))[0]
     if keep.size == 0:
-        return none
+        return none()
     K = V.shape[1]
     Pc = ((V[keep].reshape(-1, 3) - o[None, :]) @ M).reshape(keep.size, K, 3)   # camera coordinates
     zz = Pc[..., 2]
@@ -696,14 +726,14 @@ def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics
     ok &= (umax >= 0) & (umin < W) & (vmax >= 0) & (vmin < H) & (umax - umin < W) & (vmax - vmin < H)
     sel = np.nonzero(ok)[0]
     if sel.size == 0:
-        return none
+        return none()
     keep = keep[sel]
     u, v, zz, Pc = u[sel], v[sel], zz[sel], Pc[sel]
     if zbuf is not None:
         vis = np.nonzero(~_occluded(zbuf, H, W, (umin[sel], umax[sel], vmin[sel], vmax[sel]),
                                     zz.min(axis=1)))[0]
         if vis.size == 0:
-            return none
+            return none()
         keep, u, v, zz, Pc = keep[vis], u[vis], v[vis], zz[vis], Pc[vis]
     order = np.argsort(-zz.mean(axis=1), kind="stable")
     pts = np.stack([u, v], axis=-1)

@@ -20,7 +20,7 @@ import zlib
 import numpy as np
 
 from kinect_nav.geometry import TUM_DEFAULT_INTRINSICS, Mount
-from kinect_nav.synth.scenarios import Scenario
+from kinect_nav.synth.scenarios import Scenario, fixed_path
 from kinect_nav.synth.scene import SceneParams
 from kinect_nav.synth.sensor import ColourModel, DepthModel
 from kinect_nav.synth.truth import Pose, project_corridor_lines
@@ -263,8 +263,11 @@ def _visible(draw, hw: float) -> Pose:
     return p
 
 
-def _fixed(x: float, y: float, yaw_deg: float, mount: Mount, jitter: float = 0.03):
+def _fixed(x: float, y: float, yaw_deg: float, mount: Mount):
+    """``scenarios.fixed_path`` (a few cm and degrees of jitter around one pose) with the mount
+    jittered per frame."""
+    base = fixed_path(x, y, yaw_deg)
+
     def fn(n: int, _mount: Mount, rng: np.random.Generator) -> list:
-        return [Pose(x + float(rng.uniform(-jitter, jitter)), y + float(rng.uniform(-jitter, jitter)),
-                     math.radians(yaw_deg + float(rng.uniform(-3, 3))), _jittered(mount, rng)) for _ in range(n)]
+        return [dataclasses.replace(p, mount=_jittered(mount, rng)) for p in base(n, mount, rng)]
     return fn

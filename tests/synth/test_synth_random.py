@@ -145,3 +145,14 @@ def test_render_any_pose_of_a_random_scene():
         cols = np.nonzero(cls[100] == S.FLOOR_CORRIDOR)[0]
         centres[off] = cols.mean()
     assert centres[0.1] < centres[-0.1]         # the corridor to the left: seen further left
+
+
+def test_cli_random_usage_errors(tmp_path, capsys):
+    from kinect_nav.cli import main
+
+    assert main(["synth", str(tmp_path / "a"), "--random", "0"]) == 2
+    assert main(["synth", str(tmp_path / "b"), "--random", "2", "--suite"]) == 2
+    assert main(["synth", str(tmp_path / "c"), "--random", "2", "--layout", "tum"]) == 2
+    err = capsys.readouterr().err
+    assert "--random" in err and "Traceback" not in err
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

@@ -239,23 +239,41 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
     d_hi = [float(d[corner].max()) for d in D]
     no_hit = (np.zeros(0, np.int64), np.zeros(0, np.float32), (np.zeros(0, np.float32),) * 3)
 
-    def plane_cands(axis: int, value: float):
+    lam2d = best.lam.reshape(H, W)
+    D2d = tuple(d.reshape(H, W) for d in D)
+
+    def plane_cands(axis: int, value: float, lo: tuple, hi: tuple):
+        """Pixels whose ray meets the plane ``coord[axis] = value`` inside the world box
+        [lo, hi] nearer than what is nearest yet: only the image rectangle the box projects
+        into is tested (the box bounds the hits that the caller's conditions keep)."""
         ahead = float(np.float32(value) - o[axis])
         if (ahead > 0 and d_hi[axis] <= 0) or (ahead < 0 and d_lo[axis] >= 0):
             return no_hit
+        rect = _rect_pixels(lo, hi, axis, value, o, M, intr)
+        if rect is None:
+            return no_hit
+        v0, v1, u0, u1 = rect
         with np.errstate(divide="ignore", invalid="ignore"):
-            lam = (np.float32(value) - o[axis]) / D[axis]
-        idx = np.nonzero((lam > 1e-3) & (lam < best.lam))[0]
-        lam = lam[idx]
+            lam = (np.float32(value) - o[axis]) / D2d[axis][v0:v1, u0:u1]
+        r, c = np.nonzero((lam > 1e-3) & (lam < lam2d[v0:v1, u0:u1]))
+        lam = lam[r, c]
+        idx = (r + v0) * W + (c + u0)
         return idx, lam, tuple(o[k] + lam * D[k][idx] if k != axis else None for k in range(3))
 
+    # Y extents of the rows' surfaces (their conditions below keep no hit outside them)
+    ry0, ry1 = p.row_start + ROW_END_INSET - 0.11, p.row_end - ROW_END_INSET + 0.11
+    by0, by1 = p.row_start - 2 * scene.dy, p.row_end + 2 * scene.dy
     for side, c_body, c_back, c_bf, c_bt, c_head in ((1, _BODY_L, _BACK_L, _BAGF_L, _BAGT_L, _HEAD_L),
                                                      (-1, _BODY_R, _BACK_R, _BAGF_R, _BAGT_R, _HEAD_R)):
-        idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.body_inset))
+        top = _table_max(scene, "body_top", side)
+        can = max(_table_max(scene, "canopy_height", side) * 1.05, 0.3) + 0.01
+        x = side * (scene.half_width + scene.body_inset)
+        idx, lam, (X, Y, Z) = plane_cands(0, x, (x, ry0, scene.body_floor), (x, ry1, top + 0.01))
         ok = (Z >= scene.body_floor) & (Z < scene.lookup(scene.body_top[side], Y))     # body_top: ragged top
         ok &= _inside_row_ends(scene, Y, Z, 5.0)
         best.offer_idx(idx[ok], lam[ok], c_body)
-        idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.row_depth))
+        x = side * (scene.half_width + scene.row_depth)
+        idx, lam, (X, Y, Z) = plane_cands(0, x, (x, ry0, 0.0), (x, ry1, can))
         ok = (Z >= 0) & (Z < np.maximum(scene.lookup(scene.canopy_height[side], Y) * 1.05, 0.3))
         ok &= _inside_row_ends(scene, Y, Z, 9.0)
         ok &= ~scene.in_side_path(side, Y)     # the side path goes on through
@@ -263,17 +281,19 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
         # the further rows of the house (seen over low crops): the same backdrop, repeated
         pitch = p.corridor_width + 2 * scene.row_depth
         for k in (1, 2):
-            idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.row_depth + k * pitch))
+            x = side * (scene.half_width + scene.row_depth + k * pitch)
+            idx, lam, (X, Y, Z) = plane_cands(0, x, (x, ry0, 0.0), (x, ry1, can))
             ok = (Z >= 0) & (Z < np.maximum(scene.lookup(scene.canopy_height[side], Y + 3.7 * k) * 1.05, 0.3))
             ok &= _inside_row_ends(scene, Y, Z, 9.0 + k)
             if p.side_path is not None and p.side_path[0] == 0:
                 ok &= ~scene.in_side_path(side, Y)     # a cross aisle runs through the whole house
             best.offer_idx(idx[ok], lam[ok], c_back)
         for yh in (p.row_start + ROW_END_INSET, p.row_end - ROW_END_INSET):
-            idx, lam, (X, Y, Z) = plane_cands(1, yh)
+            hb = float(scene.lookup(scene.body_height[side], np.array([yh], np.float32))[0])
+            xa, xb = sorted((side * (scene.half_width + scene.body_inset), side * (scene.half_width + scene.row_depth)))
+            idx, lam, (X, Y, Z) = plane_cands(1, yh, (xa, yh, 0.0), (xb, yh, hb + 0.21))
             X = X * side
             ok = (X > scene.half_width + scene.body_inset) & (X < scene.half_width + scene.row_depth) & (Z >= 0)
-            hb = float(scene.lookup(scene.body_height[side], np.array([yh], np.float32))[0])
             ok &= Z < hb + 0.2
             k = np.nonzero(ok)[0]
             if k.size:
@@ -285,10 +305,13 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
                 k = k[good]
             best.offer_idx(idx[k], lam[k], c_head)
         if scene.base_height > 0:
-            idx, lam, (X, Y, Z) = plane_cands(0, side * scene.base_x)
+            x = side * scene.base_x
+            idx, lam, (X, Y, Z) = plane_cands(0, x, (x, by0, 0.0), (x, by1, scene.base_height))
             ok = (Z >= 0) & (Z < scene.base_height) & scene.lookup(scene.bag_present[side], Y)
             best.offer_idx(idx[ok], lam[ok], c_bf)
-            idx, lam, (X, Y, Z) = plane_cands(2, scene.base_height)
+            xa, xb = sorted((side * scene.base_x, side * (scene.base_x + scene.base_depth)))
+            zb = scene.base_height
+            idx, lam, (X, Y, Z) = plane_cands(2, zb, (xa, by0, zb), (xb, by1, zb))
             X = X * side
             ok = (X >= scene.base_x) & (X < scene.base_x + scene.base_depth)
             ok &= scene.lookup(scene.bag_present[side], Y)
@@ -611,6 +634,51 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
     z = lam.reshape(H, W)
     return Render(z=z, cls=cls.reshape(H, W), rgb=rgb, ir=ir.reshape(H, W), gloss=gloss.reshape(H, W),
                   sunlit=sunlit.reshape(H, W), world=(PX.reshape(H, W), PY.reshape(H, W), PZ.reshape(H, W)))
+
+
+def _table_max(scene: S.Scene, name: str, side: int) -> float:
+    """Maximum of one of the scene's per-Y tables (cached per scene)."""
+    cache = scene.__dict__.setdefault("_cache", {})
+    key = ("max", name, side)
+    if key not in cache:
+        cache[key] = float(np.max(getattr(scene, name)[side]))
+    return cache[key]
+
+
+#: margin (pixels) around a projected rectangle
+_RECT_MARGIN = 2
+
+
+def _rect_pixels(lo: tuple, hi: tuple, axis: int, value: float, o: np.ndarray, M: np.ndarray, intr: Intrinsics):
+    """(v0, v1, u0, u1): the image rectangle (with a margin) that the world rectangle
+    ``coord[axis] = value``, spanning [lo, hi] in the other two axes, projects into, after
+    clipping it to the part in front of the camera; None when it is not in view."""
+    a, b = [k for k in range(3) if k != axis]
+    quad = np.zeros((4, 3))
+    quad[:, axis] = value
+    quad[:, a] = (lo[a], hi[a], hi[a], lo[a])
+    quad[:, b] = (lo[b], lo[b], hi[b], hi[b])
+    pc = (quad - np.asarray(o, np.float64)[None, :]) @ np.asarray(M, np.float64)
+    zn = 1e-3                       # hits have lambda (= camera z) > 1e-3
+    pts = []
+    for i in range(4):              # clip the quad to z >= zn (Sutherland-Hodgman, one plane)
+        p0, p1 = pc[i], pc[(i + 1) % 4]
+        if p0[2] >= zn:
+            pts.append(p0)
+        if (p0[2] >= zn) != (p1[2] >= zn):
+            t = (zn - p0[2]) / (p1[2] - p0[2])
+            pts.append(p0 + t * (p1 - p0))
+    if not pts:
+        return None
+    q = np.array(pts)
+    u = q[:, 0] / q[:, 2] * intr.fx + intr.cx
+    v = q[:, 1] / q[:, 2] * intr.fy + intr.cy
+    m = _RECT_MARGIN
+    u0, u1 = max(0, int(np.floor(u.min())) - m), min(intr.width, int(np.ceil(u.max())) + m + 1)
+    v0, v1 = max(0, int(np.floor(v.min())) - m), min(intr.height, int(np.ceil(v.max())) + m + 1)
+    if u0 >= u1 or v0 >= v1:
+        return None
+    return v0, v1, u0, u1
 
 
 def _box_pixels(lo, hi, o: np.ndarray, M: np.ndarray, intr: Intrinsics):

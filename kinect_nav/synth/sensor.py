@@ -157,18 +157,26 @@ def _vignette(h: int, w: int, strength: float) -> np.ndarray:
     return _VIGNETTE[key]
 
 
-def colour_image(rgb_lin: np.ndarray, model: ColourModel, gain: float, rng: np.random.Generator) -> np.ndarray:
+def colour_noise_shape(model: ColourModel, h: int, w: int) -> tuple:
+    """Shape of the standard-normal field :func:`colour_image` draws: one value per photosite
+    (the Bayer mosaic) or per pixel and channel."""
+    return (h, w) if model.bayer and h % 2 == 0 and w % 2 == 0 else (h, w, 3)
+
+
+def colour_image(rgb_lin: np.ndarray, model: ColourModel, gain: float, rng: np.random.Generator,
+                 noise: np.ndarray | None = None) -> np.ndarray:
     """Linear radiance (H, W, 3) to an 8-bit RGB image: gain and white balance, vignetting,
     lens blur, then (with ``model.bayer``, as the Kinect's sensor) an RGGB Bayer mosaic with
     shot + read noise per photosite, clipping (over-exposure), an sRGB-like transfer curve
-    and bilinear demosaicing to RGB (what libfreenect does on the host)."""
+    and bilinear demosaicing to RGB (what libfreenect does on the host).  ``noise`` is the
+    standard-normal field of shape :func:`colour_noise_shape` (drawn from ``rng`` when None)."""
     H, W = rgb_lin.shape[:2]
     g = (np.float32(gain * model.exposure) * np.asarray(model.wb, np.float32)).astype(np.float32)
     x = cv2.multiply(np.ascontiguousarray(rgb_lin, np.float32), _vignette(H, W, float(model.vignette)))
     x = cv2.transform(x, np.diag(g).astype(np.float32))
     if model.blur_sigma > 0:
         x = cv2.GaussianBlur(x, (0, 0), model.blur_sigma)
-    if model.bayer and H % 2 == 0 and W % 2 == 0:
+    if len(colour_noise_shape(model, H, W)) == 2:
         m = np.empty((H, W), np.float32)
         m[0::2, 0::2] = x[0::2, 0::2, 0]
         m[0::2, 1::2] = x[0::2, 1::2, 1]
@@ -176,7 +184,9 @@ def colour_image(rgb_lin: np.ndarray, model: ColourModel, gain: float, rng: np.r
         m[1::2, 1::2] = x[1::2, 1::2, 2]
         x = m
     sd = cv2.sqrt(cv2.max(x, 0.0) * np.float32(model.shot_noise ** 2) + np.float32(model.read_noise ** 2))
-    x = x + rng.standard_normal(x.shape, dtype=np.float32) * sd
+    if noise is None:
+        noise = rng.standard_normal(x.shape, dtype=np.float32)
+    x = x + noise * sd
     idx = np.clip(x * np.float32(4095.0) + np.float32(0.5), 0, 4095).astype(np.uint16)
     out = _GAMMA_LUT[idx]
     if out.ndim == 2:

@@ -13,6 +13,7 @@ arguments give byte-identical files.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import json
 import logging
@@ -104,21 +105,22 @@ class FrameRenderer:
         ``Pose.from_truth(heading_rad, offset_m, y, mount)``) as frame ``i`` (``i`` seeds the
         sensor noise and gives the timestamp): the same dict as :meth:`frame`.  The mount is the
         pose's own (calibration.yaml holds the scenario's)."""
+        return self.finish(self.render_part(pose, i))
+
+    def render_part(self, pose: T.Pose, i: int) -> dict:
+        """Everything of a frame that does not depend on the frames before it (the renders, the
+        depth model, labels, truth): what worker processes compute; :meth:`finish` (in frame
+        order: auto-exposure adapts with a lag in a drive) turns it into the frame."""
         sc = self.scenario
         rng = np.random.default_rng(scenario_seed(sc.name, self.seed) + [3, i])
         intr = self.calibration.color
         o, M = pose.colour_camera()
         rc = R.render(self.scene, o, M, intr, self.light, want_rgb=True)
-        # colour camera: auto-exposure with lag, jitter, white balance drift
         target = SN.auto_exposure(rc.rgb, sc.colour.target_grey)
-        if self._gain is None or not sc.continuous:
-            self._gain = target
-        else:
-            self._gain = 0.8 * self._gain + 0.2 * target
-        gain = self._gain * float(np.exp(rng.normal(0, sc.exposure_jitter)))
-        wb = self._wb0 * np.exp(rng.normal(0, sc.wb_jitter, 3))
-        cm = SN.ColourModel(**{**sc.colour.__dict__, "wb": tuple(float(w) for w in wb * np.asarray(sc.colour.wb))})
-        colour = SN.colour_image(rc.rgb, cm, gain, rng)
+        # the colour camera's draws come first in the frame's stream (finish() uses them)
+        exp_jitter = float(np.exp(rng.normal(0, sc.exposure_jitter)))
+        wb_jitter = np.exp(rng.normal(0, sc.wb_jitter, 3))
+        noise = rng.standard_normal(SN.colour_noise_shape(sc.colour, intr.height, intr.width), dtype=np.float32)
         labels = T.edge_labels(rc.cls)
         if not sc.positive:
             labels[:] = 0          # negative scenarios: no corridor to follow, empty truth map
@@ -157,7 +159,24 @@ class FrameRenderer:
         # the accelerometer at rest (the project's axis convention, kinect_motor.py), slightly noisy
         a = np.asarray(tilt_roll_to_accel(pose.mount.tilt_down_deg, pose.mount.roll_deg)) + rng.normal(0, 0.02, 3)
         accel = tuple(float(round(v, 4)) for v in a)
-        return {"color": colour, "depth": depth, "labels": labels, "truth": rec, "accel": accel}
+        return {"rgb_lin": rc.rgb, "target": target, "exp_jitter": exp_jitter, "wb_jitter": wb_jitter,
+                "noise": noise, "depth": depth, "labels": labels, "truth": rec, "accel": accel}
+
+    def finish(self, part: dict) -> dict:
+        """The colour camera on a :meth:`render_part`: auto-exposure (with a lag in a continuous
+        drive, else per frame), exposure and white-balance jitter, the colour pipeline."""
+        sc = self.scenario
+        target = part["target"]
+        if self._gain is None or not sc.continuous:
+            self._gain = target
+        else:
+            self._gain = 0.8 * self._gain + 0.2 * target
+        gain = self._gain * part["exp_jitter"]
+        wb = self._wb0 * part["wb_jitter"]
+        cm = SN.ColourModel(**{**sc.colour.__dict__, "wb": tuple(float(w) for w in wb * np.asarray(sc.colour.wb))})
+        colour = SN.colour_image(part["rgb_lin"], cm, gain, None, noise=part["noise"])
+        return {"color": colour, "depth": part["depth"], "labels": part["labels"], "truth": part["truth"],
+                "accel": part["accel"]}
 
     def timestamp(self, i: int) -> float:
         base = self.scenario.timestamp_base
@@ -167,19 +186,71 @@ class FrameRenderer:
 
 
 def generate(outdir: str | Path, name: str, frames: Optional[int] = None, seed: int = 0,
-             layout: Optional[str] = None, color_intrinsics=None) -> dict:
+             layout: Optional[str] = None, color_intrinsics=None, workers: int = 1) -> dict:
     """Write one scenario's recording and truth into ``outdir``; returns its suite entry.
 
     ``color_intrinsics`` overrides the layout's default colour camera (tests use it to
-    render the same scene in both layouts on the same pixel grid)."""
-    return generate_scenario(outdir, SC.get_scenario(name), frames, seed, layout, color_intrinsics)
+    render the same scene in both layouts on the same pixel grid).  ``workers`` > 1 renders
+    the frames in that many processes (the files are the same)."""
+    return generate_scenario(outdir, SC.get_scenario(name), frames, seed, layout, color_intrinsics,
+                             workers=workers, spec=("suite", name))
+
+
+def _scenario_of(spec: tuple) -> SC.Scenario:
+    """A scenario from a picklable spec: ("suite", name) or ("random", seed, index)."""
+    if spec[0] == "random":
+        from kinect_nav.synth.randomized import random_scenario
+
+        return random_scenario(spec[1], spec[2])
+    return SC.get_scenario(spec[1])
+
+
+_WORKER: dict = {}
+
+
+def _frame_worker_init(spec: tuple, seed: int, layout: str, frames: int, color_intrinsics) -> None:
+    _single_threaded()
+    _WORKER["fr"] = FrameRenderer(_scenario_of(spec), seed, layout, frames, color_intrinsics)
+
+
+def _frame_worker(i: int) -> dict:
+    fr = _WORKER["fr"]
+    return fr.render_part(fr.poses[i], i)
+
+
+#: a recording needs at least this many frames per worker process to be rendered in several
+MIN_FRAMES_PER_WORKER = 12
+
+
+def _parts(fr: "FrameRenderer", frames: int, workers: int, spec: Optional[tuple], seed: int, layout: str,
+           color_intrinsics):
+    """The frames' :meth:`FrameRenderer.render_part` in frame order: here, or in ``workers``
+    processes (each builds the same scene from the spec) with a bounded look-ahead."""
+    workers = min(int(workers), frames // MIN_FRAMES_PER_WORKER)
+    if spec is None or workers < 2:
+        for i in range(frames):
+            yield fr.render_part(fr.poses[i], i)
+        return
+    with ProcessPoolExecutor(max_workers=workers, initializer=_frame_worker_init,
+                             initargs=(spec, seed, layout, frames, color_intrinsics)) as ex:
+        pending = collections.deque()
+        nxt = 0
+        for _ in range(frames):
+            while nxt < frames and len(pending) < 2 * workers:
+                pending.append(ex.submit(_frame_worker, nxt))
+                nxt += 1
+            yield pending.popleft().result()
 
 
 def generate_scenario(outdir: str | Path, sc: SC.Scenario, frames: Optional[int] = None, seed: int = 0,
-                      layout: Optional[str] = None, color_intrinsics=None, extra: Optional[dict] = None) -> dict:
+                      layout: Optional[str] = None, color_intrinsics=None, extra: Optional[dict] = None,
+                      workers: int = 1, spec: Optional[tuple] = None) -> dict:
     """Write the recording of a :class:`Scenario` object (a registered one or a drawn one, see
     :mod:`.randomized`) into ``outdir``; returns its suite entry.  ``extra`` is merged into
-    scenario.json (the random mode saves what it drew there)."""
+    scenario.json (the random mode saves what it drew there).  With ``spec`` (how a worker
+    process gets the same scenario: ("suite", name) or ("random", seed, index)) and
+    ``workers`` > 1 the frames are rendered in worker processes (at least
+    ``MIN_FRAMES_PER_WORKER`` frames each); the files are the same."""
     frames = sc.frames if frames is None else int(frames)
     if frames < 1:
         raise UsageError(f"--frames must be at least 1, got {frames}")
@@ -201,8 +272,8 @@ def generate_scenario(outdir: str | Path, sc: SC.Scenario, frames: Optional[int]
             **(extra or {}),
         })
         with writer, open(out / "truth.jsonl", "w", encoding="utf-8") as tf:
-            for i in range(frames):
-                f = fr.frame(i)
+            for i, part in enumerate(_parts(fr, frames, workers, spec, seed, layout, color_intrinsics)):
+                f = fr.finish(part)
                 ts = fr.timestamp(i)
                 if layout == "tum":
                     writer.write(f["color"], f["depth"], ts, accel=f["accel"])
@@ -270,7 +341,8 @@ def _random_job(args):
     from kinect_nav.synth.randomized import random_draw
 
     sc, drawn = random_draw(seed, index)
-    return generate_scenario(Path(outdir) / sc.name, sc, frames, seed, sc.suite_layout, extra={"drawn": drawn})
+    return generate_scenario(Path(outdir) / sc.name, sc, frames, seed, sc.suite_layout, extra={"drawn": drawn},
+                             spec=("random", seed, index))
 
 
 def generate_random(outdir: str | Path, count: int, seed: int = 0, frames: Optional[int] = None,

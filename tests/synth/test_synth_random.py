@@ -156,3 +156,17 @@ def test_cli_random_usage_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--random" in err and "Traceback" not in err
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_frames_rendered_in_worker_processes_give_the_same_files(tmp_path):
+    """A recording rendered with its frames in two worker processes is byte-identical to the
+    sequential one (the auto-exposure lag of a drive runs in frame order in the parent)."""
+    from kinect_nav.synth.suite import MIN_FRAMES_PER_WORKER, generate
+
+    n = 2 * MIN_FRAMES_PER_WORKER
+    for w, d in ((1, "seq"), (2, "par")):
+        generate(tmp_path / d, "drive", frames=n, seed=4, layout="tum", color_intrinsics=SMALL, workers=w)
+    files = sorted(p.relative_to(tmp_path / "seq") for p in (tmp_path / "seq").rglob("*") if p.is_file())
+    assert len(files) > 3 * n
+    for f in files:
+        assert (tmp_path / "seq" / f).read_bytes() == (tmp_path / "par" / f).read_bytes(), f

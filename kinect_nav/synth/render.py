@@ -588,8 +588,11 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             normal[m] = nrm_p
             ao[m] = pol.shade[pid]
             # waxy sheen: leaves facing up mirror the bright roof a little
-            sheen = np.where(leaf, np.clip(nrm_p[:, 2], 0, 1) ** 6, 0.0) * pol.gloss[pid] * pol.shade[pid]
-            emit[m] += (sheen * np.float32(0.25 * light.ambient.mean()))[:, None] * np.array([0.9, 0.95, 1.0], np.float32)
+            lf = np.nonzero(leaf)[0]
+            pl = pid[lf]
+            sheen = np.clip(nrm_p[lf, 2], 0, 1) ** 6 * pol.gloss[pl] * pol.shade[pl]
+            emit[m[lf]] += (sheen * np.float32(0.25 * light.ambient.mean()))[:, None] * np.array([0.9, 0.95, 1.0],
+                                                                                                   np.float32)
     ir = _IR_BY_CLASS[cls].copy()
     ir[glass] = 0.0
     if m.size:

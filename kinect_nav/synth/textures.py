@@ -94,13 +94,16 @@ class Texture:
         inv = self._inv_scale[lev]
         w = self._w[lev]
         h = self._h[lev]
-        x = np.mod(a.astype(np.float32) * inv, w) + 1.0
-        y = np.mod(b.astype(np.float32) * inv, h) + self._oy[lev]
-        rows = -(-n // 1024)
-        mx = np.zeros(rows * 1024, np.float32)
-        my = np.zeros(rows * 1024, np.float32)
-        mx[:n] = x
-        my[:n] = y
+        rows = -(-n // 1024)               # the maps as (rows, 1024): remap's sides must stay < 32767
+        mx = np.empty(rows * 1024, np.float32)
+        my = np.empty(rows * 1024, np.float32)
+        mx[n:] = 0
+        my[n:] = 0
+        x, y = mx[:n], my[:n]
+        np.mod(a.astype(np.float32) * inv, w, out=x)
+        x += 1.0
+        np.mod(b.astype(np.float32) * inv, h, out=y)
+        y += self._oy[lev]
         out = cv2.remap(self.atlas, mx.reshape(rows, 1024), my.reshape(rows, 1024), cv2.INTER_LINEAR,
                         borderMode=cv2.BORDER_REPLICATE)
         return out.reshape(-1, 3)[:n]

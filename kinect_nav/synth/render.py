@@ -75,7 +75,6 @@ def sun_visibility(scene: S.Scene, P: np.ndarray, light: Lighting) -> np.ndarray
     if float(light.sun.max()) <= 0 or n == 0:
         return vis
     s = light.sun_dir
-    hw = scene.half_width
     X, Y, Z = P[:, 0], P[:, 1], P[:, 2]
     for side in (1, -1):
         sx = s[0] * side

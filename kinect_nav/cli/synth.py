@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 
@@ -29,8 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="render N randomised recordings (every parameter drawn from wide ranges; "
                         "--seed picks the draw) into OUTDIR/<name>/ with suite.json")
     p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="processes for --suite and --random (one recording each), or for the frames of one "
-                        "recording (default: the number of CPUs; the files do not depend on it)")
+                   help="processes: for --suite and --random one recording each (default: the number of CPUs); "
+                        "for one recording, its frames (default 1); the files do not depend on it")
     p.set_defaults(func=_run)
 
 
@@ -72,7 +71,7 @@ def _run(args: argparse.Namespace) -> int:
               f"(suite.json)", file=sys.stderr)
         return 0
     e = generate(args.outdir, args.scenario, frames=args.frames, seed=args.seed, layout=args.layout,
-                 workers=args.workers or os.cpu_count() or 1)
+                 workers=args.workers or 1)
     print(f"{args.outdir}: {e['name']} ({e['family']}), {e['frames']} frames, {e['layout']} layout "
           f"in {time.monotonic() - t0:.1f} s", file=sys.stderr)
     return 0

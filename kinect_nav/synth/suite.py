@@ -17,6 +17,7 @@ import collections
 import dataclasses
 import json
 import logging
+import multiprocessing
 import os
 import time
 import zlib
@@ -231,7 +232,10 @@ def _parts(fr: "FrameRenderer", frames: int, workers: int, spec: Optional[tuple]
         for i in range(frames):
             yield fr.render_part(fr.poses[i], i)
         return
-    with ProcessPoolExecutor(max_workers=workers, initializer=_frame_worker_init,
+    # spawned, not forked: the parent has built its scene, so OpenCV's thread pool is running
+    # (a forked child would inherit its locks and can hang in its first cv2 call)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_frame_worker_init,
                              initargs=(spec, seed, layout, frames, color_intrinsics)) as ex:
         pending = collections.deque()
         nxt = 0

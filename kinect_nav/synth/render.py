@@ -75,13 +75,12 @@ def sun_visibility(scene: S.Scene, P: np.ndarray, light: Lighting) -> np.ndarray
     if float(light.sun.max()) <= 0 or n == 0:
         return vis
     s = light.sun_dir
-    hw = scene.half_width
     X, Y, Z = P[:, 0], P[:, 1], P[:, 2]
     for side in (1, -1):
         sx = s[0] * side
         if sx <= 1e-3:
             continue
-        face = side * (hw + 0.05)
+        face = side * (scene.base_x + 0.05)
         t = (face - X) / s[0]
         ok = t > 0
         yh = Y + t * s[1]
@@ -93,7 +92,7 @@ def sun_visibility(scene: S.Scene, P: np.ndarray, light: Lighting) -> np.ndarray
         shadow = ok & (zh < canopy) & (nz < 0.55)
         vis = np.where(shadow, vis * np.float32(0.08), vis)
         # inside the row itself
-        inside = (X * side) > (hw + 0.1)
+        inside = (X * side) > (scene.base_x + 0.1)
         vis = np.where(inside & (Z < scene.lookup(scene.canopy_height[side], Y)), vis * 0.3, vis)
     # roof structure: trusses across, gutters along, glazing bars
     if s[2] > 0.05:
@@ -108,13 +107,35 @@ def sun_visibility(scene: S.Scene, P: np.ndarray, light: Lighting) -> np.ndarray
     return vis.astype(np.float32)
 
 
-def _plane_hits(o: np.ndarray, D: tuple, axis: int, value: float) -> np.ndarray:
-    """Ray parameter of the plane ``coord[axis] = value`` (inf where missed / behind)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lam = (np.float32(value) - np.float32(o[axis])) / D[axis]
-    lam[~(lam > 1e-3)] = INF
-    lam[np.isnan(lam)] = INF
-    return lam
+def _offer_house(best: "_Best", o: np.ndarray, D: tuple, xw: float, y_end: float, y_back: float,
+                 z_roof: float) -> None:
+    """Offer the side walls (X = +-xw), end and back walls and the roof: per axis only the plane
+    the ray heads for can be hit, so one division per axis (the same hits, ties resolved in the
+    order left, right, end, back, roof, as offering the five planes one by one)."""
+    lam = code = None
+    for axis, (hi, c_hi), (lo, c_lo) in ((0, (xw, _WALL_L), (-xw, _WALL_R)),
+                                         (1, (y_end, _WALL_END), (y_back, _WALL_BACK)),
+                                         (2, (z_roof, _ROOF), (None, 0))):
+        d = D[axis]
+        up = d > 0
+        if lo is None:
+            val = np.float32(hi)
+            c = np.int16(c_hi)
+        else:
+            val = np.where(up, np.float32(hi), np.float32(lo))
+            c = np.where(up, np.int16(c_hi), np.int16(c_lo))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            la = (val - np.float32(o[axis])) / d
+        la[~(la > 1e-3)] = INF
+        if lam is None:
+            lam, code = la, np.broadcast_to(c, la.shape).astype(np.int16)
+        else:
+            better = la < lam
+            np.copyto(lam, la, where=better)
+            np.copyto(code, c, where=better)
+    better = lam < best.lam
+    np.copyto(best.lam, lam, where=better)
+    np.copyto(best.surf, code, where=better)
 
 
 class _Best:
@@ -207,45 +228,71 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
     lam_floor[~(Dz < -1e-6)] = INF
     best.offer(lam_floor, _FLOOR)
     # ---- walls and roof
-    Xw = p.house_half_width
-    best.offer(_plane_hits(o, D, 0, Xw), _WALL_L)
-    best.offer(_plane_hits(o, D, 0, -Xw), _WALL_R)
-    best.offer(_plane_hits(o, D, 1, scene.end_wall_y), _WALL_END)
-    best.offer(_plane_hits(o, D, 1, p.row_start - 6.0), _WALL_BACK)
-    best.offer(_plane_hits(o, D, 2, p.roof_height), _ROOF)
+    _offer_house(best, o, D, p.house_half_width, scene.end_wall_y, p.row_start - 6.0, p.roof_height)
     # ---- row bodies (dense foliage inside the rows), backdrop of further rows, bags, row heads
     # (each plane is only evaluated where it could beat what is already nearest)
-    def plane_cands(axis: int, value: float):
+    # a ray direction component is linear in the pixel, so its extremes over the image are at the
+    # corners: a plane on the side of the camera no ray heads for is not seen at all
+    corner = np.array([0, W - 1, n - W, n - 1])
+    d_lo = [float(d[corner].min()) for d in D]
+    d_hi = [float(d[corner].max()) for d in D]
+    no_hit = (np.zeros(0, np.int64), np.zeros(0, np.float32), (np.zeros(0, np.float32),) * 3)
+
+    lam2d = best.lam.reshape(H, W)
+    D2d = tuple(d.reshape(H, W) for d in D)
+
+    def plane_cands(axis: int, value: float, lo: tuple, hi: tuple):
+        """Pixels whose ray meets the plane ``coord[axis] = value`` inside the world box
+        [lo, hi] nearer than what is nearest yet: only the image rectangle the box projects
+        into is tested (the box bounds the hits that the caller's conditions keep)."""
+        ahead = float(np.float32(value) - o[axis])
+        if (ahead > 0 and d_hi[axis] <= 0) or (ahead < 0 and d_lo[axis] >= 0):
+            return no_hit
+        rect = _rect_pixels(lo, hi, axis, value, o, M, intr)
+        if rect is None:
+            return no_hit
+        v0, v1, u0, u1 = rect
         with np.errstate(divide="ignore", invalid="ignore"):
-            lam = (np.float32(value) - o[axis]) / D[axis]
-        idx = np.nonzero((lam > 1e-3) & (lam < best.lam))[0]
-        lam = lam[idx]
+            lam = (np.float32(value) - o[axis]) / D2d[axis][v0:v1, u0:u1]
+        r, c = np.nonzero((lam > 1e-3) & (lam < lam2d[v0:v1, u0:u1]))
+        lam = lam[r, c]
+        idx = (r + v0) * W + (c + u0)
         return idx, lam, tuple(o[k] + lam * D[k][idx] if k != axis else None for k in range(3))
 
+    # Y extents of the rows' surfaces (their conditions below keep no hit outside them)
+    ry0, ry1 = p.row_start + ROW_END_INSET - 0.11, p.row_end - ROW_END_INSET + 0.11
+    by0, by1 = p.row_start - 2 * scene.dy, p.row_end + 2 * scene.dy
     for side, c_body, c_back, c_bf, c_bt, c_head in ((1, _BODY_L, _BACK_L, _BAGF_L, _BAGT_L, _HEAD_L),
                                                      (-1, _BODY_R, _BACK_R, _BAGF_R, _BAGT_R, _HEAD_R)):
-        idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.body_inset))
-        ok = (Z >= 0) & (Z < scene.lookup(scene.body_top[side], Y))     # body_top: ragged top outline
+        top = _table_max(scene, "body_top", side)
+        can = max(_table_max(scene, "canopy_height", side) * 1.05, 0.3) + 0.01
+        x = side * (scene.half_width + scene.body_inset)
+        idx, lam, (X, Y, Z) = plane_cands(0, x, (x, ry0, scene.body_floor), (x, ry1, top + 0.01))
+        ok = (Z >= scene.body_floor) & (Z < scene.lookup(scene.body_top[side], Y))     # body_top: ragged top
         ok &= _inside_row_ends(scene, Y, Z, 5.0)
         best.offer_idx(idx[ok], lam[ok], c_body)
-        idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.row_depth))
+        x = side * (scene.half_width + scene.row_depth)
+        idx, lam, (X, Y, Z) = plane_cands(0, x, (x, ry0, 0.0), (x, ry1, can))
         ok = (Z >= 0) & (Z < np.maximum(scene.lookup(scene.canopy_height[side], Y) * 1.05, 0.3))
         ok &= _inside_row_ends(scene, Y, Z, 9.0)
-        if p.side_path is not None and p.side_path[0] == side:
-            ok &= ~((Y > p.side_path[1]) & (Y < p.side_path[2]))     # the cross path goes on through
+        ok &= ~scene.in_side_path(side, Y)     # the side path goes on through
         best.offer_idx(idx[ok], lam[ok], c_back)
         # the further rows of the house (seen over low crops): the same backdrop, repeated
         pitch = p.corridor_width + 2 * scene.row_depth
         for k in (1, 2):
-            idx, lam, (X, Y, Z) = plane_cands(0, side * (scene.half_width + scene.row_depth + k * pitch))
+            x = side * (scene.half_width + scene.row_depth + k * pitch)
+            idx, lam, (X, Y, Z) = plane_cands(0, x, (x, ry0, 0.0), (x, ry1, can))
             ok = (Z >= 0) & (Z < np.maximum(scene.lookup(scene.canopy_height[side], Y + 3.7 * k) * 1.05, 0.3))
             ok &= _inside_row_ends(scene, Y, Z, 9.0 + k)
+            if p.side_path is not None and p.side_path[0] == 0:
+                ok &= ~scene.in_side_path(side, Y)     # a cross aisle runs through the whole house
             best.offer_idx(idx[ok], lam[ok], c_back)
         for yh in (p.row_start + ROW_END_INSET, p.row_end - ROW_END_INSET):
-            idx, lam, (X, Y, Z) = plane_cands(1, yh)
+            hb = float(scene.lookup(scene.body_height[side], np.array([yh], np.float32))[0])
+            xa, xb = sorted((side * (scene.half_width + scene.body_inset), side * (scene.half_width + scene.row_depth)))
+            idx, lam, (X, Y, Z) = plane_cands(1, yh, (xa, yh, 0.0), (xb, yh, hb + 0.21))
             X = X * side
             ok = (X > scene.half_width + scene.body_inset) & (X < scene.half_width + scene.row_depth) & (Z >= 0)
-            hb = float(scene.lookup(scene.body_height[side], np.array([yh], np.float32))[0])
             ok &= Z < hb + 0.2
             k = np.nonzero(ok)[0]
             if k.size:
@@ -257,12 +304,15 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
                 k = k[good]
             best.offer_idx(idx[k], lam[k], c_head)
         if scene.base_height > 0:
-            idx, lam, (X, Y, Z) = plane_cands(0, side * scene.half_width)
+            x = side * scene.base_x
+            idx, lam, (X, Y, Z) = plane_cands(0, x, (x, by0, 0.0), (x, by1, scene.base_height))
             ok = (Z >= 0) & (Z < scene.base_height) & scene.lookup(scene.bag_present[side], Y)
             best.offer_idx(idx[ok], lam[ok], c_bf)
-            idx, lam, (X, Y, Z) = plane_cands(2, scene.base_height)
+            xa, xb = sorted((side * scene.base_x, side * (scene.base_x + scene.base_depth)))
+            zb = scene.base_height
+            idx, lam, (X, Y, Z) = plane_cands(2, zb, (xa, by0, zb), (xb, by1, zb))
             X = X * side
-            ok = (X >= scene.half_width) & (X < scene.half_width + scene.base_depth)
+            ok = (X >= scene.base_x) & (X < scene.base_x + scene.base_depth)
             ok &= scene.lookup(scene.bag_present[side], Y)
             best.offer_idx(idx[ok], lam[ok], c_bt)
     # ---- pipe-rails (cylinders along Y)
@@ -308,7 +358,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             best.offer_idx(sel[w], tn[w], _BOX0 + bi * 3 + ax)
 
     # ---- polygons
-    poly_id, poly_lam, poly_uv = _raster_polys(scene, o, M, intr, local=want_rgb)
+    poly_id, poly_lam, poly_uv = _raster_polys(scene, o, M, intr, local=want_rgb, zbuf=best.lam)
     best.offer(poly_lam, _POLY)
     surf = best.surf
     lam = best.lam
@@ -353,8 +403,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
         c[bed] = S.ROW_BED
         use_cover = side_floor.copy()
         if p.side_path is not None:
-            sp_side, sy0, sy1 = p.side_path
-            path = side_floor & (X * sp_side > 0) & (Y > sy0) & (Y < sy1)
+            path = side_floor & np.where(X > 0, scene.in_side_path(1, Y), scene.in_side_path(-1, Y))
             use_cover &= ~path
         if p.bench_side:
             bench = side_floor & (X * p.bench_side > 0) & (np.abs(X) < hw + scene.row_depth)
@@ -368,6 +417,8 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             wet &= _noise(scene, X * 3, Y * 3, 0.05) > -0.3
             wet_any |= wet
         g[wet_any] = 0.9
+        if p.cover in ("foil_white", "foil_black"):
+            g[use_cover] = 0.3 if p.cover == "foil_white" else 0.7       # smooth plastic: specular
         gloss[m] = g
         if want_rgb:
             col = scene.floor_tex.sample(X, Y, footprint[m])
@@ -375,6 +426,15 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
                 k = np.nonzero(use_cover)[0]
                 col[k] = scene.cover_tex.sample(X[k], Y[k], footprint[m][k])
             col[wet_any] *= 0.55
+            for mx, my, rx_, ry_ in scene.moss:
+                # flat moss / algae: green, patchy; still the corridor's floor
+                k = np.nonzero(corridor & (np.abs(X - mx) < rx_) & (np.abs(Y - my) < ry_))[0]
+                if k.size:
+                    r = ((X[k] - mx) / rx_) ** 2 + ((Y[k] - my) / ry_) ** 2
+                    dens = np.clip((1.0 - r) * 1.5 + 0.8 * _noise(scene, X[k] * 4 + mx, Y[k] * 4, 0.03), 0, 1)
+                    moss_c = np.array([0.05, 0.10, 0.025], np.float32) * (
+                        1.0 + 0.3 * _noise(scene, X[k] * 9, Y[k] * 9 + my, 0.01))[:, None]
+                    col[k] = col[k] * (1 - dens[:, None]) + moss_c * dens[:, None]
             # large-scale variation (wear, dirt, damp) so the tiled texture does not repeat visibly
             col *= (1.0 + 0.09 * _noise(scene, X + 31.0, Y * 0.5, 0.06))[:, None]
             if p.floor != "soil":
@@ -527,8 +587,11 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             normal[m] = nrm_p
             ao[m] = pol.shade[pid]
             # waxy sheen: leaves facing up mirror the bright roof a little
-            sheen = np.where(leaf, np.clip(nrm_p[:, 2], 0, 1) ** 6, 0.0) * pol.gloss[pid] * pol.shade[pid]
-            emit[m] += (sheen * np.float32(0.25 * light.ambient.mean()))[:, None] * np.array([0.9, 0.95, 1.0], np.float32)
+            lf = np.nonzero(leaf)[0]
+            pl = pid[lf]
+            sheen = np.clip(nrm_p[lf, 2], 0, 1) ** 6 * pol.gloss[pl] * pol.shade[pl]
+            emit[m[lf]] += (sheen * np.float32(0.25 * light.ambient.mean()))[:, None] * np.array([0.9, 0.95, 1.0],
+                                                                                                   np.float32)
     ir = _IR_BY_CLASS[cls].copy()
     ir[glass] = 0.0
     if m.size:
@@ -536,7 +599,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
     if not white:
         for code in (_BAGF_L, _BAGF_R, _BAGT_L, _BAGT_R):
             ir[sel(code)] = 0.06
-    if p.cover == "black":
+    if p.cover in ("black", "foil_black"):
         ir[(cls == S.FLOOR_SIDE) | (cls == S.ROW_BED)] = 0.06
 
     sunlit = np.zeros(n, np.float32)
@@ -575,6 +638,51 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
                   sunlit=sunlit.reshape(H, W), world=(PX.reshape(H, W), PY.reshape(H, W), PZ.reshape(H, W)))
 
 
+def _table_max(scene: S.Scene, name: str, side: int) -> float:
+    """Maximum of one of the scene's per-Y tables (cached per scene)."""
+    cache = scene.__dict__.setdefault("_cache", {})
+    key = ("max", name, side)
+    if key not in cache:
+        cache[key] = float(np.max(getattr(scene, name)[side]))
+    return cache[key]
+
+
+#: margin (pixels) around a projected rectangle
+_RECT_MARGIN = 2
+
+
+def _rect_pixels(lo: tuple, hi: tuple, axis: int, value: float, o: np.ndarray, M: np.ndarray, intr: Intrinsics):
+    """(v0, v1, u0, u1): the image rectangle (with a margin) that the world rectangle
+    ``coord[axis] = value``, spanning [lo, hi] in the other two axes, projects into, after
+    clipping it to the part in front of the camera; None when it is not in view."""
+    a, b = [k for k in range(3) if k != axis]
+    quad = np.zeros((4, 3))
+    quad[:, axis] = value
+    quad[:, a] = (lo[a], hi[a], hi[a], lo[a])
+    quad[:, b] = (lo[b], lo[b], hi[b], hi[b])
+    pc = (quad - np.asarray(o, np.float64)[None, :]) @ np.asarray(M, np.float64)
+    zn = 1e-3                       # hits have lambda (= camera z) > 1e-3
+    pts = []
+    for i in range(4):              # clip the quad to z >= zn (Sutherland-Hodgman, one plane)
+        p0, p1 = pc[i], pc[(i + 1) % 4]
+        if p0[2] >= zn:
+            pts.append(p0)
+        if (p0[2] >= zn) != (p1[2] >= zn):
+            t = (zn - p0[2]) / (p1[2] - p0[2])
+            pts.append(p0 + t * (p1 - p0))
+    if not pts:
+        return None
+    q = np.array(pts)
+    u = q[:, 0] / q[:, 2] * intr.fx + intr.cx
+    v = q[:, 1] / q[:, 2] * intr.fy + intr.cy
+    m = _RECT_MARGIN
+    u0, u1 = max(0, int(np.floor(u.min())) - m), min(intr.width, int(np.ceil(u.max())) + m + 1)
+    v0, v1 = max(0, int(np.floor(v.min())) - m), min(intr.height, int(np.ceil(v.max())) + m + 1)
+    if u0 >= u1 or v0 >= v1:
+        return None
+    return v0, v1, u0, u1
+
+
 def _box_pixels(lo, hi, o: np.ndarray, M: np.ndarray, intr: Intrinsics):
     """Flat pixel indices inside the image bounding box of a box's projection; None when
     the box reaches behind the camera (then every pixel is tested), empty when out of view."""
@@ -593,18 +701,73 @@ def _box_pixels(lo, hi, o: np.ndarray, M: np.ndarray, intr: Intrinsics):
     return (rows + np.arange(u0, u1, dtype=np.int64)[None, :]).reshape(-1)
 
 
-def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics, local: bool = True):
+#: side of the tiles of the occlusion-cull depth pyramid (pixels) and its deepest level
+_CULL_TILE = 8
+_CULL_LEVELS = 5
+
+
+def _tile_max_pyramid(zbuf: np.ndarray, H: int, W: int) -> list[np.ndarray]:
+    """Level k: the maximum of ``zbuf`` (H*W, inf = nothing) over the square of 2^k x 2^k
+    tiles anchored at each tile (clipped at the border), tiles of ``_CULL_TILE`` pixels."""
+    T = _CULL_TILE
+    ht, wt = -(-H // T), -(-W // T)
+    if H % T or W % T:
+        z = np.full((ht * T, wt * T), INF, np.float32)
+        z[:H, :W] = zbuf.reshape(H, W)
+    else:
+        z = zbuf
+    lev = [z.reshape(ht * T * wt, T).max(axis=1).reshape(ht, T, wt).max(axis=1)]
+    for k in range(1, _CULL_LEVELS):
+        s = 1 << (k - 1)
+        a = lev[-1].copy()
+        np.maximum(a[:-s], lev[-1][s:], out=a[:-s])
+        np.maximum(a[:, :-s], a[:, s:].copy(), out=a[:, :-s])
+        lev.append(a)
+    return lev
+
+
+def _occluded(zbuf: np.ndarray, H: int, W: int, box: tuple, zmin: np.ndarray) -> np.ndarray:
+    """Polygons (projected bounding boxes ``box`` = (umin, umax, vmin, vmax), nearest vertex depth zmin) that lie entirely
+    behind what ``zbuf`` (the analytic surfaces' depth per pixel) already shows over their
+    whole bounding box: drawing them could never win a pixel, so they are skipped (exact)."""
+    T = _CULL_TILE
+    lev = _tile_max_pyramid(zbuf, H, W)
+    ht, wt = lev[0].shape
+    umin, umax, vmin, vmax = box
+    tx0 = np.clip((umin - 1) * (1.0 / T), 0, wt - 1).astype(np.int64)
+    tx1 = np.clip((umax + 1) * (1.0 / T), 0, wt - 1).astype(np.int64)
+    ty0 = np.clip((vmin - 1) * (1.0 / T), 0, ht - 1).astype(np.int64)
+    ty1 = np.clip((vmax + 1) * (1.0 / T), 0, ht - 1).astype(np.int64)
+    span = np.maximum(tx1 - tx0, ty1 - ty0) + 1
+    # the smallest level whose square (2^k tiles) covers the span
+    k = np.searchsorted(1 << np.arange(_CULL_LEVELS), span)
+    hidden = np.zeros(zmin.shape[0], bool)
+    for lv in range(_CULL_LEVELS):
+        w = np.nonzero(k == lv)[0]
+        if w.size:
+            hidden[w] = zmin[w] > lev[lv][ty0[w], tx0[w]]
+    return hidden
+
+
+def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics, local: bool = True,
+                  zbuf: np.ndarray | None = None):
     """Painter's-order ID buffer of the scene's polygons, with exact per-pixel depth.
 
+    ``zbuf`` (H*W), the depth of what the analytic surfaces show, lets polygons that are
+    entirely behind it be skipped, and the leaf-local coordinates are then only computed
+    where a polygon is nearer than it (the only pixels where a polygon can show).
     Returns (poly index per pixel (N,), lambda per pixel (N,) inf where none,
     (along, across) leaf-local coordinates per pixel).
     """
     H, W = intr.height, intr.width
     n = H * W
     pol = scene.polys
-    none = (np.zeros(n, np.int64), np.full(n, INF, np.float32), (np.zeros(n, np.float32), np.zeros(n, np.float32)))
+
+    def none():
+        return np.zeros(n, np.int64), np.full(n, INF, np.float32), (np.zeros(n, np.float32), np.zeros(n, np.float32))
+
     if pol.verts.shape[0] == 0:
-        return none
+        return none()
     V = pol.verts
     # quick frustum cull on the centroids (with a margin for the polygon's size)
     cen = pol.__dict__.get("_centre")
@@ -620,7 +783,7 @@ def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics
     keep = np.nonzero((zc > 0.05) & (zc < 40.0) & (np.abs(cc[:, 0]) < mx * zc + rad * 1.5)
                       & (np.abs(cc[:, 1]) < my * zc + rad * 1.5))[0]
     if keep.size == 0:
-        return none
+        return none()
     K = V.shape[1]
     Pc = ((V[keep].reshape(-1, 3) - o[None, :]) @ M).reshape(keep.size, K, 3)   # camera coordinates
     zz = Pc[..., 2]
@@ -633,9 +796,15 @@ def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics
     ok &= (umax >= 0) & (umin < W) & (vmax >= 0) & (vmin < H) & (umax - umin < W) & (vmax - vmin < H)
     sel = np.nonzero(ok)[0]
     if sel.size == 0:
-        return none
+        return none()
     keep = keep[sel]
     u, v, zz, Pc = u[sel], v[sel], zz[sel], Pc[sel]
+    if zbuf is not None:
+        vis = np.nonzero(~_occluded(zbuf, H, W, (umin[sel], umax[sel], vmin[sel], vmax[sel]),
+                                    zz.min(axis=1)))[0]
+        if vis.size == 0:
+            return none()
+        keep, u, v, zz, Pc = keep[vis], u[vis], v[vis], zz[vis], Pc[vis]
     order = np.argsort(-zz.mean(axis=1), kind="stable")
     pts = np.stack([u, v], axis=-1)
     pts = np.rint(pts * 4.0).astype(np.int32)
@@ -669,6 +838,9 @@ def _raster_polys(scene: S.Scene, o: np.ndarray, M: np.ndarray, intr: Intrinsics
     out_id[pix] = keep.take(j)
     if not local:
         return out_id, lam, (local_a, local_c)
+    if zbuf is not None:
+        win = lz < zbuf[pix]          # where the polygon shows (render's z-test: strictly nearer)
+        pix, j = pix[win], j[win]
     # leaf-local coordinates from the projected outline (vertex 0 = tip, K/4 = side)
     cu, cv = u.mean(axis=1), v.mean(axis=1)
     e1 = np.stack([u[:, 0] - cu, v[:, 0] - cv], axis=1)

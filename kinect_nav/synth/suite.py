@@ -13,9 +13,11 @@ arguments give byte-identical files.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import json
 import logging
+import multiprocessing
 import os
 import time
 import zlib
@@ -58,9 +60,17 @@ def calibration_for(layout: str, mount, color_intrinsics=None) -> Calibration:
 
 
 class FrameRenderer:
-    """Renders the frames of one scenario (scene built once; a pose per frame)."""
+    """Renders the frames of one scenario (scene built once; a pose per frame).
 
-    def __init__(self, scenario: SC.Scenario, seed: int, layout: str, frames: int, color_intrinsics=None):
+    ``frame(i)`` renders the scenario's own i-th pose; :meth:`render_pose` renders the scene
+    from any sensor pose (``truth.Pose``: x offset, y along the corridor, yaw, mount), e.g. for a
+    closed-loop simulation.  ``y_range`` (min, max) is the stretch of corridor the sensor will
+    visit (default: that of the scenario's poses): plants far from it get fewer, larger leaves
+    and the distractors lie ahead of its middle.
+    """
+
+    def __init__(self, scenario: SC.Scenario, seed: int, layout: str, frames: int, color_intrinsics=None,
+                 y_range: Optional[tuple] = None):
         if layout not in LAYOUTS:
             raise UsageError(f"unknown layout '{layout}' (tum or fakenect)")
         self.scenario = scenario
@@ -69,14 +79,14 @@ class FrameRenderer:
         ss = scenario_seed(scenario.name, seed)
         pose_rng = np.random.default_rng(ss + [1])
         self.poses = scenario.poses(frames, scenario.mount, pose_rng)
-        cam_y = float(np.mean([p.y for p in self.poses])) if self.poses else 0.0
+        ys = [p.y for p in self.poses] if y_range is None else [float(y_range[0]), float(y_range[1])]
+        cam_y = float(np.mean(ys)) if y_range is None else 0.5 * (ys[0] + ys[1])
         params = scenario.scene
-        far = max(p.y for p in self.poses)
+        far = max(ys)
         if scenario.positive and far > params.row_end - 6.0:
             # a long drive: the rows go on (a long greenhouse) so the sensor never reaches the end wall
             params = dataclasses.replace(params, row_end=float(np.ceil(far + 8.0)))
         self.params = params
-        ys = [p.y for p in self.poses]
         self.scene = build_scene(params, seed=int(np.random.default_rng(ss + [0]).integers(2 ** 31)), cam_y=cam_y,
                                  cam_range=(min(ys), max(ys)))
         self.light = R.lighting_for(params)
@@ -89,22 +99,29 @@ class FrameRenderer:
     def frame(self, i: int) -> dict:
         """Render frame i: colour (uint8 RGB), depth (TUM: metres registered; fakenect: raw IR uint16),
         labels (uint8) and the truth record."""
+        return self.render_pose(self.poses[i], i)
+
+    def render_pose(self, pose: T.Pose, i: int = 0) -> dict:
+        """Render the scene from ``pose`` (``Pose(x, y, yaw_rad, mount)`` or
+        ``Pose.from_truth(heading_rad, offset_m, y, mount)``) as frame ``i`` (``i`` seeds the
+        sensor noise and gives the timestamp): the same dict as :meth:`frame`.  The mount is the
+        pose's own (calibration.yaml holds the scenario's)."""
+        return self.finish(self.render_part(pose, i))
+
+    def render_part(self, pose: T.Pose, i: int) -> dict:
+        """Everything of a frame that does not depend on the frames before it (the renders, the
+        depth model, labels, truth): what worker processes compute; :meth:`finish` (in frame
+        order: auto-exposure adapts with a lag in a drive) turns it into the frame."""
         sc = self.scenario
-        pose = self.poses[i]
         rng = np.random.default_rng(scenario_seed(sc.name, self.seed) + [3, i])
         intr = self.calibration.color
         o, M = pose.colour_camera()
         rc = R.render(self.scene, o, M, intr, self.light, want_rgb=True)
-        # colour camera: auto-exposure with lag, jitter, white balance drift
         target = SN.auto_exposure(rc.rgb, sc.colour.target_grey)
-        if self._gain is None or sc.family != "drive":
-            self._gain = target
-        else:
-            self._gain = 0.8 * self._gain + 0.2 * target
-        gain = self._gain * float(np.exp(rng.normal(0, sc.exposure_jitter)))
-        wb = self._wb0 * np.exp(rng.normal(0, sc.wb_jitter, 3))
-        cm = SN.ColourModel(**{**sc.colour.__dict__, "wb": tuple(float(w) for w in wb * np.asarray(sc.colour.wb))})
-        colour = SN.colour_image(rc.rgb, cm, gain, rng)
+        # the colour camera's draws come first in the frame's stream (finish() uses them)
+        exp_jitter = float(np.exp(rng.normal(0, sc.exposure_jitter)))
+        wb_jitter = np.exp(rng.normal(0, sc.wb_jitter, 3))
+        noise = rng.standard_normal(SN.colour_noise_shape(sc.colour, intr.height, intr.width), dtype=np.float32)
         labels = T.edge_labels(rc.cls)
         if not sc.positive:
             labels[:] = 0          # negative scenarios: no corridor to follow, empty truth map
@@ -131,8 +148,9 @@ class FrameRenderer:
             "geometric_heading_rad": round(heading, 6),
             "geometric_offset_m": round(offset, 6),
             "corridor_width_m": sc.scene.corridor_width,
-            "mount": {"height_m": sc.mount.height_m, "tilt_down_deg": sc.mount.tilt_down_deg,
-                      "roll_deg": sc.mount.roll_deg},
+            # the frame's own mount (the nominal one of calibration.yaml, or jittered per frame)
+            "mount": {"height_m": round(pose.mount.height_m, 5), "tilt_down_deg": round(pose.mount.tilt_down_deg, 5),
+                      "roll_deg": round(pose.mount.roll_deg, 5)},
             "sensor_xy_m": [round(pose.x, 6), round(pose.y, 6)],
             "distance_to_row_end_m": round(self.params.row_end - pose.y, 3),
             "edge_pixels": [int((labels == 1).sum()), int((labels == 2).sum())],
@@ -140,21 +158,103 @@ class FrameRenderer:
             "floor_pixels": int((rc.cls == 1).sum()),
         }
         # the accelerometer at rest (the project's axis convention, kinect_motor.py), slightly noisy
-        a = np.asarray(tilt_roll_to_accel(sc.mount.tilt_down_deg, sc.mount.roll_deg)) + rng.normal(0, 0.02, 3)
+        a = np.asarray(tilt_roll_to_accel(pose.mount.tilt_down_deg, pose.mount.roll_deg)) + rng.normal(0, 0.02, 3)
         accel = tuple(float(round(v, 4)) for v in a)
-        return {"color": colour, "depth": depth, "labels": labels, "truth": rec, "accel": accel}
+        return {"rgb_lin": rc.rgb, "target": target, "exp_jitter": exp_jitter, "wb_jitter": wb_jitter,
+                "noise": noise, "depth": depth, "labels": labels, "truth": rec, "accel": accel}
+
+    def finish(self, part: dict) -> dict:
+        """The colour camera on a :meth:`render_part`: auto-exposure (with a lag in a continuous
+        drive, else per frame), exposure and white-balance jitter, the colour pipeline."""
+        sc = self.scenario
+        target = part["target"]
+        if self._gain is None or not sc.continuous:
+            self._gain = target
+        else:
+            self._gain = 0.8 * self._gain + 0.2 * target
+        gain = self._gain * part["exp_jitter"]
+        wb = self._wb0 * part["wb_jitter"]
+        cm = SN.ColourModel(**{**sc.colour.__dict__, "wb": tuple(float(w) for w in wb * np.asarray(sc.colour.wb))})
+        colour = SN.colour_image(part["rgb_lin"], cm, gain, None, noise=part["noise"])
+        return {"color": colour, "depth": part["depth"], "labels": part["labels"], "truth": part["truth"],
+                "accel": part["accel"]}
 
     def timestamp(self, i: int) -> float:
-        return EPOCH + 1000.0 * SC.scenario_index(self.scenario.name) + i / FPS
+        base = self.scenario.timestamp_base
+        if base is None:
+            base = EPOCH + 1000.0 * SC.scenario_index(self.scenario.name)
+        return base + i / FPS
 
 
 def generate(outdir: str | Path, name: str, frames: Optional[int] = None, seed: int = 0,
-             layout: Optional[str] = None, color_intrinsics=None) -> dict:
+             layout: Optional[str] = None, color_intrinsics=None, workers: int = 1) -> dict:
     """Write one scenario's recording and truth into ``outdir``; returns its suite entry.
 
     ``color_intrinsics`` overrides the layout's default colour camera (tests use it to
-    render the same scene in both layouts on the same pixel grid)."""
-    sc = SC.get_scenario(name)
+    render the same scene in both layouts on the same pixel grid).  ``workers`` > 1 renders
+    the frames in that many processes (the files are the same)."""
+    return generate_scenario(outdir, SC.get_scenario(name), frames, seed, layout, color_intrinsics,
+                             workers=workers, spec=("suite", name))
+
+
+def _scenario_of(spec: tuple) -> SC.Scenario:
+    """A scenario from a picklable spec: ("suite", name) or ("random", seed, index)."""
+    if spec[0] == "random":
+        from kinect_nav.synth.randomized import random_scenario
+
+        return random_scenario(spec[1], spec[2])
+    return SC.get_scenario(spec[1])
+
+
+_WORKER: dict = {}
+
+
+def _frame_worker_init(spec: tuple, seed: int, layout: str, frames: int, color_intrinsics) -> None:
+    _single_threaded()
+    _WORKER["fr"] = FrameRenderer(_scenario_of(spec), seed, layout, frames, color_intrinsics)
+
+
+def _frame_worker(i: int) -> dict:
+    fr = _WORKER["fr"]
+    return fr.render_part(fr.poses[i], i)
+
+
+#: a recording needs at least this many frames per worker process to be rendered in several
+MIN_FRAMES_PER_WORKER = 12
+
+
+def _parts(fr: "FrameRenderer", frames: int, workers: int, spec: Optional[tuple], seed: int, layout: str,
+           color_intrinsics):
+    """The frames' :meth:`FrameRenderer.render_part` in frame order: here, or in ``workers``
+    processes (each builds the same scene from the spec) with a bounded look-ahead."""
+    workers = min(int(workers), frames // MIN_FRAMES_PER_WORKER)
+    if spec is None or workers < 2:
+        for i in range(frames):
+            yield fr.render_part(fr.poses[i], i)
+        return
+    # spawned, not forked: the parent has built its scene, so OpenCV's thread pool is running
+    # (a forked child would inherit its locks and can hang in its first cv2 call)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_frame_worker_init,
+                             initargs=(spec, seed, layout, frames, color_intrinsics)) as ex:
+        pending = collections.deque()
+        nxt = 0
+        for _ in range(frames):
+            while nxt < frames and len(pending) < 2 * workers:
+                pending.append(ex.submit(_frame_worker, nxt))
+                nxt += 1
+            yield pending.popleft().result()
+
+
+def generate_scenario(outdir: str | Path, sc: SC.Scenario, frames: Optional[int] = None, seed: int = 0,
+                      layout: Optional[str] = None, color_intrinsics=None, extra: Optional[dict] = None,
+                      workers: int = 1, spec: Optional[tuple] = None) -> dict:
+    """Write the recording of a :class:`Scenario` object (a registered one or a drawn one, see
+    :mod:`.randomized`) into ``outdir``; returns its suite entry.  ``extra`` is merged into
+    scenario.json (the random mode saves what it drew there).  With ``spec`` (how a worker
+    process gets the same scenario: ("suite", name) or ("random", seed, index)) and
+    ``workers`` > 1 the frames are rendered in worker processes (at least
+    ``MIN_FRAMES_PER_WORKER`` frames each); the files are the same."""
     frames = sc.frames if frames is None else int(frames)
     if frames < 1:
         raise UsageError(f"--frames must be at least 1, got {frames}")
@@ -173,10 +273,11 @@ def generate(outdir: str | Path, name: str, frames: Optional[int] = None, seed: 
             "name": sc.name, "family": sc.family, "description": sc.description, "seed": int(seed),
             "layout": layout, "frames": frames, "fps": FPS, "positive": sc.positive,
             "parameters": {**sc.parameters(), "scene": SC._jsonable(dataclasses.asdict(fr.params))},
+            **(extra or {}),
         })
         with writer, open(out / "truth.jsonl", "w", encoding="utf-8") as tf:
-            for i in range(frames):
-                f = fr.frame(i)
+            for i, part in enumerate(_parts(fr, frames, workers, spec, seed, layout, color_intrinsics)):
+                f = fr.finish(part)
                 ts = fr.timestamp(i)
                 if layout == "tum":
                     writer.write(f["color"], f["depth"], ts, accel=f["accel"])
@@ -216,18 +317,50 @@ def generate_suite(outdir: str | Path, seed: int = 0, frames: Optional[int] = No
     scen = SC.suite()
     jobs = [(str(out), s.name, frames if frames is not None else s.suite_frames, seed, layout or s.suite_layout)
             for s in scen]
-    # longest first for a better schedule; the results do not depend on the order
-    order = sorted(range(len(jobs)), key=lambda k: -jobs[k][2])
+    entries = _run_jobs(_suite_job, jobs, [j[2] for j in jobs], workers)
+    _write_json(out / "suite.json", {"seed": int(seed), "scenarios": entries})
+    return entries
+
+
+def _run_jobs(fn, jobs: list, sizes: list, workers: Optional[int]) -> list:
+    """``fn(job)`` for every job, in worker processes (one per CPU by default), largest first
+    for a better schedule; the results are returned in the jobs' order (they do not depend on
+    the schedule)."""
+    order = sorted(range(len(jobs)), key=lambda k: -sizes[k])
     workers = workers or max(1, min(len(jobs), os.cpu_count() or 1))
     results: dict[int, dict] = {}
     if workers == 1:
         for k in order:
-            results[k] = _suite_job(jobs[k])
+            results[k] = fn(jobs[k])
     else:
         with ProcessPoolExecutor(max_workers=workers, initializer=_single_threaded) as ex:
-            futs = {k: ex.submit(_suite_job, jobs[k]) for k in order}
+            futs = {k: ex.submit(fn, jobs[k]) for k in order}
             for k, f in futs.items():
                 results[k] = f.result()
-    entries = [results[k] for k in range(len(jobs))]
+    return [results[k] for k in range(len(jobs))]
+
+
+def _random_job(args):
+    outdir, seed, index, frames = args
+    from kinect_nav.synth.randomized import random_draw
+
+    sc, drawn = random_draw(seed, index)
+    return generate_scenario(Path(outdir) / sc.name, sc, frames, seed, sc.suite_layout, extra={"drawn": drawn},
+                             spec=("random", seed, index))
+
+
+def generate_random(outdir: str | Path, count: int, seed: int = 0, frames: Optional[int] = None,
+                    workers: Optional[int] = None) -> list[dict]:
+    """``count`` random recordings (``randomized.random_draw(seed, index)`` for index 0..count-1)
+    into OUTDIR/<name>/, plus OUTDIR/suite.json in the format of :func:`generate_suite`."""
+    if count < 1:
+        raise UsageError(f"--random must be at least 1, got {count}")
+    out = Path(outdir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RecordingError(f"{out}: cannot create ({exc})") from exc
+    jobs = [(str(out), int(seed), i, frames) for i in range(int(count))]
+    entries = _run_jobs(_random_job, jobs, [1] * len(jobs), workers)
     _write_json(out / "suite.json", {"seed": int(seed), "scenarios": entries})
     return entries

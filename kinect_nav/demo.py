@@ -163,9 +163,23 @@ def summarise(log_path: Path) -> tuple[list[str], list[str]]:
     return out, problems
 
 
+def _live_args() -> list[str]:
+    """``--live 127.0.0.1:PORT`` on a free loopback port when the ``foxglove`` extra is installed
+    (the daemon prints the ws:// URL to open in Foxglove, docs/telemetry.md); else nothing."""
+    import importlib.util
+    import socket
+
+    if importlib.util.find_spec("foxglove") is None:
+        return []
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    return ["--live", f"127.0.0.1:{port}"]
+
+
 def run_daemon(drive: Path, port: str, seconds: float, config: Path) -> tuple[int, list[str]]:
     cmd = _cli("run", "--config", str(config), "--set", f"capture.path={drive}", "--set", f"serial.port={port}",
-               "--set", "capture.realtime=true", "--set", "capture.loop=true")
+               "--set", "capture.realtime=true", "--set", "capture.loop=true", *_live_args())
     _say("starting: " + " ".join(["kinect-nav", *cmd[3:]]))
     env = {k: v for k, v in os.environ.items() if k not in ("NOTIFY_SOCKET", "WATCHDOG_USEC", "JOURNAL_STREAM")}
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)

@@ -147,6 +147,7 @@ class Pipeline:
             if debug:
                 dbg = dict(det.debug or {})
                 dbg["estimate"] = est
+                dbg["pair"] = (det.left.line, det.right.line, det.score)
             return Result(
                 index, ts, est.detected,
                 est.heading_rad if est.detected else None,

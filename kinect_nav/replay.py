@@ -282,6 +282,12 @@ def montage(color: Optional[np.ndarray], res: Result, pipe: Pipeline) -> np.ndar
     else:
         why = (res.extras or {}).get("reason", res.error or "")
         txt = f"not detected ({why})"
+    if "proposals" in d:   # the verification stage (full mode)
+        from kinect_nav.detect.figures import draw_proposals
+
+        left, right, score = d.get("pair", (None, None, 0.0))
+        tiles.append(_tile(draw_proposals(color, d["proposals"], left, right, thick=4),
+                           f"proposals (by source) + verified pair, score {score:.2f}"))
     tiles.append(_tile(img, "fitted edges + centre line"))
     t = tiles[-1]
     cv2.rectangle(t, (0, _TILE_H - 18), (_TILE_W, _TILE_H), (0, 0, 0), -1)
@@ -290,5 +296,7 @@ def montage(color: Optional[np.ndarray], res: Result, pipe: Pipeline) -> np.ndar
 
 
 def _grid(tiles: list[np.ndarray]) -> np.ndarray:
-    rows = [np.hstack(tiles[i:i + 3]) for i in range(0, 9, 3)]
+    """Tiles in rows of three (the last row padded with black)."""
+    tiles = list(tiles) + [np.zeros_like(tiles[0])] * (-len(tiles) % 3)
+    rows = [np.hstack(tiles[i:i + 3]) for i in range(0, len(tiles), 3)]
     return np.vstack(rows)

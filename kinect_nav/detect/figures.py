@@ -62,15 +62,20 @@ SOURCE_COLOURS = {"paper": (255, 220, 0), "segment": (255, 0, 255), "height_step
 def proposals_over(color: np.ndarray, det) -> np.ndarray:
     """The verification stage's proposals (thin, coloured by source) and the verified pair
     (thick: left red, right blue) over the darkened colour image; needs ``debug=True``."""
+    return draw_proposals(color, (det.debug or {}).get("proposals", []), det.left.line, det.right.line)
+
+
+def draw_proposals(color: np.ndarray, proposals, left, right, thick: int = 3) -> np.ndarray:
+    """:func:`proposals_over` from its parts: (source, line, on-floor) proposals and the pair's lines."""
     out = (color.astype(np.float32) * 0.45).astype(np.uint8)
-    for src, line, _on in (det.debug or {}).get("proposals", []):
+    for src, line, _on in proposals:
         p0 = (int(round(line.col(line.row_min))), int(line.row_min))
         p1 = (int(round(line.col(line.row_max))), int(line.row_max))
         cv2.line(out, p0, p1, SOURCE_COLOURS.get(src, (200, 200, 200)), 1, cv2.LINE_AA)
-    for side, rgb in ((det.left, (255, 60, 60)), (det.right, (60, 140, 255))):
-        if side.line is not None:
-            lo, hi = side.line.row_min, side.line.row_max
-            cv2.line(out, (int(round(side.line.col(lo))), lo), (int(round(side.line.col(hi))), hi), rgb, 3,
+    for line, rgb in ((left, (255, 60, 60)), (right, (60, 140, 255))):
+        if line is not None:
+            lo, hi = line.row_min, line.row_max
+            cv2.line(out, (int(round(line.col(lo))), lo), (int(round(line.col(hi))), hi), rgb, thick,
                      cv2.LINE_AA)
     y = 40
     for src, rgb in SOURCE_COLOURS.items():

@@ -55,6 +55,7 @@ class FloorMaps:
     intr: Intrinsics          # full-image colour intrinsics
     mount: Mount              # the mount the floor is measured with (calibrated or this frame's)
     texture: Optional[np.ndarray] = None   # float32 local contrast (std / mean of the grey level)
+    depth: Optional[np.ndarray] = None     # full-image float32 z-depth (m; 0 = none): what stands over it
 
     def cell(self, u: np.ndarray, v: np.ndarray):
         """Reduced-grid (row, col) of full-image pixels and whether they lie inside the ROI."""
@@ -309,6 +310,30 @@ def _sample(maps: FloorMaps, X: np.ndarray, Y: np.ndarray, floor_z: float):
     return inside, maps.valid[ri, ci] & inside, maps.height[ri, ci], col
 
 
+#: heights above the floor (m) at which a corridor must be free: a bench top, a trolley's deck
+OVERHEAD_M = (0.45, 0.8)
+
+
+def _occupied(maps: FloorMaps, X: np.ndarray, Y: np.ndarray, floor_z: float) -> tuple[np.ndarray, np.ndarray]:
+    """(seen, occupied) of the points OVERHEAD_M above floor points (X, Y): occupied where the depth
+    at their pixel is that point's own depth (a surface is there), seen where there is a reading."""
+    if maps.depth is None:
+        z = np.zeros(X.size * len(OVERHEAD_M), bool)
+        return z, z
+    Xs = np.tile(X, len(OVERHEAD_M))
+    Ys = np.tile(Y, len(OVERHEAD_M))
+    Zs = np.repeat(np.array(OVERHEAD_M) + floor_z, X.size)
+    u, v, zc = world_to_pixel(np.stack([Xs, Ys, Zs], axis=1), maps.intr, maps.mount)
+    hh, ww = maps.depth.shape
+    r = np.rint(np.nan_to_num(v, nan=-1.0)).astype(np.intp)
+    c = np.rint(np.nan_to_num(u, nan=-1.0)).astype(np.intp)
+    inside = (r >= 0) & (r < hh) & (c >= 0) & (c < ww)
+    d = maps.depth[np.clip(r, 0, hh - 1), np.clip(c, 0, ww - 1)]
+    seen = inside & (zc > 0) & (d > 0)
+    occ = seen & (np.abs(d - zc) <= 0.06 + 0.03 * zc)
+    return seen, occ
+
+
 @dataclass(frozen=True)
 class PairGeometry:
     """The image-free part of a pair's score: what the lines alone say (see :func:`pair_geometry`)."""
@@ -378,6 +403,11 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     n_dv = int(dv.sum())
     high = np.abs(h[dv]) > np.float32(block_height_m)
     in_floor = 1.0 - (float(high.mean()) if n_dv else 0.0)
+    # nothing stands over the corridor (the floor under a bench is the corridor's own material,
+    # with the bench above it): the share of the inside's overhead points that hit a surface
+    seen_o, occ_o = _occupied(maps, X, Y, floor_z)
+    overhead = float(occ_o.sum()) / max(int(seen_o.sum()), 1) if seen_o.sum() >= 6 else 0.0
+    in_floor *= max(0.0, 1.0 - 2.5 * overhead)
     cin = col[inside]
     ref = _med(cin, axis=0)
     # one material: every strip along the corridor (a column of the grid) mostly of the corridor's
@@ -395,8 +425,12 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         if ins.sum() < 6:
             outside.append(0.5)       # out of view: no evidence either way
             continue
-        # what stands there: depth above the floor (a face, a bench, foliage hiding the floor)
+        # what stands there: depth above the floor (a face, foliage hiding the floor), or a surface
+        # over the floor there (a bench top over the floor beneath it)
         stands = float(np.mean((dvo & (ho > np.float32(0.03)))[ins]))
+        so, oo = _occupied(maps, (Xl if k == 0 else Xr), (Yl if k == 0 else Yr), floor_z)
+        if so.sum() >= 4:
+            stands = max(stands, float(oo.sum()) / float(so.sum()))
         rel = appearance_relation(cin, colo[ins])
         ev = {"different": 1.0, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
         outside.append(max(ev, min(1.0, stands / 0.4)))
@@ -426,7 +460,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         if a_in.sum() >= 4 and a_out.sum() >= 4 and appearance_relation(c_in[a_in], c_out[a_out]) == "different":
             inner = min(inner, 0.3)
     score = geo.bound * in_floor * min(1.0, uniform / 0.6) * out_term * inner
-    terms = {"geometry": round(geo.bound, 3), "inside_floor": round(in_floor, 3), "uniform": round(uniform, 3),
+    terms = {"geometry": round(geo.bound, 3), "inside_floor": round(in_floor, 3), "overhead": round(overhead, 3), "uniform": round(uniform, 3),
              "outside": [round(x, 3) for x in outside], "inner_line": inner, "width_m": round(width, 3),
              "angle_deg": round(dangle, 2)}
     return PairScore(float(score), terms)
@@ -475,6 +509,8 @@ def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tup
         if not _steers_differently(best, p):
             continue
         s2 = p[2].score
+        if s1 <= 0.0:
+            break
         m = s1 * (1.0 - (s2 / s1) ** 4) if _nested(best, p) else s1 - s2
         if m < margin:
             margin, rival = m, p

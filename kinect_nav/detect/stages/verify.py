@@ -65,7 +65,8 @@ class Verify:
         if max(abs(drift[0]), abs(drift[1])) > cfg.mount_drift_deg or abs(drift[2]) > cfg.mount_drift_m:
             use = effective_mount(st.plane, mount)
         st.mount_drift, st.mount_used = drift, use
-        maps = FloorMaps(st.height, st.valid, st.color_q, st.canny, r0, s, intr, use, local_texture(st.color_s))
+        maps = FloorMaps(st.height, st.valid, st.color_q, st.canny, r0, s, intr, use, local_texture(st.color_s),
+                         st.depth)
         if use is mount:
             h_a, h_b = g.horizon_line
         else:

@@ -52,7 +52,7 @@ def _refit(seg: ImageLine, pixels, tolerance: float) -> ImageLine | None:
     return line
 
 
-def floor_segments(canny: np.ndarray, above_floor: np.ndarray, s: int, r0: int, *, max_lines: int = 10,
+def floor_segments(canny: np.ndarray, above_floor: np.ndarray, s: int, r0: int, *, max_lines: int = 6,
                    min_length: int = 40, tolerance: float = 2.0) -> list[ImageLine]:
     """Long Canny lines on the floor (full-image coordinates).
 

@@ -486,8 +486,8 @@ def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tup
     geos.sort(key=lambda g: -g[0])
     pairs = []
     best_score = 0.0
-    for bound, left, right, geo in geos:
-        if bound < 0.3 * best_score:
+    for n_read, (bound, left, right, geo) in enumerate(geos):
+        if bound < 0.3 * best_score or n_read >= MAX_PAIRS_READ:
             break
         ps = score_pair(left, right, maps, usable, width_range=width_range, max_angle_deg=max_angle_deg,
                         block_height_m=block_height_m, min_on_floor=min_on_floor, geometry=geo)
@@ -518,6 +518,10 @@ def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tup
         terms = dict(best[2].terms, rival=round(rival[2].score, 3))
         best = (best[0], best[1], PairScore(margin, terms))
     return best
+
+
+#: at most this many pairs, the most promising by their geometric bound, are read from the image
+MAX_PAIRS_READ = 12
 
 
 def _same_line(a: FloorEdge, b: FloorEdge, dx_m: float = 0.04) -> bool:

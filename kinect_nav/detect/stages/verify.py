@@ -49,6 +49,20 @@ def _distinct(props, g, tol_px: float = 3.0):
     return out
 
 
+#: a pair of the cheap proposals scoring this high, with no rival, is decided without the floor segments
+CLEAR_SCORE = 0.75
+
+
+def _distinct_on_floor(edges, dx_m: float = 0.03, dangle_deg: float = 1.0):
+    """The measured proposals without repeats on the floor: an edge on (nearly) the same floor line
+    as an earlier one carries the same evidence (the first wins: the paper's edges come first)."""
+    out = []
+    for e in edges:
+        if not any(same_floor_line(e, o, dx_m=dx_m, dangle_deg=dangle_deg) for o in out):
+            out.append(e)
+    return out
+
+
 class Verify:
     name = "verify"
 
@@ -74,10 +88,19 @@ class Verify:
             h_a, h_b = ((h1 - h0) / max(intr.width - 1, 1), h0) if math.isfinite(h0) and math.isfinite(h1) \
                 else (0.0, -math.inf)
         horizon = lambda u: h_a * float(u) + h_b  # noqa: E731  (full-image rows)
-        edges = [fe for fe in floor_edges(_distinct(self._proposals(st), g), maps, horizon,
-                                          cfg.verify_line_height_m) if fe is not None]
-        best = choose_pair(edges, maps, width_range=self.width_range, max_angle_deg=cfg.verify_max_angle_deg,
-                           block_height_m=cfg.block_min_height_m, min_on_floor=cfg.verify_min_on_floor)
+        def decide(props):
+            found = _distinct_on_floor([fe for fe in floor_edges(_distinct(props, g), maps, horizon,
+                                                                 cfg.verify_line_height_m) if fe is not None])
+            return found, choose_pair(found, maps, width_range=self.width_range,
+                                      max_angle_deg=cfg.verify_max_angle_deg,
+                                      block_height_m=cfg.block_min_height_m, min_on_floor=cfg.verify_min_on_floor)
+
+        # the cheap proposals first (the paper's edges, the foot lines, the height steps); the floor
+        # segments (a Hough transform) are added unless those already give a clear corridor
+        props = self._proposals(st)
+        edges, best = decide(props)
+        if cfg.floor_segments and (best is None or best[2].score < CLEAR_SCORE or "rival" in best[2].terms):
+            edges, best = decide(props + self._segments(st))
         st.put_debug(proposals=[(fe.source, fe.line, tuple(round(x, 2) for x in fe.on_floor)) for fe in edges])
         if best is None or best[2].score < cfg.verify_min_score:
             st.score, st.pair_terms = (best[2].score, best[2].terms) if best is not None else (0.0, None)
@@ -131,7 +154,7 @@ class Verify:
         return pair[k]
 
     def _proposals(self, st: FrameState):
-        """(image line, source, pixels or None) of every proposal, full-image coordinates."""
+        """(image line, source, pixels or None) of the cheap proposals, full-image coordinates."""
         cfg, g = self.cfg, st.geom
         props = [(w.line, "paper", (w.rows, w.cols)) for w in st.sides if w.line is not None]
         for work in st.sides:
@@ -142,8 +165,11 @@ class Verify:
                 if fl is not None and fl.n_inliers >= 0.4 * fr_.size:
                     props.append((fl, "foot", None))
         props += [(line, "height_step", None) for line in boundary_lines(st.cand, g.s, g.r0)]
-        if cfg.floor_segments:
-            # structure: any depth reading (nearer than the depth range too) standing above the floor
-            above = (st.depth_s > 0) & (st.height > np.float32(cfg.verify_line_height_m))
-            props += [(line, "segment", None) for line in floor_segments(st.canny, above, g.s, g.r0)]
         return props
+
+    def _segments(self, st: FrameState):
+        """The long Canny segments on the floor as proposals (full-image coordinates)."""
+        g = st.geom
+        # structure: any depth reading (nearer than the depth range too) standing above the floor
+        above = (st.depth_s > 0) & (st.height > np.float32(self.cfg.verify_line_height_m))
+        return [(line, "segment", None) for line in floor_segments(st.canny, above, g.s, g.r0)]

@@ -13,28 +13,16 @@ map.  Canny (7) runs at full resolution on the rows below the horizon only
 (the floor, hence the corridor edges, cannot be above it).  Per-calibration
 tables (the height factor of every pixel, the horizon) are cached.
 
-Modes (``detect.mode``):
-
-* ``full`` (default): the paper plus the additions below;
-* ``paper``: the paper's algorithm as published (RGB octree, largest region,
-  growth on the bare Canny map, no bridging);
-* ``depth_only``: baseline without colour: the edges are the side boundaries
-  of the largest connected candidate (floor-height) region;
-* ``color_only``: baseline without depth: the dominant colour of a window at
-  the bottom centre of the image (assumed floor), its connected region's side
-  boundaries as root edges, then the same Canny growth as ``full``.
+Modes (``detect.mode``): ``full`` (default), ``paper``, ``depth_only`` and ``color_only``, each
+a composition of the same stages (:mod:`kinect_nav.detect.compositions`, docs/algorithm.md).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
-import math
-import time
 from dataclasses import dataclass, field
 from typing import Optional
 
-import cv2
 import numpy as np
 
 from kinect_nav.config import DetectConfig

@@ -12,7 +12,6 @@ strips of ground foil at the same height, stems standing on the foil).
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 from pathlib import Path
 

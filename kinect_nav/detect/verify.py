@@ -524,19 +524,19 @@ def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tup
 MAX_PAIRS_READ = 12
 
 
-def _same_line(a: FloorEdge, b: FloorEdge, dx_m: float = 0.04) -> bool:
+def same_floor_line(a: FloorEdge, b: FloorEdge, dx_m: float = 0.04, dangle_deg: Optional[float] = None) -> bool:
+    """Two edges on the same floor line: within ``dx_m`` at 1 and 3 m ahead and, when given, within
+    ``dangle_deg`` of each other's direction."""
     ys = np.array([1.0, 3.0])
-    return a is b or bool(np.all(np.abs(a.x_at(ys) - b.x_at(ys)) <= dx_m))
+    if not bool(np.all(np.abs(a.x_at(ys) - b.x_at(ys)) <= dx_m)):
+        return False
+    return dangle_deg is None or abs(math.degrees(a.angle - b.angle)) <= dangle_deg
 
 
 def _nested(a, b) -> bool:
     """The two pairs share an edge: the other edges differ by a shadow, a seam or a material
     boundary, which the inner-line rule of :func:`score_pair` has already weighed."""
-    if _same_line(a[0], b[0]):
-        return True   # same left edge: one right edge lies inside the other pair
-    if _same_line(a[1], b[1]):
-        return True
-    return False
+    return same_floor_line(a[0], b[0]) or same_floor_line(a[1], b[1])
 
 
 def _centre(pair, y: float):

@@ -26,15 +26,8 @@ from kinect_nav.detect.proposals import boundary_lines, floor_segments
 from kinect_nav.detect.edges import canny_on_line
 from kinect_nav.detect.state import EMPTY, FrameState
 from kinect_nav.detect.verify import (FloorMaps, choose_pair, effective_mount, floor_edges, local_texture,
-                                      mount_drift, score_pair)
+                                      mount_drift, same_floor_line, score_pair)
 from kinect_nav.geometry import horizon_row
-
-
-def same_floor_line(a, b, dx_m: float = 0.04, dangle_deg: float = 1.5) -> bool:
-    """Two verified edges on the same floor line (at 1-3 m ahead)."""
-    ys = np.array([1.0, 3.0])
-    return bool(np.all(np.abs(a.x_at(ys) - b.x_at(ys)) <= dx_m)) and \
-        abs(math.degrees(a.angle - b.angle)) <= dangle_deg
 
 
 def _distinct(props, g, tol_px: float = 3.0):
@@ -142,7 +135,7 @@ class Verify:
         for e in edges:
             if e.pixels is None or not same_floor_line(e, pair[k], dx_m=0.08, dangle_deg=2.0):
                 continue
-            if same_floor_line(e, pair[k]):
+            if same_floor_line(e, pair[k], dangle_deg=1.5):
                 return e
             trial = list(pair)
             trial[k] = e

@@ -229,6 +229,8 @@ detect:
   verify_min_score: 0.2
   # full mode: long straight Canny segments on the floor are edge proposals (material changes at floor height)
   floor_segments: true
+  # full mode: the side boundaries of the floor of the corridor's own material, read where the robot stands, are edge proposals
+  material_lines: true
   # full mode: where this frame's floor differs from the calibrated mount by more than this in tilt or roll, this frame's floor is used [deg; range 0.0..45.0]
   mount_drift_deg: 1.0
   # full mode: the same for the mount height [m; range 0.0..1.0]

@@ -257,6 +257,8 @@ class DetectConfig:
                                   min=0.0, max=1.0)
     floor_segments: bool = opt(True, "full mode: long straight Canny segments on the floor are edge proposals "
                                      "(material changes at floor height)")
+    material_lines: bool = opt(True, "full mode: the side boundaries of the floor of the corridor's own material, "
+                                     "read where the robot stands, are edge proposals")
     mount_drift_deg: float = opt(1.0, "full mode: where this frame's floor differs from the calibrated mount by "
                                       "more than this in tilt or roll, this frame's floor is used", unit="deg",
                                  min=0.0, max=45.0)

@@ -5,7 +5,9 @@
   refitted on all the Canny pixels along it: a change of material at floor height
   (a path's edge on foil) has no height step, but it is a long straight line;
 * :func:`boundary_lines`: the side boundaries of the floor-height region (height
-  steps in depth), one robust line per side.
+  steps in depth), one robust line per side;
+* :func:`material_lines`: the side boundaries of the floor of the corridor's own
+  material, read where the robot stands (a change of material at floor height).
 
 Every proposal is an :class:`~kinect_nav.detect.bridge.ImageLine` in full-image
 coordinates; :mod:`kinect_nav.detect.verify` decides which of them are edges.
@@ -18,7 +20,7 @@ import numpy as np
 
 from kinect_nav.detect.bridge import ImageLine, fit_line
 from kinect_nav.detect.edges import canny_on_line, side_boundaries
-from kinect_nav.detect.regions import largest_component
+from kinect_nav.detect.regions import component_overlapping, largest_component
 
 
 def _line_from_segment(x1, y1, x2, y2) -> ImageLine | None:
@@ -111,9 +113,87 @@ def boundary_lines(floor: np.ndarray, s: int, r0: int, tolerance: float = 2.0) -
         line = fit_line(ri, ci, threshold=max(1.0, tolerance / s), iterations=24, max_points=200)
         if line is None or line.n_inliers < 0.4 * ri.size:
             continue
-        # reduced (ri, ci) -> full image: row = ri*s + (s-1)/2 + r0, col = ci*s + shift
-        a = line.a
-        b = line.b * s + shift - a * ((s - 1) / 2.0 + r0)
-        out.append(ImageLine(a, b, line.n * s, line.n_inliers * s, int(line.row_min * s + r0),
-                             int(line.row_max * s + s - 1 + r0), line.rms * s))
+        out.append(_to_full(line, s, r0, shift))
     return out
+
+
+def _to_full(line: ImageLine, s: int, r0: int, shift: float) -> ImageLine:
+    """A reduced-grid line (row ri, col ci) in full-image coordinates: row = ri*s + (s-1)/2 + r0,
+    col = ci*s + shift."""
+    a = line.a
+    b = line.b * s + shift - a * ((s - 1) / 2.0 + r0)
+    return ImageLine(a, b, line.n * s, line.n_inliers * s, int(line.row_min * s + r0),
+                     int(line.row_max * s + s - 1 + r0), line.rms * s)
+
+
+#: the side (cells) of the window the local texture is read over (verify.local_texture's k)
+TEXTURE_WINDOW = 5
+
+
+def material_lines(appearance: np.ndarray, standing: np.ndarray, seed: tuple, s: int, r0: int,
+                   same_material, canny: np.ndarray | None = None, tolerance: float = 2.0,
+                   min_rows: int = 10) -> list[ImageLine]:
+    """The side boundaries of the floor of the corridor's own material (full-image coordinates).
+
+    ``appearance``: (hs, ws, 4) float32 reduced colour and texture; ``standing``: reduced
+    cells whose depth stands above the floor; ``seed``: (row slice, col slice) of the floor
+    the robot stands on (the corridor's material is read there); ``same_material(samples,
+    ref)``: the verification's test of one material (brightness kept, a shadow allowed).
+    The region is the connected floor of that material through the seed; its outermost
+    column per row is a boundary (holes, a hose or weeds on the path, do not count), except
+    where it reaches the image's border.  A change of material at floor height (a path
+    between foil, gravel beside paving) has no height step and may have no long Canny line;
+    it is a boundary of this region.  One robust line per side, placed on the image's own
+    edge pixels along it where ``canny`` (the ROI's full-resolution map) has them: the
+    region's cells blur the boundary by a cell or two."""
+    hs, ws = standing.shape
+    win = appearance[seed]
+    free = ~standing[seed]
+    if int(free.sum()) < 12:
+        return []
+    ref = np.median(win[free], axis=0)
+    same = same_material(appearance.reshape(-1, appearance.shape[2]), ref).reshape(hs, ws) & ~standing
+    same = cv2.morphologyEx(same.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    seed_mask = np.zeros((hs, ws), bool)
+    seed_mask[seed] = True
+    region = component_overlapping(same, seed_mask & (same > 0))
+    if not region[seed].any():
+        return []
+    # the texture is read over a window (TEXTURE_WINDOW cells), which straddles the boundary
+    # near it: there the cells are judged on colour and brightness alone
+    near = cv2.dilate(region.astype(np.uint8), np.ones((TEXTURE_WINDOW, TEXTURE_WINDOW), np.uint8)) > 0
+    colour_same = same_material(appearance[..., :3].reshape(-1, 3), ref[:3]).reshape(hs, ws)
+    region |= near & colour_same & ~standing
+    rows = np.flatnonzero(region.any(axis=1))
+    if rows.size < min_rows:
+        return []
+    sub = region[rows]
+    left = np.argmax(sub, axis=1)
+    right = ws - 1 - np.argmax(sub[:, ::-1], axis=1)
+    out = []
+    for cols, keep, shift in ((left, left > 0, 0.0), (right, right < ws - 1, s - 1.0)):
+        ri, ci = rows[keep], cols[keep]
+        if ri.size < min_rows:
+            continue
+        line = fit_line(ri, ci, threshold=max(1.0, tolerance / s), iterations=24, max_points=200)
+        if line is None or line.n_inliers < 0.4 * ri.size:
+            continue
+        full = _to_full(line, s, r0, shift)
+        if canny is not None:
+            full = _on_canny(full, canny, r0, tolerance + s) or full
+        out.append(full)
+    return out
+
+
+def _on_canny(line: ImageLine, canny: np.ndarray, r0: int, tolerance: float) -> ImageLine | None:
+    """``line`` (full image) refitted on the Canny pixels within ``tolerance`` of it over its own
+    rows, where they are a third of its rows or more and the refit stays within the band."""
+    lo, hi = line.row_min - r0, line.row_max - r0
+    roi = ImageLine(line.a, line.b + line.a * r0, line.n, line.n_inliers, lo, hi, line.rms)
+    fit = _refit(roi, lambda ln: canny_on_line(canny, ln, lo, hi, tolerance), tolerance)
+    if fit is None or fit.n < max(8, (hi - lo + 1) // 3):
+        return None
+    probe = np.array([float(lo), float(hi)])
+    if np.any(np.abs(fit.col(probe) - roi.col(probe)) > tolerance):
+        return None
+    return ImageLine(fit.a, fit.b - fit.a * r0, fit.n, fit.n_inliers, line.row_min, line.row_max, fit.rms)

@@ -255,6 +255,10 @@ def _same_mask(samples: np.ndarray, ref: np.ndarray) -> np.ndarray:
     return same
 
 
+#: the public name of the one-material test (the material proposals use it too)
+same_material = _same_mask
+
+
 #: what a shadow-like step (darker, same chromaticity and texture) beyond an edge is worth as evidence
 #: that the floor ends there: a cast shadow along the corridor is not an edge, a darker material may be
 SHADOW_EVIDENCE = 0.1
@@ -308,6 +312,10 @@ def _sample(maps: FloorMaps, X: np.ndarray, Y: np.ndarray, floor_z: float):
     if maps.texture is not None:   # appearance = colour plus texture (4th column)
         col = np.concatenate([col.astype(np.float32), maps.texture[ri, ci][:, None]], axis=1)
     return inside, maps.valid[ri, ci] & inside, maps.height[ri, ci], col
+
+
+#: the strip (near, far, m) beyond an edge read for the corridor's own floor coming back
+BEYOND_M = (0.2, 0.4)
 
 
 #: heights above the floor (m) at which a corridor must be free: a bench top, a trolley's deck
@@ -393,9 +401,13 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     X, Y = _floor_grid(left, right, y_lo, y_hi, frac)
     Xl, Yl = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(0, 0.03, 0.15))
     Xr, Yr = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(1, 0.03, 0.15))
-    n_in, n_out = X.size, Xl.size
-    ins_all, dv_all, h_all, col_all = _sample(maps, np.concatenate([X, Xl, Xr]), np.concatenate([Y, Yl, Yr]),
-                                              floor_z)
+    # and farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
+    # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow), not its edge
+    Xlb, Ylb = _floor_grid(left, right, y_lo, y_hi, np.zeros(3), outward_m=(0,) + BEYOND_M)
+    Xrb, Yrb = _floor_grid(left, right, y_lo, y_hi, np.zeros(3), outward_m=(1,) + BEYOND_M)
+    n_in, n_out, n_far = X.size, Xl.size, Xlb.size
+    ins_all, dv_all, h_all, col_all = _sample(maps, np.concatenate([X, Xl, Xr, Xlb, Xrb]),
+                                              np.concatenate([Y, Yl, Yr, Ylb, Yrb]), floor_z)
     inside, dv, h, col = ins_all[:n_in], dv_all[:n_in], h_all[:n_in], col_all[:n_in]
     if inside.sum() < 12:
         return None
@@ -433,6 +445,12 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
             stands = max(stands, float(oo.sum()) / float(so.sum()))
         rel = appearance_relation(cin, colo[ins])
         ev = {"different": 1.0, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
+        if ev > 0.0 and stands < 0.1:
+            fl = slice(n_in + 2 * n_out + k * n_far, n_in + 2 * n_out + (k + 1) * n_far)
+            insb, dvb, hb, colb = ins_all[fl], dv_all[fl], h_all[fl], col_all[fl]
+            if insb.sum() >= 6 and not np.any((dvb & (hb > np.float32(0.03)))[insb]) and \
+                    appearance_relation(cin, colb[insb]) == "same":
+                ev *= 0.2
         outside.append(max(ev, min(1.0, stands / 0.4)))
     out_term = math.sqrt(max(outside[0], 0.05) * max(outside[1], 0.05))
     # another long floor line running parallel inside the pair: a material boundary inside
@@ -502,22 +520,56 @@ def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tup
     # foil, a side path) takes the margin away; "not detected" beats a wrong steer
     # a rival nested in the best pair (sharing an edge: the other edge on a seam, a leaf's line, a
     # shadow) was weighed by the inner-line rule; it takes the margin only as it comes close
+    # a rival whose edges each lie within AMBIGUOUS_EDGE_M of the best's (a row's foot and the
+    # shadow or leaf line beside it, two proposals of one edge) is the same corridor with its
+    # edges uncertain, not another corridor: the innermost edges of that group are steered by,
+    # which keeps clear of every line, and the steer is off by at most half their spread
     s1 = best[2].score
     margin = s1
     rival = None
+    group = [best]
     for p in pairs[1:]:
-        if not _steers_differently(best, p):
-            continue
         s2 = p[2].score
         if s1 <= 0.0:
             break
+        if _same_corridor(best, p):
+            if s2 >= 0.5 * s1:
+                group.append(p)
+            continue
+        if not _steers_differently(best, p):
+            continue
         m = s1 * (1.0 - (s2 / s1) ** 4) if _nested(best, p) else s1 - s2
         if m < margin:
             margin, rival = m, p
+    terms = dict(best[2].terms)
     if rival is not None:
-        terms = dict(best[2].terms, rival=round(rival[2].score, 3))
-        best = (best[0], best[1], PairScore(margin, terms))
+        terms["rival"] = round(rival[2].score, 3)
+    if len(group) > 1:
+        terms["ambiguous"] = len(group) - 1
+    left = min((p[0] for p in group), key=lambda e: float(e.x_at(1.0)))
+    right = max((p[1] for p in group), key=lambda e: float(e.x_at(1.0)))
+    if left is not best[0] or right is not best[1]:
+        ym = 0.5 * (min(left.y_lo, right.y_lo) + max(left.y_hi, right.y_hi))
+        terms["narrowed_m"] = round(best[2].terms["width_m"] - float(left.x_at(ym) - right.x_at(ym)) *
+                                    math.cos(0.5 * (left.angle + right.angle)), 3)
+    if rival is not None or len(group) > 1:
+        best = (left, right, PairScore(margin, terms))
     return best
+
+
+#: pairs whose edges are each this close on the floor describe one corridor (m)
+AMBIGUOUS_EDGE_M = 0.10
+
+
+def _same_corridor(a, b, dangle_deg: float = 2.0) -> bool:
+    """Pairs ``a`` and ``b`` whose left edges and right edges each run within AMBIGUOUS_EDGE_M of
+    each other (at the sensor and 2 m ahead) and within ``dangle_deg`` in direction."""
+    ys = np.array([0.0, 2.0])
+    for ea, eb in ((a[0], b[0]), (a[1], b[1])):
+        if not bool(np.all(np.abs(ea.x_at(ys) - eb.x_at(ys)) <= AMBIGUOUS_EDGE_M)) or \
+                abs(math.degrees(ea.angle - eb.angle)) > dangle_deg:
+            return False
+    return True
 
 
 #: at most this many pairs, the most promising by their geometric bound, are read from the image

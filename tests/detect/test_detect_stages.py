@@ -87,3 +87,16 @@ def test_chroma_grey_point_and_channels():
     assert green[0, 0, 1] > green[0, 0, 0]
     with pytest.raises(ValueError):
         quant_channels(grey, "hsv")
+
+
+def test_the_blocked_test_reads_the_floor_within_depth_range_only():
+    """Two edge lines that converge and cross near the vanishing point (a fraction of a degree
+    off) are not a blocked corridor: only the floor within BLOCKED_RANGE_M counts."""
+    from kinect_nav.detect.bridge import ImageLine
+    from kinect_nav.detect.stages.finish import corridor_blocked
+    off = np.zeros((200, 320), bool)
+    # the lines meet at row 120 (col 300) and are crossed above it
+    left = ImageLine(-0.9, 300.0 + 0.9 * 120, 100, 100, 60, 479, 0.5)
+    right = ImageLine(0.9, 300.0 - 0.9 * 120, 100, 100, 60, 479, 0.5)
+    assert corridor_blocked(off, left, right, 40, 2) > 0.0
+    assert corridor_blocked(off, left, right, 40, 2, far_row=140.0) == 0.0

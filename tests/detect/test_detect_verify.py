@@ -165,3 +165,67 @@ def test_a_bumped_camera_still_steers_right():
     assert det.mount_drift is not None and abs(det.mount_drift[0] - 6.0) < 1.0
     assert est.detected
     assert abs(math.degrees(est.heading_rad - 0.1)) < 1.5 and abs(est.offset_m - 0.08) < 0.04
+
+
+def test_proposals_of_one_edge_each_are_one_corridor_steered_by_the_inner_edges():
+    """Two proposals 8 cm apart on each side (the path's edge and the foil strip's far side, a row's
+    foot and the leaf line beside it) verify alike: they are one corridor with uncertain edges,
+    not rival corridors. The frame is detected, on the innermost edges, whatever order the
+    proposals come in, so the steer keeps clear of every line."""
+    maps, _ = _maps(SimpleScene(width_m=0.9, foil_m=0.08, foil_rgb=(120, 110, 100)))
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05, min_on_floor=0.5)
+    alone = choose_pair([_edge(0.45), _edge(-0.45)], maps, **kw)
+    for edges in ([_edge(0.53), _edge(-0.53), _edge(0.45), _edge(-0.45)],
+                  [_edge(0.45), _edge(-0.53), _edge(0.53), _edge(-0.45)]):
+        both = choose_pair(edges, maps, **kw)
+        assert alone is not None and both is not None
+        assert "rival" not in both[2].terms and both[2].terms.get("ambiguous", 0) >= 1
+        assert both[2].score >= 0.9 * alone[2].score
+        assert (both[0].x0, both[1].x0) == (0.45, -0.45)
+    # a pair 20 cm to the side is another corridor: that is a rival, not an ambiguity
+    maps13, _ = _maps(SimpleScene(width_m=1.3))
+    slope = math.tan(math.radians(3.0))
+    far = choose_pair([_edge(0.45), _edge(-0.45), _edge(0.62, slope), _edge(-0.25, slope)], maps13, **kw)
+    assert far is not None and "ambiguous" not in far[2].terms and "rival" in far[2].terms
+
+
+def test_a_thin_line_lying_on_the_path_is_not_its_edge():
+    """A hose or a painted line along the path: beyond it, the corridor's own floor comes back
+    with nothing standing on it, so the line is not the floor's end on that side."""
+    maps, _ = _maps(SimpleScene(width_m=1.3))   # the rows stand at +-0.65 m
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
+    colour = maps.colour.copy()
+    P = np.array([[0.30, 1.2, -0.5], [0.30, 4.0, -0.5]])
+    u, v, _ = world_to_pixel(P, CAL.color, Mount())
+    for k in range(int(v[1]), int(v[0]) + 1):      # a 3 cm orange hose along X = 0.30 m
+        t = (k - v[1]) / max(v[0] - v[1], 1)
+        c = u[1] + t * (u[0] - u[1])
+        w = max(1, int(0.03 / 0.30 * abs(c - CAL.color.cx) + 1))
+        colour[k, int(c) - w:int(c) + w + 1] = (230, 120, 30)
+    hose = dataclasses.replace(maps, colour=colour)
+    real = score_pair(_edge(0.65), _edge(-0.65), hose, [], **kw)
+    on_hose = score_pair(_edge(0.28), _edge(-0.65), hose, [], **kw)
+    assert real is not None and on_hose is not None
+    assert on_hose.terms["outside"][0] < 0.5 <= real.terms["outside"][0]
+
+
+def test_material_lines_find_a_path_between_foil_at_the_same_height():
+    """Grey path, white foil beside it at path height: no height step, but the floor of the
+    robot's own material ends at the path's edge on each side."""
+    from kinect_nav.detect.proposals import material_lines
+    from kinect_nav.detect.verify import local_texture, same_material
+    from kinect_nav.geometry import world_heights
+    scene = SimpleScene(foil_m=0.35, floor_rgb=(150, 150, 150))
+    mount = Mount()
+    rgb, depth, _ = render(scene, CAL.color, mount)
+    height = world_heights(depth, CAL.color, mount) + np.float32(mount.height_m)
+    app = np.concatenate([rgb.astype(np.float32), local_texture(rgb)[..., None]], axis=2)
+    standing = (depth > 0) & (height > 0.05)
+    h, w = depth.shape
+    seed = (slice(h - 20, h), slice(w // 2 - 10, w // 2 + 11))
+    lines = material_lines(app, standing, seed, 1, 0, same_material)
+    assert len(lines) == 2
+    for line, x in zip(sorted(lines, key=lambda ln: ln.col(400.0)), (0.45, -0.45)):
+        # the path's edge X = +-0.45 m (left of the image is +X) at 2 m ahead
+        u, v, _ = world_to_pixel(np.array([[x, 2.0, -mount.height_m]]), CAL.color, mount)
+        assert abs(line.col(float(v[0])) - float(u[0])) < 3.0

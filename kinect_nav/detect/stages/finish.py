@@ -19,12 +19,18 @@ from kinect_nav.detect.state import FrameGeometry, FrameState
 from kinect_nav.geometry import pixels_to_floor, world_to_pixel
 
 
-def corridor_blocked(off_floor: np.ndarray, left: ImageLine, right: ImageLine, r0: int, s: int
-                     ) -> Optional[float]:
+#: the blocked test looks at the floor up to this far ahead (the Kinect's depth range): beyond it
+#: the edge lines converge on the vanishing point and cross, which is no evidence of a blockage
+BLOCKED_RANGE_M = 6.0
+
+
+def corridor_blocked(off_floor: np.ndarray, left: ImageLine, right: ImageLine, r0: int, s: int,
+                     far_row: float = 0.0) -> Optional[float]:
     """Share of sample points between the two edge lines (10-90 % across, over the rows both
-    edges cover) whose valid depth stands above the floor: high when an obstacle, a wall or a
-    row head stands between the "edges" (far floor without depth does not count)."""
-    lo = max(left.row_min, right.row_min, r0)
+    edges cover below ``far_row``) whose valid depth stands above the floor: high when an
+    obstacle, a wall or a row head stands between the "edges" (far floor without depth does
+    not count)."""
+    lo = max(left.row_min, right.row_min, r0, int(np.ceil(far_row)))
     hi = min(left.row_max, right.row_max)
     if hi - lo < 8:
         return None
@@ -99,6 +105,16 @@ class Finish:
         self.cfg = cfg
         self.support_band = support_band
         self.obstacle = obstacle
+        self._far_key = self._far_row = None
+
+    def _blocked_far_row(self, g: FrameGeometry, h: int) -> float:
+        """The image row of the floor BLOCKED_RANGE_M straight ahead (cached per geometry)."""
+        if self._far_key != (g, h):
+            P = np.array([[0.0, BLOCKED_RANGE_M, -g.mount.height_m]])
+            _, v, zc = world_to_pixel(P, g.intr, g.mount)
+            self._far_key = (g, h)
+            self._far_row = float(v[0]) if bool(zc[0] > 0) and np.isfinite(v[0]) else 0.0
+        return self._far_row
 
     def __call__(self, st: FrameState):
         """(edge map, [(rows, cols, n_root, line) per side], blocked, obstacle_m)."""
@@ -128,7 +144,8 @@ class Finish:
         blocked = obstacle = None
         off_floor = st.blocking if st.blocking is not None else st.veto
         if off_floor is not None and out[0][3] is not None and out[1][3] is not None:
-            blocked = corridor_blocked(off_floor, out[0][3], out[1][3], g.r0, g.s)
+            blocked = corridor_blocked(off_floor, out[0][3], out[1][3], g.r0, g.s,
+                                       self._blocked_far_row(g, h))
             if self.obstacle is not None and cfg.obstacle_lookahead_m > 0:
                 obstacle = self.obstacle(off_floor, out[0][3], out[1][3], g, (h, w))
         st.lap("fit")

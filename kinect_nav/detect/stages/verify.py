@@ -22,12 +22,12 @@ import numpy as np
 
 from kinect_nav.config import DetectConfig
 from kinect_nav.detect.bridge import fit_line
-from kinect_nav.detect.proposals import boundary_lines, floor_segments
+from kinect_nav.detect.proposals import boundary_lines, floor_segments, material_lines
 from kinect_nav.detect.edges import canny_on_line
 from kinect_nav.detect.state import EMPTY, FrameState
 from kinect_nav.detect.verify import (FloorMaps, choose_pair, effective_mount, floor_edges, local_texture,
-                                      mount_drift, same_floor_line, score_pair)
-from kinect_nav.geometry import horizon_row
+                                      mount_drift, same_floor_line, same_material, score_pair)
+from kinect_nav.geometry import horizon_row, pixels_to_floor, world_to_pixel
 
 
 def _distinct(props, g, tol_px: float = 3.0):
@@ -44,6 +44,9 @@ def _distinct(props, g, tol_px: float = 3.0):
 
 #: a pair of the cheap proposals scoring this high, with no rival, is decided without the floor segments
 CLEAR_SCORE = 0.75
+
+#: below this best score the material boundaries are proposed too
+WEAK_SCORE = 0.4
 
 
 def _distinct_on_floor(edges, dx_m: float = 0.03, dangle_deg: float = 1.0):
@@ -63,6 +66,7 @@ class Verify:
         self.cfg = cfg
         self.width_range = width_range
         self.obstacle_ahead = obstacle_ahead   # (off_floor, left, right, geom, shape) -> metres or None
+        self._seed_key = self._seed_win = None
 
     def __call__(self, st: FrameState) -> bool:
         cfg, g = self.cfg, st.geom
@@ -72,8 +76,8 @@ class Verify:
         if max(abs(drift[0]), abs(drift[1])) > cfg.mount_drift_deg or abs(drift[2]) > cfg.mount_drift_m:
             use = effective_mount(st.plane, mount)
         st.mount_drift, st.mount_used = drift, use
-        maps = FloorMaps(st.height, st.valid, st.color_q, st.canny, r0, s, intr, use, local_texture(st.color_s),
-                         st.depth)
+        texture = local_texture(st.color_s)
+        maps = FloorMaps(st.height, st.valid, st.color_q, st.canny, r0, s, intr, use, texture, st.depth)
         if use is mount:
             h_a, h_b = g.horizon_line
         else:
@@ -92,8 +96,16 @@ class Verify:
         # segments (a Hough transform) are added unless those already give a clear corridor
         props = self._proposals(st)
         edges, best = decide(props)
-        if cfg.floor_segments and (best is None or best[2].score < CLEAR_SCORE or "rival" in best[2].terms):
-            edges, best = decide(props + self._segments(st))
+        if cfg.floor_segments and (best is None or best[2].score < CLEAR_SCORE or "rival" in best[2].terms
+                                   or "ambiguous" in best[2].terms):
+            props = props + self._segments(st)
+            edges, best = decide(props)
+        # the boundaries of the robot's own floor material where the lines found so far leave the
+        # corridor unconfirmed (their cells place an edge less exactly than the lines above)
+        if cfg.material_lines and (best is None or best[2].score < WEAK_SCORE):
+            more = self._materials(st, texture)
+            if more:
+                edges, best = decide(props + more)
         st.put_debug(proposals=[(fe.source, fe.line, tuple(round(x, 2) for x in fe.on_floor)) for fe in edges])
         if best is None or best[2].score < cfg.verify_min_score:
             st.score, st.pair_terms = (best[2].score, best[2].terms) if best is not None else (0.0, None)
@@ -159,6 +171,35 @@ class Verify:
                     props.append((fl, "foot", None))
         props += [(line, "height_step", None) for line in boundary_lines(st.cand, g.s, g.r0)]
         return props
+
+    def _materials(self, st: FrameState, texture):
+        """The side boundaries of the robot's own floor material as proposals (full-image coordinates)."""
+        g, cfg = st.geom, self.cfg
+        seed = self._seed(g)
+        if seed is None:
+            return []
+        app = np.concatenate([st.color_q.astype(np.float32), texture[..., None]], axis=2)
+        standing = st.valid & (st.height > np.float32(cfg.block_min_height_m))
+        return [(line, "material", None) for line in material_lines(app, standing, seed, g.s, g.r0, same_material,
+                                                                              st.canny)]
+
+    def _seed(self, g):
+        """(row slice, col slice) of the reduced grid where the robot's own floor is read: straight
+        ahead of the sensor at the nearest floor the camera sees (cached per geometry)."""
+        if self._seed_key != g:
+            self._seed_key, self._seed_win = g, None
+            h = g.intr.height
+            _, yb, ok = pixels_to_floor(np.array([g.intr.cx]), np.array([h - 1.0]), g.intr, g.mount)
+            if bool(ok[0]):
+                P = np.array([[0.0, float(yb[0]) + 0.15, -g.mount.height_m]])
+                u, v, zc = world_to_pixel(P, g.intr, g.mount)
+                if bool(zc[0] > 0) and np.isfinite(u[0]) and np.isfinite(v[0]):
+                    rc = int((float(v[0]) - g.r0) / g.s)
+                    cc = int(float(u[0]) / g.s)
+                    half_w, half_h = max(3, g.ws // 40), max(2, g.hs // 40)
+                    if half_h <= rc < g.hs - half_h and half_w <= cc < g.ws - half_w:
+                        self._seed_win = (slice(rc - half_h, g.hs), slice(cc - half_w, cc + half_w + 1))
+        return self._seed_win
 
     def _segments(self, st: FrameState):
         """The long Canny segments on the floor as proposals (full-image coordinates)."""

@@ -318,6 +318,10 @@ def _sample(maps: FloorMaps, X: np.ndarray, Y: np.ndarray, floor_z: float):
 BEYOND_M = (0.2, 0.4)
 
 
+#: a strip along the corridor covered over this share of its overhead points is covered (a bench)
+OVERHEAD_STRIP = 0.5
+
+
 #: heights above the floor (m) at which a corridor must be free: a bench top, a trolley's deck
 OVERHEAD_M = (0.45, 0.8)
 
@@ -417,8 +421,15 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     in_floor = 1.0 - (float(high.mean()) if n_dv else 0.0)
     # nothing stands over the corridor (the floor under a bench is the corridor's own material,
     # with the bench above it): the share of the inside's overhead points that hit a surface
+    # a bench top is continuous along the corridor: a strip (a column of the grid) mostly covered;
+    # leaves leaning in over the edges are patchy and cover no strip (OVERHEAD_STRIP)
     seen_o, occ_o = _occupied(maps, X, Y, floor_z)
-    overhead = float(occ_o.sum()) / max(int(seen_o.sum()), 1) if seen_o.sum() >= 6 else 0.0
+    overhead = 0.0
+    if seen_o.sum() >= 6:
+        n_seen = seen_o.reshape(-1, frac.size).sum(axis=0)
+        n_occ = occ_o.reshape(-1, frac.size).sum(axis=0)
+        col_share = n_occ / np.maximum(n_seen, 1)
+        overhead = float(np.mean((col_share >= OVERHEAD_STRIP) & (n_seen >= 3)))
     in_floor *= max(0.0, 1.0 - 2.5 * overhead)
     cin = col[inside]
     ref = _med(cin, axis=0)

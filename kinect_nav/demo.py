@@ -1,9 +1,11 @@
 """``make run``: the bench demo, the whole robot minus its wheels, in about half a minute.
 
-1. generates, once, a short synthetic greenhouse drive (``kinect-nav synth demo/drive``,
-   2 s at 30 fps, which the daemon loops);
+1. generates, once, a short synthetic greenhouse drive into ``demo/drive`` (the renderer of
+   ``kinect-nav synth``, scenario ``drive``: 2 s of driving, every other frame of the 30 fps
+   drive, i.e. 30 frames at 15 fps, rendered in one process per free CPU, at most 4), which the
+   daemon loops; a second ``make run`` uses it at once;
 2. starts the mock motor controller on a pseudo-terminal (``kinect-nav
-   mock-controller --pty --log demo/controller.jsonl``);
+   mock-controller --pty --log demo/controller.jsonl``), while the drive is rendered;
 3. runs the navigation daemon against it in real time for about 20 s
    (``kinect-nav run --config config/bench.yaml``, the recording looping),
    showing its status lines as they come;
@@ -34,12 +36,17 @@ from firmware_io.protocol import ControllerState, StopReason, state_label, stop_
 from kinect_nav.side import Side
 
 ROOT = Path(__file__).resolve().parents[1]
-#: frames of the demo drive: 2 s of the `drive` scenario at 30 fps, looped by the daemon
-#: (``capture.loop``).  Rendering is most of a fresh clone's wait: 240 frames took 197 s
-#: under load on the 2-core machine, these take a quarter of that (docs/daemon.md).
-DRIVE_FRAMES = 60
+#: frames of the demo drive, and every how many frames of the 30 fps `drive` scenario one is
+#: kept: 2 s of driving at 15 fps, looped by the daemon (``capture.loop``).  Rendering is most of
+#: a fresh clone's wait (about 0.5 s of CPU per frame); the daemon's detector takes ~60 ms a
+#: frame on one core (docs/performance.md), so it could not use more than ~15 fps here anyway.
+#: 60 frames at 30 fps (the drive until this change) took 55-64 s on the loaded 2-core machine.
+DRIVE_FRAMES = 30
+DRIVE_EVERY = 2
 #: scenario names to try, in order, for the drive (the first one `kinect-nav synth` offers wins)
 PREFERRED_SCENARIOS = ("drive", "straight", "demo", "default")
+#: the drive's frames are rendered in one process per free CPU, at most this many
+MAX_RENDER_WORKERS = 4
 
 
 class DemoError(Exception):
@@ -58,38 +65,63 @@ def _is_recording(path: Path) -> bool:
     return (path / "rgb.txt").is_file() or (path / "INDEX.txt").is_file()
 
 
-def _scenarios() -> list[str]:
-    """Scenario names `kinect-nav synth --list` offers (first word of each line), empty without synth."""
-    proc = subprocess.run(_cli("synth", "--list"), capture_output=True, text=True)
-    if proc.returncode != 0:
-        return []
-    return [line.split()[0] for line in proc.stdout.splitlines() if line.strip()]
+def _render_workers() -> int:
+    """Processes to render the drive's frames in: one per CPU that is free (by the 1-minute load
+    average), at least 1, at most ``MAX_RENDER_WORKERS``.  A worker process costs ~30 % more CPU
+    than rendering here (its own imports and scene, the frames sent back), so on a busy machine,
+    where the scheduler shares the CPU between sessions, it would only be slower; the files do not
+    depend on it (docs/synth.md)."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        cpus = os.cpu_count() or 1
+    try:
+        free = cpus - os.getloadavg()[0]
+    except OSError:  # pragma: no cover - no load average
+        free = cpus
+    return max(1, min(cpus, MAX_RENDER_WORKERS, 1 + int(free)))
 
 
-def ensure_drive(drive: Path, frames: int, scenario: Optional[str]) -> None:
+def ensure_drive(drive: Path, frames: int, scenario: Optional[str], workers: Optional[int] = None,
+                 every: int = DRIVE_EVERY) -> bool:
+    """Render the synthetic drive into ``drive`` unless a recording is already there (the cache);
+    True when it was rendered now."""
     if _is_recording(drive):
         _say(f"using the cached drive {drive} (delete it to regenerate)")
-        return
-    names = _scenarios()
-    if not names:
-        raise DemoError("`kinect-nav synth` is not available: cannot generate the synthetic drive")
+        return False
+    try:
+        from kinect_nav.synth import scenarios as SC
+        from kinect_nav.synth.suite import generate
+    except ImportError as exc:  # pragma: no cover - synth is part of the package
+        raise DemoError(f"the synthetic renderer (kinect_nav.synth) is not available: {exc}") from exc
+    names = [s.name for s in SC.SCENARIOS]
     if scenario is None:
         scenario = next((s for s in PREFERRED_SCENARIOS if s in names), names[0])
     elif scenario not in names:
         raise DemoError(f"synth has no scenario {scenario!r} (it has: {', '.join(names)})")
+    workers = _render_workers() if workers is None else max(1, int(workers))
     tmp = drive.with_name(drive.name + ".partial")
     if tmp.exists():
         import shutil
 
         shutil.rmtree(tmp)
-    _say(f"generating a synthetic greenhouse drive: {frames} frames, scenario {scenario!r} (once) ...")
+    fps = 30.0 / every
+    _say(f"generating a synthetic greenhouse drive: scenario {scenario!r}, {frames} frames at {fps:g} fps "
+         f"({frames / fps:.1f} s), {workers} process{'es' if workers > 1 else ''} (once) ...")
     t0 = time.monotonic()
-    proc = subprocess.run(_cli("synth", str(tmp), "--scenario", scenario, "--frames", str(frames)),
-                          capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise DemoError(f"kinect-nav synth failed: {proc.stderr.strip().splitlines()[-1:] or proc.returncode}")
+    step = max(1, frames // 4)
+
+    def progress(done: int, total: int) -> None:
+        if done % step == 0 and done < total:
+            _say(f"  {done}/{total} frames ({time.monotonic() - t0:.0f} s)")
+
+    try:
+        generate(tmp, scenario, frames=frames, workers=workers, progress=progress, every=every)
+    except Exception as exc:  # KinectNavError or a renderer bug: one line, the demo fails
+        raise DemoError(f"generating the drive failed: {exc}") from exc
     tmp.rename(drive)
     _say(f"  done in {time.monotonic() - t0:.0f} s -> {drive}")
+    return True
 
 
 class _Echo(threading.Thread):
@@ -108,14 +140,56 @@ class _Echo(threading.Thread):
             print(f"{self.prefix}{line}", flush=True)
 
 
-def start_controller(log_path: Path) -> tuple[subprocess.Popen, str]:
-    proc = subprocess.Popen(_cli("mock-controller", "--pty", "--log", str(log_path)),
+def spawn_controller(log_path: Path) -> subprocess.Popen:
+    """Start the mock controller (it opens its pty while the drive is rendered)."""
+    return subprocess.Popen(_cli("mock-controller", "--pty", "--log", str(log_path)),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def controller_port(proc: subprocess.Popen) -> str:
+    """The pty path the controller announces (``PTY /dev/pts/N``)."""
     line = proc.stdout.readline().strip()
     if not line.startswith("PTY "):
         proc.kill()
         raise DemoError(f"the mock controller did not start: {line or proc.stderr.read().strip()}")
-    return proc, line.split(" ", 1)[1]
+    return line.split(" ", 1)[1]
+
+
+def start_controller(log_path: Path) -> tuple[subprocess.Popen, str]:
+    proc = spawn_controller(log_path)
+    return proc, controller_port(proc)
+
+
+class _FirstDrive:
+    """Watches the controller's JSON-lines log for its first DRIVE record (polled)."""
+
+    def __init__(self, log_path: Path):
+        self.path = log_path
+        self.pos = 0
+        self.buf = ""
+        self.seen = False
+
+    def poll(self) -> bool:
+        """True once a DRIVE record has been logged."""
+        if self.seen:
+            return True
+        try:
+            with open(self.path, encoding="utf-8", errors="replace") as f:
+                f.seek(self.pos)
+                chunk = f.read()
+                self.pos = f.tell()
+        except FileNotFoundError:
+            return False
+        lines = (self.buf + chunk).split("\n")
+        self.buf = lines.pop()      # an unfinished last line
+        for ln in lines:
+            try:
+                if json.loads(ln).get("type") == "DRIVE":
+                    self.seen = True
+                    break
+            except (json.JSONDecodeError, AttributeError):
+                pass
+        return self.seen
 
 
 def summarise(log_path: Path) -> tuple[list[str], list[str]]:
@@ -176,7 +250,10 @@ def _live_args() -> list[str]:
     return ["--live", f"127.0.0.1:{port}"]
 
 
-def run_daemon(drive: Path, port: str, seconds: float, config: Path) -> tuple[int, list[str]]:
+def run_daemon(drive: Path, port: str, seconds: float, config: Path, log_path: Optional[Path] = None,
+               t_start: Optional[float] = None) -> tuple[int, list[str]]:
+    """Run the daemon for ``seconds``; with ``log_path`` say when the controller logs its first
+    DRIVE (``t_start``: the demo's start, time.monotonic())."""
     cmd = _cli("run", "--config", str(config), "--set", f"capture.path={drive}", "--set", f"serial.port={port}",
                "--set", "capture.realtime=true", "--set", "capture.loop=true", *_live_args())
     _say("starting: " + " ".join(["kinect-nav", *cmd[3:]]))
@@ -184,9 +261,15 @@ def run_daemon(drive: Path, port: str, seconds: float, config: Path) -> tuple[in
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
     echo = _Echo(proc.stderr, "  daemon | ")
     echo.start()
-    deadline = time.monotonic() + seconds
+    t_daemon = time.monotonic()
+    deadline = t_daemon + seconds
+    first = _FirstDrive(log_path) if log_path is not None else None
     while time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.1)
+        if first is not None and not first.seen and first.poll():
+            now = time.monotonic()
+            since = f"{now - t_start:.1f} s after the demo started, " if t_start is not None else ""
+            _say(f"first DRIVE at the controller: {since}{now - t_daemon:.1f} s after the daemon started")
     if proc.poll() is not None:
         echo.join(5)
         raise DemoError(f"the daemon exited early with status {proc.returncode}")
@@ -236,6 +319,15 @@ def _overlay(color_rgb, result):
     return img
 
 
+def _recording_fps(rec) -> float:
+    """The recording's frame rate from its timestamps (30 when it cannot tell)."""
+    import statistics
+
+    ts = list(rec.timestamps())
+    gaps = [b - a for a, b in zip(ts, ts[1:]) if b > a]
+    return round(1.0 / statistics.median(gaps), 3) if gaps else 30.0
+
+
 def write_debug_video(drive: Path, out_dir: Path, config: Path, max_frames: int = 150) -> Optional[Path]:
     """demo/debug.avi (MJPG, every frame up to max_frames) and demo/demo_frame.png (a detected one)."""
     import cv2
@@ -260,7 +352,7 @@ def write_debug_video(drive: Path, out_dir: Path, config: Path, max_frames: int 
             continue
         img = _overlay(frame.color, result)
         if writer is None:
-            fps = 30.0
+            fps = _recording_fps(rec)
             writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter_fourcc(*"MJPG"), fps,
                                      (img.shape[1], img.shape[0]))
             if not writer.isOpened():
@@ -286,14 +378,21 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m kinect_nav.demo", description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="how long the daemon drives (default 20)")
     ap.add_argument("--frames", type=int, default=DRIVE_FRAMES,
-                    help=f"frames of the synthetic drive (default {DRIVE_FRAMES}, "
-                         f"{DRIVE_FRAMES / 30:.0f} s at 30 fps, looped by the daemon)")
+                    help=f"frames of the synthetic drive (default {DRIVE_FRAMES}, looped by the daemon)")
+    ap.add_argument("--every", type=int, default=DRIVE_EVERY,
+                    help=f"keep every N-th frame of the 30 fps drive (default {DRIVE_EVERY}: "
+                         f"{30 / DRIVE_EVERY:g} fps, {DRIVE_FRAMES * DRIVE_EVERY / 30:g} s of driving; 1: 30 fps)")
     ap.add_argument("--scenario", default=None, help="synth scenario (default: the first of "
                     + ", ".join(PREFERRED_SCENARIOS) + " that synth offers)")
     ap.add_argument("--out", default=str(ROOT / "demo"), help="output directory (default demo/)")
     ap.add_argument("--config", default=str(ROOT / "config" / "bench.yaml"))
     ap.add_argument("--no-video", action="store_true", help="skip the debug video")
+    ap.add_argument("--workers", type=int, default=None,
+                    help=f"processes rendering the drive (default: one per free CPU, at most {MAX_RENDER_WORKERS})")
     args = ap.parse_args(argv)
+    t_start = time.monotonic()
+    if args.frames < 1 or args.every < 1 or (args.workers is not None and args.workers < 1):
+        ap.error("--frames, --every and --workers must be at least 1")
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -301,10 +400,12 @@ def main(argv: Optional[list[str]] = None) -> int:
     log_path = out / "controller.jsonl"
     controller = None
     try:
-        ensure_drive(drive, args.frames, args.scenario)
-        controller, port = start_controller(log_path)
+        # the controller starts (and opens its pty) while the drive is rendered
+        controller = spawn_controller(log_path)
+        ensure_drive(drive, args.frames, args.scenario, args.workers, args.every)
+        port = controller_port(controller)
         _say(f"mock motor controller on {port} (log {log_path})")
-        rc, lines = run_daemon(drive, port, args.seconds, Path(args.config))
+        rc, lines = run_daemon(drive, port, args.seconds, Path(args.config), log_path, t_start)
         time.sleep(0.3)  # the last ACK and STATE records
         controller.send_signal(signal.SIGTERM)
         controller.wait(10)

@@ -23,7 +23,7 @@ import time
 import zlib
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Optional
+from typing import Callable, Optional
 
 import cv2
 import numpy as np
@@ -67,19 +67,28 @@ class FrameRenderer:
     closed-loop simulation.  ``y_range`` (min, max) is the stretch of corridor the sensor will
     visit (default: that of the scenario's poses): plants far from it get fewer, larger leaves
     and the distractors lie ahead of its middle.
+
+    ``every`` > 1 keeps every ``every``-th frame of a recording ``every`` times as long (a lower
+    frame rate, 30 / ``every`` fps, over the same stretch of the same scene): frame i is the
+    scenario's pose ``every * i``, with that frame's timestamp and sensor noise; only the lag of a
+    continuous drive's auto-exposure, which runs per written frame, keeps its time constant.
     """
 
     def __init__(self, scenario: SC.Scenario, seed: int, layout: str, frames: int, color_intrinsics=None,
-                 y_range: Optional[tuple] = None):
+                 y_range: Optional[tuple] = None, every: int = 1):
         if layout not in LAYOUTS:
             raise UsageError(f"unknown layout '{layout}' (tum or fakenect)")
+        if int(every) < 1:
+            raise UsageError(f"every must be at least 1, got {every}")
         self.scenario = scenario
         self.layout = layout
         self.seed = int(seed)
+        self.every = int(every)
         ss = scenario_seed(scenario.name, seed)
         pose_rng = np.random.default_rng(ss + [1])
-        self.poses = scenario.poses(frames, scenario.mount, pose_rng)
-        ys = [p.y for p in self.poses] if y_range is None else [float(y_range[0]), float(y_range[1])]
+        path = scenario.poses(frames * self.every, scenario.mount, pose_rng)
+        self.poses = path[::self.every]
+        ys = [p.y for p in path] if y_range is None else [float(y_range[0]), float(y_range[1])]
         cam_y = float(np.mean(ys)) if y_range is None else 0.5 * (ys[0] + ys[1])
         params = scenario.scene
         far = max(ys)
@@ -87,14 +96,23 @@ class FrameRenderer:
             # a long drive: the rows go on (a long greenhouse) so the sensor never reaches the end wall
             params = dataclasses.replace(params, row_end=float(np.ceil(far + 8.0)))
         self.params = params
-        self.scene = build_scene(params, seed=int(np.random.default_rng(ss + [0]).integers(2 ** 31)), cam_y=cam_y,
-                                 cam_range=(min(ys), max(ys)))
+        self._scene_args = (params, int(np.random.default_rng(ss + [0]).integers(2 ** 31)), cam_y, (min(ys), max(ys)))
+        self._scene = None
         self.light = R.lighting_for(params)
         self.calibration = calibration_for(layout, scenario.mount, color_intrinsics)
         self._rng = np.random.default_rng(ss + [2])
         # per-recording colour offsets (white balance, exposure bias) and slowly varying per frame
         self._wb0 = np.exp(self._rng.normal(0, scenario.wb_jitter, 3))
         self._gain = None
+
+    @property
+    def scene(self):
+        """The scene (built on first use: a parent whose frames are rendered in worker processes
+        only runs :meth:`finish` and never builds it)."""
+        if self._scene is None:
+            params, seed, cam_y, cam_range = self._scene_args
+            self._scene = build_scene(params, seed=seed, cam_y=cam_y, cam_range=cam_range)
+        return self._scene
 
     def frame(self, i: int) -> dict:
         """Render frame i: colour (uint8 RGB), depth (TUM: metres registered; fakenect: raw IR uint16),
@@ -113,7 +131,7 @@ class FrameRenderer:
         depth model, labels, truth): what worker processes compute; :meth:`finish` (in frame
         order: auto-exposure adapts with a lag in a drive) turns it into the frame."""
         sc = self.scenario
-        rng = np.random.default_rng(scenario_seed(sc.name, self.seed) + [3, i])
+        rng = np.random.default_rng(scenario_seed(sc.name, self.seed) + [3, i * self.every])
         intr = self.calibration.color
         o, M = pose.colour_camera()
         rc = R.render(self.scene, o, M, intr, self.light, want_rgb=True)
@@ -170,8 +188,11 @@ class FrameRenderer:
         target = part["target"]
         if self._gain is None or not sc.continuous:
             self._gain = target
-        else:
+        elif self.every == 1:
             self._gain = 0.8 * self._gain + 0.2 * target
+        else:   # the same time constant at the lower frame rate
+            keep = 0.8 ** self.every
+            self._gain = keep * self._gain + (1.0 - keep) * target
         gain = self._gain * part["exp_jitter"]
         wb = self._wb0 * part["wb_jitter"]
         cm = SN.ColourModel(**{**sc.colour.__dict__, "wb": tuple(float(w) for w in wb * np.asarray(sc.colour.wb))})
@@ -183,18 +204,21 @@ class FrameRenderer:
         base = self.scenario.timestamp_base
         if base is None:
             base = EPOCH + 1000.0 * SC.scenario_index(self.scenario.name)
-        return base + i / FPS
+        return base + i * self.every / FPS
 
 
 def generate(outdir: str | Path, name: str, frames: Optional[int] = None, seed: int = 0,
-             layout: Optional[str] = None, color_intrinsics=None, workers: int = 1) -> dict:
+             layout: Optional[str] = None, color_intrinsics=None, workers: int = 1,
+             progress: Optional[Callable[[int, int], None]] = None, every: int = 1) -> dict:
     """Write one scenario's recording and truth into ``outdir``; returns its suite entry.
 
     ``color_intrinsics`` overrides the layout's default colour camera (tests use it to
     render the same scene in both layouts on the same pixel grid).  ``workers`` > 1 renders
-    the frames in that many processes (the files are the same)."""
+    the frames in that many processes (the files are the same).  ``progress(done, frames)``
+    is called after each frame is written.  ``every`` > 1: every ``every``-th frame of a
+    recording that many times as long, at 30 / ``every`` fps (:class:`FrameRenderer`)."""
     return generate_scenario(outdir, SC.get_scenario(name), frames, seed, layout, color_intrinsics,
-                             workers=workers, spec=("suite", name))
+                             workers=workers, spec=("suite", name), progress=progress, every=every)
 
 
 def _scenario_of(spec: tuple) -> SC.Scenario:
@@ -209,9 +233,9 @@ def _scenario_of(spec: tuple) -> SC.Scenario:
 _WORKER: dict = {}
 
 
-def _frame_worker_init(spec: tuple, seed: int, layout: str, frames: int, color_intrinsics) -> None:
+def _frame_worker_init(spec: tuple, seed: int, layout: str, frames: int, color_intrinsics, every: int = 1) -> None:
     _single_threaded()
-    _WORKER["fr"] = FrameRenderer(_scenario_of(spec), seed, layout, frames, color_intrinsics)
+    _WORKER["fr"] = FrameRenderer(_scenario_of(spec), seed, layout, frames, color_intrinsics, every=every)
 
 
 def _frame_worker(i: int) -> dict:
@@ -236,7 +260,7 @@ def _parts(fr: "FrameRenderer", frames: int, workers: int, spec: Optional[tuple]
     # (a forked child would inherit its locks and can hang in its first cv2 call)
     with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                              initializer=_frame_worker_init,
-                             initargs=(spec, seed, layout, frames, color_intrinsics)) as ex:
+                             initargs=(spec, seed, layout, frames, color_intrinsics, fr.every)) as ex:
         pending = collections.deque()
         nxt = 0
         for _ in range(frames):
@@ -248,7 +272,8 @@ def _parts(fr: "FrameRenderer", frames: int, workers: int, spec: Optional[tuple]
 
 def generate_scenario(outdir: str | Path, sc: SC.Scenario, frames: Optional[int] = None, seed: int = 0,
                       layout: Optional[str] = None, color_intrinsics=None, extra: Optional[dict] = None,
-                      workers: int = 1, spec: Optional[tuple] = None) -> dict:
+                      workers: int = 1, spec: Optional[tuple] = None,
+                      progress: Optional[Callable[[int, int], None]] = None, every: int = 1) -> dict:
     """Write the recording of a :class:`Scenario` object (a registered one or a drawn one, see
     :mod:`.randomized`) into ``outdir``; returns its suite entry.  ``extra`` is merged into
     scenario.json (the random mode saves what it drew there).  With ``spec`` (how a worker
@@ -261,7 +286,7 @@ def generate_scenario(outdir: str | Path, sc: SC.Scenario, frames: Optional[int]
     layout = layout or sc.suite_layout
     out = Path(outdir)
     t0 = time.monotonic()
-    fr = FrameRenderer(sc, seed, layout, frames, color_intrinsics)
+    fr = FrameRenderer(sc, seed, layout, frames, color_intrinsics, every=every)
     try:
         out.mkdir(parents=True, exist_ok=True)
         if (out / "truth.jsonl").exists():
@@ -271,7 +296,8 @@ def generate_scenario(outdir: str | Path, sc: SC.Scenario, frames: Optional[int]
         (out / "truth").mkdir(exist_ok=True)
         _write_json(out / "scenario.json", {
             "name": sc.name, "family": sc.family, "description": sc.description, "seed": int(seed),
-            "layout": layout, "frames": frames, "fps": FPS, "positive": sc.positive,
+            "layout": layout, "frames": frames, "fps": FPS / fr.every, "positive": sc.positive,
+            **({"every": fr.every} if fr.every > 1 else {}),
             "parameters": {**sc.parameters(), "scene": SC._jsonable(dataclasses.asdict(fr.params))},
             **(extra or {}),
         })
@@ -282,10 +308,12 @@ def generate_scenario(outdir: str | Path, sc: SC.Scenario, frames: Optional[int]
                 if layout == "tum":
                     writer.write(f["color"], f["depth"], ts, accel=f["accel"])
                 else:
-                    writer.write(f["color"], f["depth"], ts, sensor_stamp=i * 2_000_000, accel=f["accel"])
+                    writer.write(f["color"], f["depth"], ts, sensor_stamp=i * fr.every * 2_000_000, accel=f["accel"])
                 if not cv2.imwrite(str(out / "truth" / f"{i:06d}.png"), f["labels"]):
                     raise RecordingError(f"{out}/truth/{i:06d}.png: could not write")
                 tf.write(json.dumps(f["truth"], sort_keys=False) + "\n")
+                if progress is not None:
+                    progress(i + 1, frames)
     except OSError as exc:
         raise RecordingError(f"{out}: cannot write the recording ({exc})") from exc
     log.info("%s: %d frames (%s) in %.1f s", sc.name, frames, layout, time.monotonic() - t0)

@@ -170,3 +170,43 @@ def test_frames_rendered_in_worker_processes_give_the_same_files(tmp_path):
     assert len(files) > 3 * n
     for f in files:
         assert (tmp_path / "seq" / f).read_bytes() == (tmp_path / "par" / f).read_bytes(), f
+
+
+def test_every_nth_frame_is_the_same_drive_at_a_lower_frame_rate(tmp_path):
+    """``every=2``: frame i is frame 2i of the 30 fps drive (same scene, pose, timestamp, depth
+    noise, truth); only the colour differs, by the auto-exposure lag, which keeps its time
+    constant; in worker processes the files are the same."""
+    from kinect_nav.recordings import open_recording
+    from kinect_nav.synth.suite import MIN_FRAMES_PER_WORKER, generate
+
+    n = 2 * MIN_FRAMES_PER_WORKER
+    generate(tmp_path / "full", "drive", frames=2 * n, seed=4, layout="tum", color_intrinsics=SMALL)
+    generate(tmp_path / "half", "drive", frames=n, seed=4, layout="tum", color_intrinsics=SMALL, every=2)
+    generate(tmp_path / "half2", "drive", frames=n, seed=4, layout="tum", color_intrinsics=SMALL, every=2,
+             workers=2)
+    full = [json.loads(x) for x in (tmp_path / "full" / "truth.jsonl").read_text().splitlines()]
+    half = [json.loads(x) for x in (tmp_path / "half" / "truth.jsonl").read_text().splitlines()]
+    assert len(half) == n
+    for i, t in enumerate(half):
+        assert t["frame"] == i
+        assert {k: v for k, v in t.items() if k != "frame"} == {k: v for k, v in full[2 * i].items() if k != "frame"}
+    meta = json.loads((tmp_path / "half" / "scenario.json").read_text())
+    assert meta["fps"] == 15.0 and meta["every"] == 2 and meta["frames"] == n
+    assert "every" not in json.loads((tmp_path / "full" / "scenario.json").read_text())
+    rf, rh = open_recording(tmp_path / "full"), open_recording(tmp_path / "half")
+    assert rh.timestamps() == rf.timestamps()[::2]
+    ff = list(rf)
+    for i, fh in enumerate(rh):
+        f2 = ff[2 * i]
+        assert np.array_equal(fh.depth, f2.depth), i
+        assert (tmp_path / "half" / "truth" / f"{i:06d}.png").read_bytes() == \
+            (tmp_path / "full" / "truth" / f"{2 * i:06d}.png").read_bytes()
+        assert np.abs(fh.color.astype(int) - f2.color.astype(int)).mean() < 12
+    files = sorted(p.relative_to(tmp_path / "half") for p in (tmp_path / "half").rglob("*") if p.is_file())
+    for f in files:
+        assert (tmp_path / "half" / f).read_bytes() == (tmp_path / "half2" / f).read_bytes(), f
+
+
+def test_every_must_be_positive():
+    with pytest.raises(UsageError):
+        FrameRenderer(RZ.random_draw(3, 0)[0], 0, "tum", 2, every=0)

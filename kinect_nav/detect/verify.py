@@ -29,7 +29,7 @@ not verified is never steered by.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
 import cv2
@@ -56,6 +56,9 @@ class FloorMaps:
     mount: Mount              # the mount the floor is measured with (calibrated or this frame's)
     texture: Optional[np.ndarray] = None   # float32 local contrast (std / mean of the grey level)
     depth: Optional[np.ndarray] = None     # full-image float32 z-depth (m; 0 = none): what stands over it
+    #: what this frame's maps already said (floor edges by proposal, pair terms by pair): the stage
+    #: decides twice, the second time with the floor segments added, and reads each line and pair once
+    cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def cell(self, u: np.ndarray, v: np.ndarray):
         """Reduced-grid (row, col) of full-image pixels and whether they lie inside the ROI."""
@@ -89,6 +92,10 @@ class FloorEdge:
     def x_at(self, y) -> np.ndarray:
         return self.x0 + self.slope * np.asarray(y, np.float64)
 
+    def x(self, y: float) -> float:
+        """:meth:`x_at` of one Y, in Python floats (the same IEEE arithmetic, without numpy's per-call cost)."""
+        return self.x0 + self.slope * y
+
     @property
     def length_m(self) -> float:
         return (self.y_hi - self.y_lo) * math.sqrt(1.0 + self.slope * self.slope)
@@ -108,15 +115,37 @@ def floor_edge(line: ImageLine, source: str, maps: FloorMaps, horizon_at, line_h
 
 def floor_edges(proposals, maps: FloorMaps, horizon_at, line_height_m: float, samples: int = 32) -> list:
     """:func:`floor_edge` of every (line, source, pixels) proposal, all lines in one pass of array
-    operations (the per-call cost of numpy, not the arithmetic, is what a line costs)."""
-    n = len(proposals)
-    if n == 0:
+    operations (the per-call cost of numpy, not the arithmetic, is what a line costs).
+
+    A proposal already measured on these maps (the stage's second decision repeats the cheap
+    proposals) is taken from ``maps.cache``, the same :class:`FloorEdge` object: every line's
+    arithmetic is its own row of the arrays, so measuring fewer lines at once changes no value."""
+    if not proposals:
         return []
+    lo = [max(float(p[0].row_min), horizon_at(p[0].col((p[0].row_min + p[0].row_max) * 0.5)) + 4.0,
+              float(maps.r0)) for p in proposals]
+    cache = maps.cache.setdefault("floor_edges", {})
+    # the pixels' identity is in the key (the edge carries them); the cache holds them, so no id is reused
+    keys = [(p[0], p[1], id(p[2]), lk, line_height_m, samples) for p, lk in zip(proposals, lo)]
+    todo = {}
+    for k, key in enumerate(keys):
+        if key not in cache and key not in todo:
+            todo[key] = k
+    if todo:
+        idx = list(todo.values())
+        got = _measure_lines([proposals[k] for k in idx], np.array([lo[k] for k in idx]), maps, line_height_m,
+                             samples)
+        for key, k, fe in zip(todo, idx, got):
+            cache[key] = (proposals[k][2], fe)
+    return [cache[key][1] for key in keys]
+
+
+def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: float, samples: int) -> list:
+    """The measurement of :func:`floor_edges` (``lo``: each line's first floor row)."""
+    n = len(proposals)
     a = np.array([p[0].a for p in proposals])
     b = np.array([p[0].b for p in proposals])
     hi = np.array([float(p[0].row_max) for p in proposals])
-    lo = np.array([max(float(p[0].row_min), horizon_at(p[0].col((p[0].row_min + p[0].row_max) * 0.5)) + 4.0,
-                       float(maps.r0)) for p in proposals])
     t = np.linspace(0.0, 1.0, samples)
     v = lo[:, None] + (hi - lo)[:, None] * t[None, :]
     u = a[:, None] * v + b[:, None]
@@ -179,17 +208,6 @@ _INWARD_RIGHT = [0, 3, 4]
 
 # --------------------------------------------------------------------------- appearance
 
-def _med(x: np.ndarray, axis=None):
-    """The (upper) median by one partial sort: np.median's general machinery costs more than the
-    few dozen samples it is asked about here."""
-    x = np.asarray(x)
-    if axis is None:
-        x = x.ravel()
-        return x[np.argpartition(x, x.size // 2)[x.size // 2]] if x.size else np.nan
-    k = x.shape[axis] // 2
-    return np.take(np.partition(x, k, axis=axis), k, axis=axis)
-
-
 def _appearance(rgb: np.ndarray):
     """(brightness, chromaticity) of samples (N, 3 or 4): brightness kept, not thrown away."""
     x = rgb[:, :3].astype(np.float32) + 1.0
@@ -207,37 +225,46 @@ def local_texture(rgb: np.ndarray, k: int = 5) -> np.ndarray:
     return sd / (mu + 8.0)
 
 
-def _texture_ratio(a: np.ndarray, b: np.ndarray) -> float:
-    """How many times more textured one sample set (4th column) is than the other (1 = alike)."""
-    if a.shape[1] < 4 or b.shape[1] < 4:
-        return 1.0
-    if _saturated(_med(a[:, :3], axis=0)) or _saturated(_med(b[:, :3], axis=0)):
-        return 1.0   # clipped by the sun: no texture left to compare
-    ta, tb = float(_med(a[:, 3])) + 0.01, float(_med(b[:, 3])) + 0.01
-    return max(ta, tb) / min(ta, tb)
+def _stats(samples: np.ndarray) -> np.ndarray:
+    """The (upper) medians of a sample set (N, 3 or 4), float32, by one partial sort of all its
+    columns: [brightness, chromaticity (3), colour (3), texture (the 4th column, where there is one)].
+    The same order statistics as a median of each alone, so the same values."""
+    L, c = _appearance(samples)
+    cols = np.concatenate([L[:, None], c, samples.astype(np.float32)], axis=1)
+    k = cols.shape[0] // 2
+    return np.partition(cols, k, axis=0)[k]
 
 
-def appearance_relation(inner: np.ndarray, outer: np.ndarray) -> str:
-    """How the floor beyond a line (``outer`` samples, N x 3) compares with the floor before it.
-
-    'same': one chromaticity and brightness within 20 %; 'shadow': the shadow model,
-    the outer side *darker* by a cast shadow's drop (25-80 % of the brightness, the
-    chromaticity kept: a row's shadow falls on the corridor beside it); 'different'
-    otherwise: another chromaticity, an outer side brighter by more than 20 %
-    (white foil beside grey concrete), or darker than any shadow (black foil).
-    Read on medians, so a few saturated or textured samples do not decide."""
-    La, ca = _appearance(inner)
-    Lb, cb = _appearance(outer)
-    la, lb = float(_med(La)), float(_med(Lb))
-    dc = float(np.abs(_med(ca, axis=0) - _med(cb, axis=0)).sum())
+def _relation(a: np.ndarray, b: np.ndarray, texture: bool) -> str:
+    """:func:`appearance_relation` from the two sets' :func:`_stats` (``texture``: both have it)."""
+    la, lb = float(a[0]), float(b[0])
+    dc = float(np.abs(a[1:4] - b[1:4]).sum())
     q = lb / max(la, 1e-6)
-    if _texture_ratio(inner, outer) > TEXTURE_RATIO:
-        return "different"   # another surface: a shadow keeps the texture's contrast
+    # how many times more textured one set is than the other (not where the sun clipped either:
+    # no texture left to compare); another surface: a shadow keeps the texture's contrast
+    if texture and not (_saturated(a[4:7]) or _saturated(b[4:7])):
+        ta, tb = float(a[7]) + 0.01, float(b[7]) + 0.01
+        if max(ta, tb) / min(ta, tb) > TEXTURE_RATIO:
+            return "different"
     if dc < 0.035 and 0.8 <= q <= 1.25:
         return "same"
     if dc < 0.05 and 0.25 <= q < 0.8:
         return "shadow"
     return "different"
+
+
+def appearance_relation(inner: np.ndarray, outer: np.ndarray) -> str:
+    """How the floor beyond a line (``outer`` samples, N x 3, or 4 with the texture) compares with
+    the floor before it.
+
+    'same': one chromaticity and brightness within 20 %; 'shadow': the shadow model,
+    the outer side *darker* by a cast shadow's drop (25-80 % of the brightness, the
+    chromaticity kept: a row's shadow falls on the corridor beside it); 'different'
+    otherwise: another chromaticity, an outer side brighter by more than 20 %
+    (white foil beside grey concrete), darker than any shadow (black foil), or a texture
+    contrast TEXTURE_RATIO times the other's.  Read on medians, so a few saturated or
+    textured samples do not decide."""
+    return _relation(_stats(inner), _stats(outer), inner.shape[1] >= 4 and outer.shape[1] >= 4)
 
 
 def _same_mask(samples: np.ndarray, ref: np.ndarray) -> np.ndarray:
@@ -298,40 +325,62 @@ def _strip(edge: FloorEdge, sign: float, y_lo: float, y_hi: float, near: float =
     return X.ravel(), np.repeat(ys[:, None], d.size, axis=1).ravel()
 
 
-def _sample(maps: FloorMaps, X: np.ndarray, Y: np.ndarray, floor_z: float):
-    """(inside-ROI mask, depth-valid mask, height, colour) of the maps at floor points."""
-    P = np.stack([X, Y, np.full_like(X, floor_z)], axis=1)
-    u, v, zc = world_to_pixel(P, maps.intr, maps.mount)
-    ri, ci, inside = maps.cell(np.nan_to_num(u, nan=-1.0), np.nan_to_num(v, nan=-1.0))
-    inside &= zc > 0
-    col = maps.colour[ri, ci]
-    if maps.texture is not None:   # appearance = colour plus texture (4th column)
-        col = np.concatenate([col.astype(np.float32), maps.texture[ri, ci][:, None]], axis=1)
-    return inside, maps.valid[ri, ci] & inside, maps.height[ri, ci], col
-
-
 #: heights above the floor (m) at which a corridor must be free: a bench top, a trolley's deck
 OVERHEAD_M = (0.45, 0.8)
 
+#: across the pair: the fractions of the inside grid's columns
+_FRAC = np.linspace(0.08, 0.92, 9)
 
-def _occupied(maps: FloorMaps, X: np.ndarray, Y: np.ndarray, floor_z: float) -> tuple[np.ndarray, np.ndarray]:
-    """(seen, occupied) of the points OVERHEAD_M above floor points (X, Y): occupied where the depth
-    at their pixel is that point's own depth (a surface is there), seen where there is a reading."""
+
+def _read(maps: FloorMaps, floor_sets, over_sets, floor_z: float):
+    """Everything a pair reads from the maps, in one projection of all its points.
+
+    For each (X, Y) of ``floor_sets``: (inside-ROI mask, depth-valid mask, height, appearance) of
+    the reduced maps at those floor points (appearance: colour, plus the texture as a 4th column
+    where the maps have it).  For each (X, Y) of ``over_sets``: (seen, occupied) of the points
+    OVERHEAD_M above them, every point at the first height and then every point at the second:
+    occupied where the depth at their pixel is that point's own depth (a surface is there), seen
+    where there is a reading.  Each point's arithmetic is its own, so one projection of all the
+    sets gives what one projection per set gives (the per-call cost of numpy is what is saved)."""
+    n_over = len(OVERHEAD_M)
+    xs = [x for x, _ in floor_sets] + [np.tile(x, n_over) for x, _ in over_sets]
+    ys = [y for _, y in floor_sets] + [np.tile(y, n_over) for _, y in over_sets]
+    zs = [np.full_like(x, floor_z) for x, _ in floor_sets] + \
+        [np.repeat(np.array(OVERHEAD_M) + floor_z, x.size) for x, _ in over_sets]
+    n_floor = sum(x.size for x, _ in floor_sets)
+    u, v, zc = world_to_pixel(np.stack([np.concatenate(xs), np.concatenate(ys), np.concatenate(zs)], axis=1),
+                              maps.intr, maps.mount)
+    u, v = np.nan_to_num(u, nan=-1.0), np.nan_to_num(v, nan=-1.0)
+    # the floor points: the reduced maps
+    ri, ci, inside = maps.cell(u[:n_floor], v[:n_floor])
+    inside &= zc[:n_floor] > 0
+    col = maps.colour[ri, ci]
+    if maps.texture is not None:   # appearance = colour plus texture (4th column)
+        col = np.concatenate([col.astype(np.float32), maps.texture[ri, ci][:, None]], axis=1)
+    dv, h = maps.valid[ri, ci] & inside, maps.height[ri, ci]
+    floor_out, k = [], 0
+    for x, _ in floor_sets:
+        sl = slice(k, k + x.size)
+        floor_out.append((inside[sl], dv[sl], h[sl], col[sl]))
+        k += x.size
+    # the overhead points: the full-resolution depth
+    zo = zc[n_floor:]
     if maps.depth is None:
-        z = np.zeros(X.size * len(OVERHEAD_M), bool)
-        return z, z
-    Xs = np.tile(X, len(OVERHEAD_M))
-    Ys = np.tile(Y, len(OVERHEAD_M))
-    Zs = np.repeat(np.array(OVERHEAD_M) + floor_z, X.size)
-    u, v, zc = world_to_pixel(np.stack([Xs, Ys, Zs], axis=1), maps.intr, maps.mount)
-    hh, ww = maps.depth.shape
-    r = np.rint(np.nan_to_num(v, nan=-1.0)).astype(np.intp)
-    c = np.rint(np.nan_to_num(u, nan=-1.0)).astype(np.intp)
-    inside = (r >= 0) & (r < hh) & (c >= 0) & (c < ww)
-    d = maps.depth[np.clip(r, 0, hh - 1), np.clip(c, 0, ww - 1)]
-    seen = inside & (zc > 0) & (d > 0)
-    occ = seen & (np.abs(d - zc) <= 0.06 + 0.03 * zc)
-    return seen, occ
+        seen = occ = np.zeros(zo.size, bool)
+    else:
+        hh, ww = maps.depth.shape
+        r = np.rint(v[n_floor:]).astype(np.intp)
+        c = np.rint(u[n_floor:]).astype(np.intp)
+        ok = (r >= 0) & (r < hh) & (c >= 0) & (c < ww)
+        d = maps.depth[np.clip(r, 0, hh - 1), np.clip(c, 0, ww - 1)]
+        seen = ok & (zo > 0) & (d > 0)
+        occ = seen & (np.abs(d - zo) <= 0.06 + 0.03 * zo)
+    over_out, k = [], 0
+    for x, _ in over_sets:
+        sl = slice(k, k + x.size * n_over)
+        over_out.append((seen[sl], occ[sl]))
+        k += x.size * n_over
+    return floor_out, over_out
 
 
 @dataclass(frozen=True)
@@ -363,12 +412,12 @@ def pair_geometry(left: FloorEdge, right: FloorEdge, *, width_range: tuple, max_
         return None
     ym = 0.5 * (y_lo + y_hi)
     cosm = math.cos(0.5 * (left.angle + right.angle))
-    width = float((left.x_at(ym) - right.x_at(ym)) * cosm)
+    width = (left.x(ym) - right.x(ym)) * cosm
     wmin, wmax = width_range
     if not (wmin <= width <= wmax):
         return None
     # the robot drives in the corridor: the floor point under the sensor lies between the edges
-    offset = 0.5 * float(left.x_at(0.0) + right.x_at(0.0))
+    offset = 0.5 * (left.x(0.0) + right.x(0.0))
     if abs(offset) * cosm > 0.5 * width + 0.05:
         return None
     on_term = min(1.0, left.on_floor[0] / 0.8) * min(1.0, right.on_floor[1] / 0.8)
@@ -378,65 +427,12 @@ def pair_geometry(left: FloorEdge, right: FloorEdge, *, width_range: tuple, max_
     return PairGeometry(y_lo, y_hi, width, dangle, on_term * par_term * len_term * canny_term)
 
 
-def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Sequence[FloorEdge], *,
-               width_range: tuple, max_angle_deg: float, block_height_m: float,
-               min_on_floor: float = 0.6, geometry: Optional[PairGeometry] = None) -> Optional[PairScore]:
-    """The corridor score of a left/right pair, or None where the pair is impossible."""
-    geo = geometry or pair_geometry(left, right, width_range=width_range, max_angle_deg=max_angle_deg,
-                                    min_on_floor=min_on_floor)
-    if geo is None:
-        return None
-    y_lo, y_hi, width, dangle = geo.y_lo, geo.y_hi, geo.width, geo.dangle
-    floor_z = -maps.mount.height_m
-    # the floor points read: the grid inside the pair and a strip beyond each edge, in one gather
-    frac = np.linspace(0.08, 0.92, 9)
-    X, Y = _floor_grid(left, right, y_lo, y_hi, frac)
-    Xl, Yl = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(0, 0.03, 0.15))
-    Xr, Yr = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(1, 0.03, 0.15))
-    n_in, n_out = X.size, Xl.size
-    ins_all, dv_all, h_all, col_all = _sample(maps, np.concatenate([X, Xl, Xr]), np.concatenate([Y, Yl, Yr]),
-                                              floor_z)
-    inside, dv, h, col = ins_all[:n_in], dv_all[:n_in], h_all[:n_in], col_all[:n_in]
-    if inside.sum() < 12:
-        return None
-    # inside: on the floor and one material
-    n_dv = int(dv.sum())
-    high = np.abs(h[dv]) > np.float32(block_height_m)
-    in_floor = 1.0 - (float(high.mean()) if n_dv else 0.0)
-    # nothing stands over the corridor (the floor under a bench is the corridor's own material,
-    # with the bench above it): the share of the inside's overhead points that hit a surface
-    seen_o, occ_o = _occupied(maps, X, Y, floor_z)
-    overhead = float(occ_o.sum()) / max(int(seen_o.sum()), 1) if seen_o.sum() >= 6 else 0.0
-    in_floor *= max(0.0, 1.0 - 2.5 * overhead)
-    cin = col[inside]
-    ref = _med(cin, axis=0)
-    # one material: every strip along the corridor (a column of the grid) mostly of the corridor's
-    # material; scattered weeds or debris lower every strip a little, a strip of another material
-    # (foil inside the pair) empties one
-    same = _same_mask(col, ref) & inside
-    per_col = same.reshape(-1, frac.size).sum(axis=0) / np.maximum(inside.reshape(-1, frac.size).sum(axis=0), 1)
-    seen = inside.reshape(-1, frac.size).sum(axis=0) >= 2
-    uniform = float(per_col[seen].min()) if seen.any() else 0.0
-    # outside, each side: height, appearance or overhead structure differ from the corridor
-    outside = []
-    for k in (0, 1):
-        sl = slice(n_in + k * n_out, n_in + (k + 1) * n_out)
-        ins, dvo, ho, colo = ins_all[sl], dv_all[sl], h_all[sl], col_all[sl]
-        if ins.sum() < 6:
-            outside.append(0.5)       # out of view: no evidence either way
-            continue
-        # what stands there: depth above the floor (a face, foliage hiding the floor), or a surface
-        # over the floor there (a bench top over the floor beneath it)
-        stands = float(np.mean((dvo & (ho > np.float32(0.03)))[ins]))
-        so, oo = _occupied(maps, (Xl if k == 0 else Xr), (Yl if k == 0 else Yr), floor_z)
-        if so.sum() >= 4:
-            stands = max(stands, float(oo.sum()) / float(so.sum()))
-        rel = appearance_relation(cin, colo[ins])
-        ev = {"different": 1.0, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
-        outside.append(max(ev, min(1.0, stands / 0.4)))
-    out_term = math.sqrt(max(outside[0], 0.05) * max(outside[1], 0.05))
-    # another long floor line running parallel inside the pair: a material boundary inside
-    inner = 1.0
+def _inner_lines(left: FloorEdge, right: FloorEdge, geo: PairGeometry, others: Sequence[FloorEdge],
+                 max_angle_deg: float) -> list:
+    """The other long floor lines running parallel inside the pair, as (line, y_lo, y_hi, side):
+    the candidates for a material boundary inside it (``side``: the nearer edge, 0 left, 1 right)."""
+    y_lo, y_hi, width = geo.y_lo, geo.y_hi, geo.width
+    out = []
     for o in others:
         if o is left or o is right or max(o.on_floor) < 0.6:
             continue
@@ -450,14 +446,121 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         margin = 0.1 * width
         if not np.all((xo < xl - margin) & (xo > xr + margin)):
             continue
-        # a material boundary, not a shadow's: compare the floor either side of it, the side
-        # toward the nearer edge as the outer one
-        k = 0 if float(np.mean(xl - xo)) < float(np.mean(xo - xr)) else 1
-        sgn = 1.0 if k == 0 else -1.0
-        near_s, far_s = _strip(o, sgn, yo_lo, yo_hi), _strip(o, -sgn, yo_lo, yo_hi)
-        a_in, _, _, c_in = _sample(maps, *far_s, floor_z)
-        a_out, _, _, c_out = _sample(maps, *near_s, floor_z)
-        if a_in.sum() >= 4 and a_out.sum() >= 4 and appearance_relation(c_in[a_in], c_out[a_out]) == "different":
+        out.append((o, yo_lo, yo_hi, 0 if float(np.mean(xl - xo)) < float(np.mean(xo - xr)) else 1))
+    return out
+
+
+def _inner_strips(line: FloorEdge, yo_lo: float, yo_hi: float, k: int) -> tuple:
+    """The floor either side of an inner line: (far side, near side), the side toward the nearer edge
+    (``k``) as the outer one."""
+    sgn = 1.0 if k == 0 else -1.0
+    return _strip(line, -sgn, yo_lo, yo_hi), _strip(line, sgn, yo_lo, yo_hi)
+
+
+def _is_boundary(far, near) -> bool:
+    """An inner line is a material boundary, not a shadow's: the floor differs across it."""
+    a_in, c_in = far[0], far[3]
+    a_out, c_out = near[0], near[3]
+    return bool(a_in.sum() >= 4 and a_out.sum() >= 4 and
+                appearance_relation(c_in[a_in], c_out[a_out]) == "different")
+
+
+def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: float, block_height_m: float,
+                reads) -> Optional[tuple]:
+    """(in_floor, overhead, uniform, outside) of a pair from its reads (see :func:`score_pair`),
+    or None where too little of the inside is in view."""
+    (inside, dv, h, col), (ins_l, dv_l, h_l, col_l), (ins_r, dv_r, h_r, col_r) = reads[0]
+    (seen_o, occ_o), over_l, over_r = reads[1]
+    if inside.sum() < 12:
+        return None
+    # inside: on the floor and one material
+    n_dv = int(dv.sum())
+    high = np.abs(h[dv]) > np.float32(block_height_m)
+    in_floor = 1.0 - (float(high.mean()) if n_dv else 0.0)
+    # nothing stands over the corridor (the floor under a bench is the corridor's own material,
+    # with the bench above it): the share of the inside's overhead points that hit a surface
+    overhead = float(occ_o.sum()) / max(int(seen_o.sum()), 1) if seen_o.sum() >= 6 else 0.0
+    in_floor *= max(0.0, 1.0 - 2.5 * overhead)
+    cin = col[inside]
+    st_in = _stats(cin)
+    ref = st_in[4:]    # the inside's median colour (and texture)
+    # one material: every strip along the corridor (a column of the grid) mostly of the corridor's
+    # material; scattered weeds or debris lower every strip a little, a strip of another material
+    # (foil inside the pair) empties one
+    same = _same_mask(col, ref) & inside
+    per_col = same.reshape(-1, _FRAC.size).sum(axis=0) / np.maximum(inside.reshape(-1, _FRAC.size).sum(axis=0), 1)
+    seen = inside.reshape(-1, _FRAC.size).sum(axis=0) >= 2
+    uniform = float(per_col[seen].min()) if seen.any() else 0.0
+    # outside, each side: height, appearance or overhead structure differ from the corridor
+    outside = []
+    for ins, dvo, ho, colo, (so, oo) in ((ins_l, dv_l, h_l, col_l, over_l), (ins_r, dv_r, h_r, col_r, over_r)):
+        if ins.sum() < 6:
+            outside.append(0.5)       # out of view: no evidence either way
+            continue
+        # what stands there: depth above the floor (a face, foliage hiding the floor), or a surface
+        # over the floor there (a bench top over the floor beneath it)
+        stands = float(np.mean((dvo & (ho > np.float32(0.03)))[ins]))
+        if so.sum() >= 4:
+            stands = max(stands, float(oo.sum()) / float(so.sum()))
+        colo = colo[ins]
+        rel = _relation(st_in, _stats(colo), cin.shape[1] >= 4 and colo.shape[1] >= 4)
+        ev = {"different": 1.0, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
+        outside.append(max(ev, min(1.0, stands / 0.4)))
+    return in_floor, overhead, uniform, outside
+
+
+def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Sequence[FloorEdge], *,
+               width_range: tuple, max_angle_deg: float, block_height_m: float,
+               min_on_floor: float = 0.6, geometry: Optional[PairGeometry] = None) -> Optional[PairScore]:
+    """The corridor score of a left/right pair, or None where the pair is impossible.
+
+    What the image says about a pair (its terms, and each inner line's) is kept in ``maps.cache``:
+    the stage's second decision scores the same pairs again with the floor segments added, and
+    only the new inner lines are read then.  Everything new is read in one projection."""
+    geo = geometry or pair_geometry(left, right, width_range=width_range, max_angle_deg=max_angle_deg,
+                                    min_on_floor=min_on_floor)
+    if geo is None:
+        return None
+    y_lo, y_hi, width, dangle = geo.y_lo, geo.y_hi, geo.width, geo.dangle
+    floor_z = -maps.mount.height_m
+    # the cache holds the edges themselves, so no id in its keys is reused while it lives
+    pairs = maps.cache.setdefault("pairs", {})
+    key = (id(left), id(right), block_height_m)
+    hit = pairs.get(key)
+    if hit is not None and hit[2] is None:
+        return None
+    inners = _inner_lines(left, right, geo, others, max_angle_deg)
+    bounds = maps.cache.setdefault("inner", {})
+    new = [c for c in inners if (id(left), id(right), id(c[0])) not in bounds]
+    floor_sets, over_sets = [], []
+    if hit is None:
+        # the floor points read: the grid inside the pair and a strip beyond each edge
+        frac = _FRAC
+        grid = _floor_grid(left, right, y_lo, y_hi, frac)
+        out_l = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(0, 0.03, 0.15))
+        out_r = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(1, 0.03, 0.15))
+        floor_sets += [grid, out_l, out_r]
+        over_sets += [grid, out_l, out_r]
+    for o, yo_lo, yo_hi, k in new:
+        floor_sets += list(_inner_strips(o, yo_lo, yo_hi, k))
+    if floor_sets:
+        got_floor, got_over = _read(maps, floor_sets, over_sets, floor_z)
+        if hit is None:
+            hit = (left, right, _pair_terms(left, right, geo, floor_z, block_height_m,
+                                            (got_floor[:3], got_over)))
+            pairs[key] = hit
+            got_floor = got_floor[3:]
+        for n, (o, _, _, _) in enumerate(new):
+            bounds[(id(left), id(right), id(o))] = (o, _is_boundary(got_floor[2 * n], got_floor[2 * n + 1]))
+    terms = hit[2]
+    if terms is None:
+        return None
+    in_floor, overhead, uniform, outside = terms
+    out_term = math.sqrt(max(outside[0], 0.05) * max(outside[1], 0.05))
+    # another long floor line running parallel inside the pair: a material boundary inside
+    inner = 1.0
+    for o, _, _, _ in inners:
+        if bounds[(id(left), id(right), id(o))][1]:
             inner = min(inner, 0.3)
     score = geo.bound * in_floor * min(1.0, uniform / 0.6) * out_term * inner
     terms = {"geometry": round(geo.bound, 3), "inside_floor": round(in_floor, 3), "overhead": round(overhead, 3), "uniform": round(uniform, 3),
@@ -474,9 +577,10 @@ def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tup
     for i, a in enumerate(usable):
         for b in usable[i + 1:]:
             ym = 0.5 * (max(a.y_lo, b.y_lo) + min(a.y_hi, b.y_hi))
-            if abs(float(a.x_at(ym) - b.x_at(ym))) < 0.05:
+            xa, xb = a.x(ym), b.x(ym)
+            if abs(xa - xb) < 0.05:
                 continue
-            left, right = (a, b) if a.x_at(ym) > b.x_at(ym) else (b, a)
+            left, right = (a, b) if xa > xb else (b, a)
             geo = pair_geometry(left, right, width_range=width_range, max_angle_deg=max_angle_deg,
                                 min_on_floor=min_on_floor)
             if geo is not None:
@@ -527,9 +631,9 @@ MAX_PAIRS_READ = 12
 def same_floor_line(a: FloorEdge, b: FloorEdge, dx_m: float = 0.04, dangle_deg: Optional[float] = None) -> bool:
     """Two edges on the same floor line: within ``dx_m`` at 1 and 3 m ahead and, when given, within
     ``dangle_deg`` of each other's direction."""
-    ys = np.array([1.0, 3.0])
-    if not bool(np.all(np.abs(a.x_at(ys) - b.x_at(ys)) <= dx_m)):
-        return False
+    for y in (1.0, 3.0):
+        if not abs(a.x(y) - b.x(y)) <= dx_m:
+            return False
     return dangle_deg is None or abs(math.degrees(a.angle - b.angle)) <= dangle_deg
 
 
@@ -541,7 +645,7 @@ def _nested(a, b) -> bool:
 
 def _centre(pair, y: float):
     left, right = pair[0], pair[1]
-    return 0.5 * float(left.x_at(y) + right.x_at(y)), 0.5 * (left.angle + right.angle)
+    return 0.5 * (left.x(y) + right.x(y)), 0.5 * (left.angle + right.angle)
 
 
 def _steers_differently(a, b, offset_m: float = 0.06, heading_deg: float = 3.0) -> bool:

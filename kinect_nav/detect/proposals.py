@@ -13,11 +13,13 @@ coordinates; :mod:`kinect_nav.detect.verify` decides which of them are edges.
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
 from kinect_nav.detect.bridge import ImageLine, fit_line
-from kinect_nav.detect.edges import canny_on_line, side_boundaries
+from kinect_nav.detect.edges import side_boundaries
 from kinect_nav.detect.regions import largest_component
 
 
@@ -30,26 +32,56 @@ def _line_from_segment(x1, y1, x2, y2) -> ImageLine | None:
     return ImageLine(a, b, 0, 0, int(min(y1, y2)), int(max(y1, y2)), 0.0)
 
 
-def _refit(seg: ImageLine, pixels, tolerance: float) -> ImageLine | None:
-    """Least squares on the pixels along ``seg`` (``pixels(line)`` gives them), twice (the second
-    round on the refitted line's own band): the segment is a good start, so no random sampling."""
-    line = seg
-    for _ in range(2):
-        r, c = pixels(line)
-        n = int(r.size)
-        if n < 8:
-            return None
-        r = r.astype(np.float64)
-        c = c.astype(np.float64)
-        rm, cm = r.mean(), c.mean()
-        dr = r - rm
-        den = float(np.dot(dr, dr))
-        if den < 1e-9:
-            return None
-        a = float(np.dot(dr, c - cm)) / den
-        line = ImageLine(a, cm - a * rm, n, n, int(r.min()), int(r.max()),
-                         float(np.sqrt(np.mean((c - (a * r + cm - a * rm)) ** 2))))
-    return line
+def _fit_pixels(r: np.ndarray, c: np.ndarray) -> ImageLine | None:
+    """Least squares col = a * row + b on integer pixel coordinates in row order; None below 8
+    pixels.  The means are integer sums over the count (what ``mean`` of these integers gives)."""
+    n = int(r.size)
+    if n < 8:
+        return None
+    rm, cm = np.float64(int(r.sum()) / n), np.float64(int(c.sum()) / n)
+    r = r.astype(np.float64)
+    c = c.astype(np.float64)
+    dr = r - rm
+    den = float(np.dot(dr, dr))
+    if den < 1e-9:
+        return None
+    a = float(np.dot(dr, c - cm)) / den
+    res = c - (a * r + cm - a * rm)
+    return ImageLine(a, cm - a * rm, n, n, int(r[0]), int(r[-1]), math.sqrt(float(np.square(res).sum()) / n))
+
+
+class _FloorPixels:
+    """The full-resolution Canny pixels within ``tolerance`` of image lines (ROI coordinates) that
+    do not stand above the floor: in row order, and in each row in column order (as
+    :func:`~kinect_nav.detect.edges.canny_on_line` over all the ROI's rows gives them, without the
+    cells of ``above_floor``).  Several lines are read in one pass of array operations, from one
+    mask of the floor's Canny pixels made once."""
+
+    def __init__(self, canny: np.ndarray, above_floor: np.ndarray, s: int, tolerance: float):
+        hh, ww = canny.shape
+        hs, ws = above_floor.shape
+        above = above_floor.take(np.minimum(np.arange(hh) // s, hs - 1), axis=0) \
+            .take(np.minimum(np.arange(ww) // s, ws - 1), axis=1)
+        self.on_floor = ((canny > 0) & ~above).ravel()
+        self.ww, self.tol = ww, tolerance
+        self.rows = np.arange(hh)
+        self.rows_f = self.rows.astype(np.float64)
+        self.offsets = np.arange(-int(math.ceil(tolerance)), int(math.ceil(tolerance)) + 1)
+
+    def masks(self, a: np.ndarray, b: np.ndarray):
+        """(mask, cols), each (lines, rows, offsets): which of the columns around each line hold one."""
+        ww = self.ww
+        centre = a[:, None] * self.rows_f[None, :] + b[:, None]
+        cols = np.rint(centre).astype(np.intp)[..., None] + self.offsets
+        ok = (cols >= 0) & (cols < ww) & (np.abs(cols - centre[..., None]) <= self.tol)
+        flat = np.clip(cols, 0, ww - 1)
+        flat += (self.rows * ww)[:, None]
+        ok &= self.on_floor.take(flat)
+        return ok, cols
+
+    def of(self, mask: np.ndarray, cols: np.ndarray):
+        """(rows, cols) of one line's mask (rows, offsets)."""
+        return np.broadcast_to(self.rows[:, None], mask.shape)[mask], cols[mask]
 
 
 def floor_segments(canny: np.ndarray, above_floor: np.ndarray, s: int, r0: int, *, max_lines: int = 6,
@@ -59,8 +91,10 @@ def floor_segments(canny: np.ndarray, above_floor: np.ndarray, s: int, r0: int, 
     ``canny``: the ROI's Canny map (full resolution); ``above_floor``: reduced-grid
     mask of pixels whose depth stands above the floor (their Canny pixels are
     structure: stems, leaves, faces).  Each Hough segment is refitted on the Canny
-    pixels within ``tolerance`` of it over the whole ROI, so a line broken by a leaf
-    or a shadow is one line; near-duplicates are merged (the longer support wins)."""
+    pixels within ``tolerance`` of it over the whole ROI, twice (the second round on the
+    refitted line's own band: the segment is a good start, so no random sampling), so a
+    line broken by a leaf or a shadow is one line; near-duplicates are merged (the longer
+    support wins).  The first round's pixels of every candidate segment are read at once."""
     hh, ww = canny.shape
     hs, ws = above_floor.shape
     # the Hough transform on the reduced grid (the Canny map pooled to it, a quarter of the pixels to
@@ -73,24 +107,32 @@ def floor_segments(canny: np.ndarray, above_floor: np.ndarray, s: int, r0: int, 
     segs = np.asarray(segs).reshape(-1, 4).astype(np.float64) * s + (s - 1) / 2.0
     length = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
     order = np.argsort(-length)
+    cands = [_line_from_segment(*(float(x) for x in segs[k])) for k in order[: 2 * max_lines]]
+    steep = [seg for seg in cands if seg is not None]
+    if not steep:
+        return []
+    pix = _FloorPixels(canny, above_floor, s, tolerance)
+    first_mask, first_cols = pix.masks(np.array([l.a for l in steep]), np.array([l.b for l in steep]))
+    first = {id(seg): k for k, seg in enumerate(steep)}
 
-    def on_floor_pixels(line):
-        """The full-resolution Canny pixels along ``line`` that do not stand above the floor."""
-        rr, cc = canny_on_line(canny, line, 0, hh - 1, tolerance)
-        keep = ~above_floor[np.minimum(rr // s, hs - 1), np.minimum(cc // s, ws - 1)]
-        return rr[keep], cc[keep]
+    p0, p1 = 0.25 * hh, 0.75 * hh
+
+    def near(line, o) -> bool:
+        """Within 4 px of an earlier line at a quarter and three quarters of the ROI's rows."""
+        return abs(line.a * p0 + line.b - (o.a * p0 + o.b)) < 4.0 and abs(line.a * p1 + line.b - (o.a * p1 + o.b)) < 4.0
 
     out: list[ImageLine] = []
-    probe = np.array([0.25 * hh, 0.75 * hh])
-    for k in order[: 2 * max_lines]:
-        x1, y1, x2, y2 = (float(x) for x in segs[k])
-        seg = _line_from_segment(x1, y1, x2, y2)
-        if seg is None or any(np.all(np.abs(seg.col(probe) - o.col(probe)) < 4.0) for o in out):
+    for seg in cands:
+        if seg is None or any(near(seg, o) for o in out):
             continue    # near-horizontal, or a piece of a line already found
-        line = _refit(seg, on_floor_pixels, tolerance)
+        k = first[id(seg)]
+        line = _fit_pixels(*pix.of(first_mask[k], first_cols[k]))
+        if line is not None:
+            m, c = pix.masks(np.array([line.a]), np.array([line.b]))
+            line = _fit_pixels(*pix.of(m[0], c[0]))
         if line is None or line.n < min_length // 2 or abs(line.a) > 6.0:
             continue
-        if any(np.all(np.abs(line.col(probe) - o.col(probe)) < 4.0) for o in out):
+        if any(near(line, o) for o in out):
             continue
         out.append(line)
         if len(out) >= max_lines:

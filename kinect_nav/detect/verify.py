@@ -66,7 +66,7 @@ class FloorMaps:
         ci = np.floor(np.asarray(u, np.float64) / self.s).astype(np.intp)
         hh, ww = self.valid.shape
         ok = (ri >= 0) & (ri < hh) & (ci >= 0) & (ci < ww)
-        return np.clip(ri, 0, hh - 1), np.clip(ci, 0, ww - 1), ok
+        return np.minimum(np.maximum(ri, 0), hh - 1), np.minimum(np.maximum(ci, 0), ww - 1), ok
 
 
 @dataclass(frozen=True)
@@ -165,7 +165,7 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
     # on the foot of a face, a rail or a bag has the face's depth on the line itself); inward is
     # +column for a left edge, -column for a right one.  One gather for the five columns.
     ww = maps.valid.shape[1]
-    cc = np.clip(ci[..., None] + _OFFSETS, 0, ww - 1)
+    cc = np.minimum(np.maximum(ci[..., None] + _OFFSETS, 0), ww - 1)
     rr = ri[..., None]
     dv = maps.valid[rr, cc] & inside[..., None]
     hit = dv & (np.abs(maps.height[rr, cc]) <= np.float32(line_height_m))
@@ -175,7 +175,7 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
         got = hit[..., cols].any(axis=2).sum(axis=1)
         n_depth = np.maximum(n_depth, seen)
         on.append(np.where(seen > 0, got / np.maximum(seen, 1), 0.0))
-    canny = _canny_shares(maps.canny, u, v - maps.r0, ok)
+    canny = _canny_shares(maps, u, v - maps.r0, ok)
     Ymin = np.where(ok, Y, np.inf).min(axis=1)
     Ymax = np.where(ok, Y, -np.inf).max(axis=1)
     out = []
@@ -188,15 +188,33 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
     return out
 
 
-def _canny_shares(canny: np.ndarray, u: np.ndarray, v_roi: np.ndarray, ok: np.ndarray, tol: int = 2) -> np.ndarray:
-    """Per line (row of ``u``/``v_roi``): the share of its samples with a Canny pixel within ``tol``."""
-    hh, ww = canny.shape
+def _canny_near(maps: FloorMaps, tol: int = 2) -> np.ndarray:
+    """Whether a Canny pixel lies within ``tol`` columns of each ROI pixel, for the columns
+    -tol .. width-1+tol (bool, (rows, width + 2 tol)), made once per frame: a line's samples then read
+    one pixel each instead of 2 tol + 1."""
+    key = ("canny_near", tol)
+    near = maps.cache.get(key)
+    if near is None:
+        hh, ww = maps.canny.shape
+        q = np.zeros((hh, ww + 4 * tol), bool)
+        q[:, 2 * tol: 2 * tol + ww] = maps.canny > 0
+        near = q[:, : ww + 2 * tol].copy()
+        for d in range(1, 2 * tol + 1):
+            near |= q[:, d: d + ww + 2 * tol]
+        maps.cache[key] = near
+    return near
+
+
+def _canny_shares(maps: FloorMaps, u: np.ndarray, v_roi: np.ndarray, ok: np.ndarray, tol: int = 2) -> np.ndarray:
+    """Per line (row of ``u``/``v_roi``): the share of its samples with a Canny pixel within ``tol``
+    columns (a column beyond the image reads the columns of the image nearest it)."""
+    hh, ww = maps.canny.shape
     r = np.rint(v_roi).astype(np.intp)
     c = np.rint(u).astype(np.intp)
     good = ok & (r >= 0) & (r < hh)
-    r = np.clip(r, 0, hh - 1)
-    cols = np.clip(c[..., None] + np.arange(-tol, tol + 1), 0, ww - 1)
-    hitc = (canny[r[..., None], cols].max(axis=-1) > 0) & good
+    r = np.minimum(np.maximum(r, 0), hh - 1)
+    c = np.minimum(np.maximum(c, -tol), ww - 1 + tol) + tol
+    hitc = _canny_near(maps, tol)[r, c] & good
     return np.where(good.sum(axis=1) > 0, hitc.sum(axis=1) / np.maximum(good.sum(axis=1), 1), 0.0)
 
 
@@ -372,7 +390,7 @@ def _read(maps: FloorMaps, floor_sets, over_sets, floor_z: float):
         r = np.rint(v[n_floor:]).astype(np.intp)
         c = np.rint(u[n_floor:]).astype(np.intp)
         ok = (r >= 0) & (r < hh) & (c >= 0) & (c < ww)
-        d = maps.depth[np.clip(r, 0, hh - 1), np.clip(c, 0, ww - 1)]
+        d = maps.depth[np.minimum(np.maximum(r, 0), hh - 1), np.minimum(np.maximum(c, 0), ww - 1)]
         seen = ok & (zo > 0) & (d > 0)
         occ = seen & (np.abs(d - zo) <= 0.06 + 0.03 * zo)
     over_out, k = [], 0

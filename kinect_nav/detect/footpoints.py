@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from kinect_nav.detect.arrays import nonzero2
 from kinect_nav.detect.candidates import world_factors
 from kinect_nav.geometry import Intrinsics, Mount, world_to_pixel
 
@@ -38,7 +39,7 @@ def face_foot_points(depth: np.ndarray, height: np.ndarray, boundary: np.ndarray
     ``plane`` (Z = a X + b Y + c in the paper's frame).
     """
     e = np.zeros(0, np.float64)
-    ri, ci = np.nonzero(boundary)
+    ri, ci = nonzero2(boundary)
     if ri.size == 0:
         return e, e
     h, w = depth.shape

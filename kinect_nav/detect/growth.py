@@ -28,6 +28,7 @@ numpy scalar access costs ~100 ns, a bytearray access ~30 ns.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 NEIGHBOURHOODS: dict[str, tuple[tuple[int, int], ...]] = {
@@ -38,8 +39,16 @@ NEIGHBOURHOODS: dict[str, tuple[tuple[int, int], ...]] = {
 }
 
 
+def _padded(allowed: np.ndarray) -> bytes:
+    """The map padded by one zero pixel on every side (neighbours never leave it), as bytes
+    (nonzero: allowed); indexing bytes is as fast as a bytearray and needs no second copy."""
+    a = np.asarray(allowed)
+    a = a.view(np.uint8) if a.dtype == bool else (a != 0).view(np.uint8) if a.dtype != np.uint8 else a
+    return cv2.copyMakeBorder(np.ascontiguousarray(a), 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0).tobytes()
+
+
 def grow(allowed: np.ndarray, seeds_r: np.ndarray, seeds_c: np.ndarray, direction: str,
-         max_steps: int = 100_000) -> tuple[np.ndarray, np.ndarray]:
+         max_steps: int = 100_000, _buf: bytes | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Pixels reached by growing from the seeds in one direction (seeds excluded).
 
     ``allowed``: bool/uint8 map of the pixels growth may step on (the Canny
@@ -47,10 +56,7 @@ def grow(allowed: np.ndarray, seeds_r: np.ndarray, seeds_c: np.ndarray, directio
     """
     h, w = allowed.shape
     wp = w + 2
-    # pad by one pixel so that neighbours never leave the array
-    pad = np.zeros((h + 2, wp), np.uint8)
-    pad[1:-1, 1:-1] = np.asarray(allowed) != 0
-    buf = bytearray(pad.tobytes())
+    buf = _padded(allowed) if _buf is None else _buf
     deltas = [di * wp + dj for di, dj in NEIGHBOURHOODS[direction]]
     d0, d1, d2, d3 = deltas
     visited = bytearray(len(buf))
@@ -90,8 +96,9 @@ def directional_growth(allowed: np.ndarray, seeds_r: np.ndarray, seeds_c: np.nda
     """Seeds plus their up- and down-growth for one side ("left" or "right")."""
     if side not in ("left", "right"):
         raise ValueError(f"side must be left or right, got {side!r}")
-    ur, uc = grow(allowed, seeds_r, seeds_c, f"{side}-up")
-    dr, dc = grow(allowed, seeds_r, seeds_c, f"{side}-down")
+    buf = _padded(allowed)
+    ur, uc = grow(allowed, seeds_r, seeds_c, f"{side}-up", _buf=buf)
+    dr, dc = grow(allowed, seeds_r, seeds_c, f"{side}-down", _buf=buf)
     rows = np.concatenate([np.asarray(seeds_r, np.intp), ur, dr])
     cols = np.concatenate([np.asarray(seeds_c, np.intp), uc, dc])
     return rows, cols

@@ -5,6 +5,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from kinect_nav.detect.arrays import masked
+
 
 def largest_component(mask: np.ndarray, connectivity: int = 8) -> np.ndarray:
     """The largest connected region of a binary map (bool), empty if there is none."""
@@ -21,7 +23,7 @@ def component_overlapping(mask: np.ndarray, reference: np.ndarray | None, connec
     if n <= 1:
         return np.zeros(m.shape, bool)
     if reference is not None:
-        ov = np.bincount(labels[np.asarray(reference, bool)], minlength=n)
+        ov = np.bincount(masked(labels, np.asarray(reference, bool)), minlength=n)
         ov[0] = 0
         if ov.max() > 0:
             return labels == int(np.argmax(ov))

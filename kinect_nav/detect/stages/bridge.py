@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 
 from kinect_nav.config import DetectConfig
+from kinect_nav.detect.arrays import masked, nonzero2
 from kinect_nav.detect.bridge import ImageLine, bridge_gaps, fit_line
 from kinect_nav.detect.edges import canny_on_line, side_boundaries, split_by_centre
 from kinect_nav.detect.footpoints import face_foot_points
@@ -80,7 +81,7 @@ class Bridge:
                 if line is not None and full and cfg.refine_edges and refined is None:
                     if blur_full is None:
                         blur_full = cv2.blur(st.color_roi, (3, 3))
-                        floor_ref = st.color_q[st.region_a].mean(axis=0) if st.region_a.any() else None
+                        floor_ref = masked(st.color_q, st.region_a).mean(axis=0) if st.region_a.any() else None
                     if floor_ref is not None:
                         refined = refined_line(blur_full, floor_ref, line, side.value, cfg.refine_window_px,
                                                cfg.refine_min_step, cfg.bridge_tolerance_px, cfg.min_edge_pixels)
@@ -196,7 +197,7 @@ class Bridge:
         """Rows where the Canny edge is missing (low contrast, a ragged leaf outline) take the
         dominant-colour region's own boundary pixel, when it lies near the edge's line: the
         first floor pixel from the row side (ROI coordinates)."""
-        ri, ci = np.nonzero(boundary)
+        ri, ci = nonzero2(boundary)
         if ri.size == 0:
             return gr, gc
         rows = (ri[:, None] * s + np.arange(s)[None, :]).ravel()

@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from kinect_nav.config import DetectConfig
+from kinect_nav.detect.arrays import nonzero2
 from kinect_nav.detect.edges import corresponding_pixels, corresponding_pixels_inward, side_boundaries, split_by_centre
 from kinect_nav.detect.growth import directional_growth
 from kinect_nav.detect.stages.roots import upsample_pixels
@@ -33,7 +34,7 @@ class Growth:
     def __call__(self, st: FrameState) -> bool:
         cfg, s, canny = self.cfg, st.geom.s, st.canny
         for side, root in zip(SIDES, st.root_maps):
-            ri, ci = np.nonzero(root)
+            ri, ci = nonzero2(root)
             fr, fc = upsample_pixels(ri, ci, s)
             if side is Side.RIGHT:
                 fc = fc + (s - 1)  # the last floor column of a right-boundary pixel's block

@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 
 from kinect_nav.config import DetectConfig
+from kinect_nav.detect.arrays import masked
 from kinect_nav.detect.regions import candidate_binary_map, dominant_binary_map, fill_holes, is_dominant
 from kinect_nav.detect.state import FrameState
 
@@ -44,7 +45,7 @@ class Regions:
         if pieces is not None:
             n_lab, labels, area = pieces
             if n_lab > 2:
-                inside = np.bincount(labels[region_b], minlength=n_lab) > 0
+                inside = np.bincount(masked(labels, region_b), minlength=n_lab) > 0
                 keep_lab = inside & (area >= max(1.0, cfg.candidate_piece_share * float(area.max())))
                 keep_lab[0] = False
                 region_a = keep_lab[labels]

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from kinect_nav.detect.edges import band_hits
 from kinect_nav.detect.growth import directional_growth
 
 
@@ -58,7 +59,7 @@ def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterati
     r = np.asarray(rows, np.float64)
     c = np.asarray(cols, np.float64)
     n = r.size
-    if n < 8 or np.ptp(r) < 4:
+    if n < 8 or r.max() - r.min() < 4:   # (np.ptp)
         return None
     u = _draws(seed, iterations)
     if n > max_points:
@@ -74,19 +75,26 @@ def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterati
     q = max(1, int(0.4 * m))
     i = order[(u[:, 0] * q).astype(np.intp)]
     j = order[m - q + (u[:, 1] * q).astype(np.intp)]
-    dr = rs[j] - rs[i]
+    ri, rj = rs[i], rs[j]
+    dr = rj - ri
     good = np.abs(dr) >= 2
-    if not good.any():
-        return None
-    i, j, dr = i[good], j[good], dr[good]
-    a = (cs[j] - cs[i]) / dr
-    b = cs[i] - a * rs[i]
+    if not good.all():
+        if not good.any():
+            return None
+        i, j, ri, dr = i[good], j[good], ri[good], dr[good]
+    ci = cs[i]
+    a = (cs[j] - ci) / dr
+    b = ci - a * ri
     if slope_hint is not None:  # only hypotheses near the expected direction
         near = np.abs(a - slope_hint) <= slope_tol
         if not near.any():
             return None
         a, b = a[near], b[near]
-    res = np.abs(cs[None, :] - (a[:, None] * rs[None, :] + b[:, None]))
+    # residuals |c - (a r + b)| of every hypothesis (one (k, m) temporary, the same arithmetic)
+    res = np.multiply.outer(a, rs)
+    res += b[:, None]
+    np.subtract(cs, res, out=res)
+    np.abs(res, out=res)
     score = (res <= threshold).sum(axis=1)
     k = int(np.argmax(score))
     ak, bk = float(a[k]), float(b[k])
@@ -104,7 +112,7 @@ def _lsq(r: np.ndarray, c: np.ndarray):
     n = r.size
     if n < 4:
         return None
-    rm, cm = r.mean(), c.mean()
+    rm, cm = r.sum() / n, c.sum() / n     # (== r.mean(), c.mean(), bit for bit)
     dr = r - rm
     var = float(dr @ dr)
     if var < 1.0:
@@ -116,10 +124,13 @@ def _lsq(r: np.ndarray, c: np.ndarray):
 def _summarise(a: float, b: float, r: np.ndarray, c: np.ndarray, threshold: float) -> ImageLine:
     res = c - (a * r + b)
     inl = np.abs(res) <= threshold
-    n_in = int(inl.sum())
-    rms = float(np.sqrt(np.mean(res[inl] ** 2))) if n_in else float("inf")
-    return ImageLine(a, b, int(r.size), n_in, int(r[inl].min()) if n_in else 0,
-                     int(r[inl].max()) if n_in else 0, rms)
+    n_in = int(np.count_nonzero(inl))
+    if not n_in:
+        return ImageLine(a, b, int(r.size), 0, 0, 0, float("inf"))
+    x = res[inl]
+    ri = r[inl]
+    rms = float(np.sqrt(np.square(x).sum() / n_in))      # (== sqrt(mean(x ** 2)))
+    return ImageLine(a, b, int(r.size), n_in, int(ri.min()), int(ri.max()), rms)
 
 
 def refine_line(line: ImageLine, rows: np.ndarray, cols: np.ndarray, threshold: float) -> ImageLine:
@@ -143,12 +154,8 @@ def line_band_seeds(line: ImageLine, allowed: np.ndarray, tolerance: float, row_
     rows = np.arange(row_lo, row_hi + 1)
     centre = np.rint(line.col(rows)).astype(np.intp)
     t = int(np.ceil(tolerance))
-    rr = np.repeat(rows, 2 * t + 1)
-    cc = (centre[:, None] + np.arange(-t, t + 1)[None, :]).ravel()
-    ok = (cc >= 0) & (cc < w)
-    rr, cc = rr[ok], cc[ok]
-    hit = np.asarray(allowed)[rr, cc] != 0
-    return rr[hit], cc[hit]
+    cc = centre[:, None] + np.arange(-t, t + 1)[None, :]
+    return band_hits(np.asarray(allowed), rows, cc, (cc >= 0) & (cc < w))
 
 
 def innermost_line(rows: np.ndarray, cols: np.ndarray, side: str, threshold: float = 2.0,

@@ -191,6 +191,18 @@ def split_by_centre(left: np.ndarray, right: np.ndarray, line: tuple[float, floa
     return left & is_left, right & ~is_left
 
 
+def band_hits(image: np.ndarray, rows: np.ndarray, cols: np.ndarray, ok: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """The nonzero pixels of ``image`` at (rows[i], cols[i, k]) where ``ok[i, k]``, in (i, k)
+    order: one flat gather instead of 2-D boolean indexing (the same pixels, the same order)."""
+    h, w = image.shape
+    flat = cols + (rows * w)[:, None]
+    flat[~ok] = 0
+    img = np.ascontiguousarray(image).ravel()
+    idx = np.flatnonzero(ok & (img.take(flat) != 0))
+    return rows.take(idx // cols.shape[1]), cols.ravel().take(idx)
+
+
 def canny_on_line(canny, line, lo, hi, tol):
     """The Canny pixels within ``tol`` of ``line`` in rows lo..hi (an edge placed by depth takes the
     image's own edge pixels along it, wherever the colour regions end).  Only the few columns
@@ -202,8 +214,5 @@ def canny_on_line(canny, line, lo, hi, tol):
     centre = line.col(rows)
     k = int(math.ceil(tol))
     cols = np.rint(centre).astype(np.intp)[:, None] + np.arange(-k, k + 1)[None, :]
-    rr = np.broadcast_to(rows[:, None], cols.shape)
     ok = (cols >= 0) & (cols < canny.shape[1]) & (np.abs(cols - centre[:, None]) <= tol)
-    rr, cols = rr[ok], cols[ok]
-    hit = canny[rr, cols] > 0
-    return rr[hit], cols[hit]
+    return band_hits(canny, rows, cols, ok)

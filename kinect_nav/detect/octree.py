@@ -105,7 +105,7 @@ class Palette:
         return int(np.argmax(self.counts)) if self.counts.size else -1
 
     def map_codes(self, codes: np.ndarray) -> np.ndarray:
-        return self.lut[codes]
+        return self.lut.take(codes)
 
 
 _CENTRE_CACHE: dict = {}
@@ -129,9 +129,12 @@ def _cell_centres(depth: int, level: int) -> np.ndarray:
     return out
 
 
-def reduce_counts(counts_leaf: np.ndarray, depth: int, max_leaves: int):
-    """The reduction on node counts only: (levels, prefixes) of the final leaves, as arrays."""
-    prefixes = np.flatnonzero(counts_leaf)
+def reduce_counts(counts_leaf: np.ndarray, depth: int, max_leaves: int, nonzero: np.ndarray | None = None):
+    """The reduction on node counts only: (levels, prefixes) of the final leaves, as arrays.
+
+    ``nonzero``: ``np.flatnonzero(counts_leaf)`` when the caller has it already."""
+    # (flatnonzero of a bool map: that of the int64 counts is ~5x slower with numpy 2.x)
+    prefixes = np.flatnonzero(counts_leaf != 0) if nonzero is None else nonzero
     counts = counts_leaf[prefixes].astype(np.int64)
     levels = np.full(prefixes.size, depth, np.int64)
     level = depth
@@ -172,7 +175,8 @@ def octree_quantize(codes: np.ndarray, channels: np.ndarray | None = None, depth
     codes = np.asarray(codes).ravel()
     nleaf = 8 ** depth
     counts_leaf = np.bincount(codes, minlength=nleaf)
-    levels, prefixes, counts = reduce_counts(counts_leaf, depth, palette_colors)
+    nz = np.flatnonzero(counts_leaf != 0)
+    levels, prefixes, counts = reduce_counts(counts_leaf, depth, palette_colors, nz)
     n = prefixes.size
     # mean colour of each final leaf: sums over its code range
     shift = 3 * (depth - levels)
@@ -180,7 +184,6 @@ def octree_quantize(codes: np.ndarray, channels: np.ndarray | None = None, depth
     ends = (prefixes + 1) << shift
     means = np.zeros((n, 3), np.float32)
     if n:
-        nz = np.flatnonzero(counts_leaf)
         if channels is not None:
             ch = np.asarray(channels).reshape(-1, 3)
             sums = np.stack([np.bincount(codes, weights=ch[:, c], minlength=nleaf)[nz] for c in range(3)], axis=1)
@@ -190,8 +193,9 @@ def octree_quantize(codes: np.ndarray, channels: np.ndarray | None = None, depth
         hi = np.searchsorted(nz, ends)
         for i in range(n):  # at most palette_colors leaves
             means[i] = sums[lo[i]:hi[i]].sum(axis=0) / max(int(counts[i]), 1)
-    lut = np.full(nleaf, NO_COLOR, np.uint8)
-    if n:
+    if not n:
+        lut = np.full(nleaf, NO_COLOR, np.uint8)
+    else:
         # unseen colours: nearest palette colour of their coarse cell, if close enough
         coarse = min(_COARSE, depth)
         cc = _cell_centres(depth, coarse)
@@ -199,7 +203,7 @@ def octree_quantize(codes: np.ndarray, channels: np.ndarray | None = None, depth
         near = np.argmin(d2, axis=1)
         ok = d2[np.arange(cc.shape[0]), near] <= max_dist ** 2
         coarse_lut = np.where(ok, near, NO_COLOR).astype(np.uint8)
-        lut[:] = np.repeat(coarse_lut, 8 ** (depth - coarse))
+        lut = np.repeat(coarse_lut, 8 ** (depth - coarse))
         for i in range(n):  # at most palette_colors ranges
             lut[starts[i]:ends[i]] = i
     return Palette(depth, levels, prefixes, counts, means, lut)

@@ -38,7 +38,7 @@ class Palette:
         palette = octree_quantize(masked(codes, st.cand), None, cfg.octree_depth, cfg.palette_colors,
                                   cfg.unseen_color_max_dist)
         dom = palette.dominant()
-        st.pidx = palette.lut[codes]
+        st.pidx = palette.lut.take(codes)
         if not self.paper and cfg.dominant_merge_share > 0:
             ccount = np.bincount(masked(st.pidx, st.cand), minlength=256)[: palette.size]
             dom_set = dominant_set(palette.means, ccount, dom, cfg.dominant_merge_share, cfg.dominant_merge_chroma)

@@ -98,7 +98,8 @@ def _shift_dilate(m: np.ndarray, lo: int, hi: int) -> np.ndarray:
 
 
 def root_edges_inward(candidate_region: np.ndarray, dominant_region: np.ndarray, slack: int = 1,
-                      inward: int = 7, at: str = "colour") -> tuple[np.ndarray, np.ndarray]:
+                      inward: int = 7, at: str = "colour", sides: tuple | None = None
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """Root edges where the two regions' side boundaries may be up to ``inward`` pixels apart.
 
     The floor-height (candidate) region runs a little way up the rows' vertical
@@ -113,10 +114,11 @@ def root_edges_inward(candidate_region: np.ndarray, dominant_region: np.ndarray,
     floor-height boundary (outward of the true edge by at most the face's
     image width at the fine tolerance), from where the corresponding-edge
     search looks inward: this also finds the edge when a shaded strip along
-    the rows' base pulls the colour boundary inward.
+    the rows' base pulls the colour boundary inward.  ``sides``: the two regions'
+    ``side_boundaries`` when the caller has them.
     """
-    al, ar = side_boundaries(candidate_region)
-    bl, br = side_boundaries(dominant_region)
+    (al, ar), (bl, br) = sides if sides is not None else (side_boundaries(candidate_region),
+                                                          side_boundaries(dominant_region))
     if at == "colour":
         # left: A's boundary at column j + k, k in [-inward, slack]
         return bl & _shift_dilate(al, -inward, slack), br & _shift_dilate(ar, -slack, inward)
@@ -184,11 +186,16 @@ def split_by_centre(left: np.ndarray, right: np.ndarray, line: tuple[float, floa
     """Drop left-boundary pixels right of the centre line and right-boundary pixels left of it."""
     if line is None:
         return left, right
-    h, w = left.shape
+    is_left = centre_side_mask(left.shape, line)
+    return left & is_left, right & ~is_left
+
+
+def centre_side_mask(shape: tuple, line: tuple[float, float]) -> np.ndarray:
+    """The pixels left of the centre line col = a * row + b (bool map of ``shape``)."""
+    h, w = shape
     centre = line[0] * np.arange(h, dtype=np.float32) + np.float32(line[1])
     cols = np.arange(w, dtype=np.float32)
-    is_left = cols[None, :] < centre[:, None]
-    return left & is_left, right & ~is_left
+    return cols[None, :] < centre[:, None]
 
 
 def band_hits(image: np.ndarray, rows: np.ndarray, cols: np.ndarray, ok: np.ndarray

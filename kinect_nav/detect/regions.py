@@ -18,8 +18,10 @@ def component_overlapping(mask: np.ndarray, reference: np.ndarray | None, connec
 
     When nothing overlaps (an empty or absent reference), the largest region is returned.
     """
-    m = np.asarray(mask).astype(np.uint8, copy=False)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=connectivity, ltype=cv2.CV_32S)
+    m = np.asarray(mask)
+    m = m.view(np.uint8) if m.dtype == bool else m.astype(np.uint8, copy=False)
+    # (the labels of connectedComponentsWithStats, without the statistics: ~2x cheaper)
+    n, labels = cv2.connectedComponents(m, connectivity=connectivity, ltype=cv2.CV_32S)
     if n <= 1:
         return np.zeros(m.shape, bool)
     if reference is not None:
@@ -27,7 +29,8 @@ def component_overlapping(mask: np.ndarray, reference: np.ndarray | None, connec
         ov[0] = 0
         if ov.max() > 0:
             return labels == int(np.argmax(ov))
-    return labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    area = np.bincount(labels.ravel(), minlength=n)
+    return labels == 1 + int(np.argmax(area[1:]))
 
 
 def is_dominant(palette_index: np.ndarray, dominant) -> np.ndarray:
@@ -36,7 +39,10 @@ def is_dominant(palette_index: np.ndarray, dominant) -> np.ndarray:
         return palette_index == dominant
     lut = np.zeros(256, bool)
     lut[np.asarray(list(dominant), np.intp)] = True
-    return lut[palette_index]
+    p = np.asarray(palette_index)
+    if p.dtype == np.uint8 and p.ndim == 2:     # one cv2.LUT pass (~20x numpy's fancy indexing)
+        return cv2.LUT(np.ascontiguousarray(p), lut.view(np.uint8)).view(bool)
+    return lut[p]
 
 
 def candidate_binary_map(palette_index: np.ndarray, candidates: np.ndarray, dominant) -> np.ndarray:
@@ -45,7 +51,8 @@ def candidate_binary_map(palette_index: np.ndarray, candidates: np.ndarray, domi
 
 
 def dominant_binary_map(palette_index: np.ndarray, dominant, candidate_region: np.ndarray,
-                        keep: str = "overlap", exclude: np.ndarray | None = None) -> np.ndarray:
+                        keep: str = "overlap", exclude: np.ndarray | None = None,
+                        dominant_mask: np.ndarray | None = None) -> np.ndarray:
     """Stage 5: the dominant colour over the whole image, one connected region.
 
     The paper keeps "the biggest connected region".  In a greenhouse the largest
@@ -56,10 +63,14 @@ def dominant_binary_map(palette_index: np.ndarray, dominant, candidate_region: n
     the paper's literal rule.  ``exclude`` (beyond the paper, the depth veto):
     pixels that are not floor whatever their colour, e.g. those whose valid
     depth puts them above the floor (grow-bags as pale as a sunlit path).
+    ``dominant_mask``: ``is_dominant(palette_index, dominant)`` when the caller has it (not modified).
     """
-    m = is_dominant(palette_index, dominant)
-    if exclude is not None:
-        m &= ~exclude
+    if dominant_mask is None:
+        m = is_dominant(palette_index, dominant)
+        if exclude is not None:
+            m &= ~exclude
+    else:
+        m = dominant_mask & ~exclude if exclude is not None else dominant_mask
     if keep == "largest":
         return largest_component(m)
     return component_overlapping(m, candidate_region)

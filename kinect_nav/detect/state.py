@@ -111,6 +111,26 @@ class FrameState:
     mount_used: Optional[Mount] = None
     pair_terms: Optional[dict] = None
     _t: float = field(default_factory=time.perf_counter)
+    _cache: dict = field(default_factory=dict)
+
+    def region_sides(self, which: str) -> tuple:
+        """``edges.side_boundaries`` of ``region_a`` ("a") or ``region_b`` ("b"), computed once per
+        frame (the root edges, the guard band and the foot points all use them; read-only)."""
+        got = self._cache.get(which)
+        if got is None:
+            from kinect_nav.detect.edges import side_boundaries
+            got = self._cache[which] = side_boundaries(self.region_a if which == "a" else self.region_b)
+        return got
+
+    def split_sides(self, left: np.ndarray, right: np.ndarray) -> tuple:
+        """``edges.split_by_centre(left, right, self.centre)``, the centre's side mask made once."""
+        if self.centre is None:
+            return left, right
+        is_left = self._cache.get("is_left")
+        if is_left is None:
+            from kinect_nav.detect.edges import centre_side_mask
+            is_left = self._cache["is_left"] = centre_side_mask(left.shape, self.centre)
+        return left & is_left, right & ~is_left
 
     def lap(self, name: str) -> None:
         """Record the time since the last lap as stage ``name``."""

@@ -27,7 +27,7 @@ import numpy as np
 from kinect_nav.config import DetectConfig
 from kinect_nav.detect.arrays import masked, nonzero2
 from kinect_nav.detect.bridge import ImageLine, bridge_gaps, fit_line
-from kinect_nav.detect.edges import canny_on_line, side_boundaries, split_by_centre
+from kinect_nav.detect.edges import canny_on_line
 from kinect_nav.detect.footpoints import face_foot_points
 from kinect_nav.detect.refine import refined_line
 from kinect_nav.detect.state import FrameState
@@ -127,7 +127,7 @@ class Bridge:
         """The foot points of the rows' faces on each side (full-resolution ROI coordinates)."""
         cfg, g = self.cfg, st.geom
         s = g.s
-        fl, fr_ = split_by_centre(*side_boundaries(st.region_a), st.centre)
+        fl, fr_ = st.split_sides(*st.region_sides("a"))
         for side, bmap in zip(SIDES, (fl, fr_)):
             v, u = face_foot_points(st.depth_s, st.height, bmap, side.value, g.small, g.mount, st.plane,
                                     cfg.floor_fine_tolerance_m, cfg.foot_max_height_m)

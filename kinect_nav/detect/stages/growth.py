@@ -15,7 +15,7 @@ import numpy as np
 
 from kinect_nav.config import DetectConfig
 from kinect_nav.detect.arrays import nonzero2
-from kinect_nav.detect.edges import corresponding_pixels, corresponding_pixels_inward, side_boundaries, split_by_centre
+from kinect_nav.detect.edges import corresponding_pixels, corresponding_pixels_inward
 from kinect_nav.detect.growth import directional_growth
 from kinect_nav.detect.stages.roots import upsample_pixels
 from kinect_nav.detect.state import FrameState
@@ -49,7 +49,7 @@ class Growth:
         # the dominant-colour region's side boundaries, split by the centre line: the guard band
         # and the bridge stage's boundary fill both use them
         if self.boundary_sides:
-            st.region_b_sides = split_by_centre(*side_boundaries(st.region_b), st.centre)
+            st.region_b_sides = st.split_sides(*st.region_sides("b"))
         if self.guard:
             k = np.ones((2 * cfg.guard_px + 1, 2 * cfg.guard_px + 1), np.uint8)
             hh, ww = canny.shape

@@ -13,7 +13,7 @@ import numpy as np
 
 from kinect_nav.config import DetectConfig
 from kinect_nav.detect.arrays import masked
-from kinect_nav.detect.regions import candidate_binary_map, dominant_binary_map, fill_holes, is_dominant
+from kinect_nav.detect.regions import dominant_binary_map, fill_holes, is_dominant, largest_component
 from kinect_nav.detect.state import FrameState
 
 
@@ -29,19 +29,20 @@ class Regions:
         cfg = self.cfg
         pidx, dom, cand = st.pidx, st.dom, st.cand
         pieces = None
+        dom_mask = is_dominant(pidx, dom)
         if self.pieces:
-            dom_mask = is_dominant(pidx, dom)
-            n_lab, labels, stats, _ = cv2.connectedComponentsWithStats((dom_mask & cand).view(np.uint8),
-                                                                       connectivity=8, ltype=cv2.CV_32S)
-            area = stats[:, cv2.CC_STAT_AREA].copy()
+            # (the labels of connectedComponentsWithStats, the areas by one bincount: cheaper)
+            n_lab, labels = cv2.connectedComponents((dom_mask & cand).view(np.uint8), connectivity=8,
+                                                    ltype=cv2.CV_32S)
+            area = np.bincount(labels.ravel(), minlength=n_lab)
             area[0] = 0
             region_a = labels == int(np.argmax(area)) if n_lab > 1 else np.zeros(cand.shape, bool)
             pieces = (n_lab, labels, area)
         else:
-            region_a = candidate_binary_map(pidx, cand, dom)
+            region_a = largest_component(dom_mask & cand)
         st.lap("candidate_map")
         keep = "largest" if self.paper else cfg.dominant_region
-        region_b = dominant_binary_map(pidx, dom, region_a, keep, exclude=st.veto)
+        region_b = dominant_binary_map(pidx, dom, region_a, keep, exclude=st.veto, dominant_mask=dom_mask)
         if pieces is not None:
             n_lab, labels, area = pieces
             if n_lab > 2:

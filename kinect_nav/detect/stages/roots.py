@@ -13,8 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from kinect_nav.config import DetectConfig
-from kinect_nav.detect.edges import (region_centre_line, root_edges, root_edges_inward, side_boundaries,
-                                    split_by_centre)
+from kinect_nav.detect.edges import region_centre_line, root_edges, root_edges_inward, side_boundaries
 from kinect_nav.detect.state import FrameState
 
 
@@ -34,12 +33,13 @@ class RootEdges:
             rl, rr = side_boundaries(st.region_b)
         elif self.kind == "inward":
             rl, rr = root_edges_inward(st.region_a, st.region_b, cfg.root_slack_px,
-                                       -(-cfg.inward_search_px // st.geom.s), at=cfg.root_at)
+                                       -(-cfg.inward_search_px // st.geom.s), at=cfg.root_at,
+                                       sides=(st.region_sides("a"), st.region_sides("b")))
         else:
             rl, rr = root_edges(st.region_a, st.region_b, slack=cfg.root_slack_px)
         if self.split:
             st.centre = region_centre_line(st.region_b if self.kind == "boundary" else st.region_a)
-            rl, rr = split_by_centre(rl, rr, st.centre)
+            rl, rr = st.split_sides(rl, rr)
         st.root_maps = (rl, rr)
         st.lap(self.name)
         st.put_debug(candidate_map=st.region_a, dominant_map=st.region_b, root_edges=rl | rr)

@@ -52,6 +52,38 @@ def _draws(seed: int, iterations: int) -> np.ndarray:
     return u
 
 
+_PAIRS: dict = {}
+
+
+def _pair_draws(seed: int, iterations: int, q: int) -> tuple[np.ndarray, np.ndarray]:
+    """The draws scaled to ``q`` ranks, ``(u * q).astype(intp)`` of each column (made once per q)."""
+    got = _PAIRS.get((seed, iterations, q))
+    if got is None:
+        u = _draws(seed, iterations)
+        got = (u[:, 0] * q).astype(np.intp), (u[:, 1] * q).astype(np.intp)
+        for a in got:
+            a.setflags(write=False)
+        if len(_PAIRS) > 4096:
+            _PAIRS.clear()
+        _PAIRS[(seed, iterations, q)] = got
+    return got
+
+
+_SPREAD: dict = {}
+
+
+def _spread(n: int, k: int) -> np.ndarray:
+    """``np.linspace(0, n - 1, k).astype(intp)``, made once per (n, k) (linspace costs ~30 us)."""
+    got = _SPREAD.get((n, k))
+    if got is None:
+        got = np.linspace(0, n - 1, k).astype(np.intp)
+        got.setflags(write=False)
+        if len(_SPREAD) > 1024:
+            _SPREAD.clear()
+        _SPREAD[(n, k)] = got
+    return got
+
+
 def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterations: int = 40,
              seed: int = 0, max_points: int = 256, slope_hint: float | None = None,
              slope_tol: float = 0.35) -> ImageLine | None:
@@ -61,10 +93,9 @@ def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterati
     n = r.size
     if n < 8 or r.max() - r.min() < 4:   # (np.ptp)
         return None
-    u = _draws(seed, iterations)
     if n > max_points:
         # an evenly spread subset (deterministic; cheaper than a random choice without replacement)
-        sel = np.linspace(0, n - 1, max_points).astype(np.intp)
+        sel = _spread(n, max_points)
         rs, cs = r[sel], c[sel]
     else:
         rs, cs = r, c
@@ -73,8 +104,9 @@ def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterati
     # through two points far apart is well determined; near pairs waste iterations)
     order = np.argsort(rs, kind="stable")
     q = max(1, int(0.4 * m))
-    i = order[(u[:, 0] * q).astype(np.intp)]
-    j = order[m - q + (u[:, 1] * q).astype(np.intp)]
+    lo, hi = _pair_draws(seed, iterations, q)
+    i = order[lo]
+    j = order[(m - q) + hi]
     ri, rj = rs[i], rs[j]
     dr = rj - ri
     good = np.abs(dr) >= 2

@@ -82,17 +82,17 @@ def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsic
     d = np.asarray(depth_m, np.float32).ravel()[flat]
     X, Y, Z = (F[0, flat] * d).astype(np.float64), (F[1, flat] * d).astype(np.float64), \
         (F[2, flat] * d).astype(np.float64)
-    keep = np.ones(flat.size, bool)
+    keep = None                   # all points (A itself: the same values and layout as A[all])
     sol = None
     A = np.stack([X, Y, np.ones(flat.size)], axis=1)
     for thr in (None, 0.04, 0.02):
         if thr is not None and sol is not None:
             keep = np.abs(Z - A @ sol) <= thr
-        if keep.sum() < 30:
+        if (flat.size if keep is None else np.count_nonzero(keep)) < 30:
             break
-        Ak = A[keep]
+        Ak, Zk = (A, Z) if keep is None else (A[keep], Z[keep])
         try:  # normal equations of the 3-parameter fit: a 3x3 solve
-            sol = np.linalg.solve(Ak.T @ Ak, Ak.T @ Z[keep])
+            sol = np.linalg.solve(Ak.T @ Ak, Ak.T @ Zk)
         except np.linalg.LinAlgError:
             sol = None
             break

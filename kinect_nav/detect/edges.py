@@ -147,7 +147,8 @@ def corresponding_pixels_inward(rows: np.ndarray, cols: np.ndarray, canny: np.nd
     c = cols[:, None] + off[None, :]
     inside = (c >= 0) & (c < w)
     cc = np.clip(c, 0, w - 1)
-    hit = (canny[rows[:, None], cc] > 0) & inside
+    # (a flat take: the same pixels as canny[rows[:, None], cc], several times cheaper)
+    hit = (np.ascontiguousarray(canny).ravel().take(cc + (rows * w)[:, None]) > 0) & inside
     anyhit = hit.any(axis=1)
     first = np.argmax(hit, axis=1)
     r = rows[anyhit]

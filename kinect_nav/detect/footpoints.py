@@ -48,16 +48,17 @@ def face_foot_points(depth: np.ndarray, height: np.ndarray, boundary: np.ndarray
     rr = np.repeat(ri, k.size)
     cc = (ci[:, None] + k[None, :]).ravel()
     ok = (cc >= 0) & (cc < w)
-    rr, cc = rr[ok], cc[ok]
-    d = depth[rr, cc]
-    z = height[rr, cc]
+    # (flat gathers: the same values as depth[rr, cc] etc., several times cheaper)
+    flat = (rr * w + cc)[ok]
+    d = np.ascontiguousarray(depth).ravel().take(flat)
+    z = np.ascontiguousarray(height).ravel().take(flat)
     face = (d > 0) & (z > np.float32(min_height_m)) & (z <= np.float32(max_height_m))
-    rr, cc, d = rr[face], cc[face], d[face].astype(np.float64)
-    if rr.size == 0:
+    flat, d = flat[face], d[face].astype(np.float64)
+    if flat.size == 0:
         return e, e
     F = world_factors(intr, mount)
-    X = F[0, rr, cc] * d
-    Y = F[1, rr, cc] * d
+    X = F[0].ravel().take(flat) * d
+    Y = F[1].ravel().take(flat) * d
     a, b, c = plane
     P = np.stack([X, Y, a * X + b * Y + c], axis=1)
     u, v, zc = world_to_pixel(P, intr, mount)

@@ -31,7 +31,8 @@ BRIGHTNESS_WEIGHT = 0.35
 def colour_features(rgb: np.ndarray) -> np.ndarray:
     """(..., 3) float32: chromaticity r, g scaled to 0..765 and brightness (R+G+B)/3 weighted."""
     x = np.asarray(rgb, np.float32)
-    s = x.sum(axis=-1, keepdims=True) + np.float32(30.0)   # dark pixels stay near grey
+    # dark pixels stay near grey; (x0 + x1) + x2 == x.sum(axis=-1) bit for bit, ~6x cheaper
+    s = ((x[..., 0] + x[..., 1]) + x[..., 2])[..., None] + np.float32(30.0)
     out = np.empty(x.shape[:-1] + (3,), np.float32)
     out[..., :2] = x[..., :2] / s * np.float32(765.0)
     out[..., 2] = (s[..., 0] - 30.0) * np.float32(BRIGHTNESS_WEIGHT / 3.0)
@@ -63,7 +64,10 @@ def refine_edge(image: np.ndarray, floor_ref: np.ndarray, line: ImageLine, side:
     cc = np.clip(cols, 0, w - 1)
     f = colour_features(image[rows[:, None], cc])                     # (n, k, 3)
     ref = colour_features(np.asarray(floor_ref, np.float32)[None, :])[0]
-    d = np.sqrt(((f - ref) ** 2).sum(axis=-1))                        # distance to the floor colour
+    sq = (f - ref) ** 2
+    # distance to the floor colour; (sq[..., 0] + sq[..., 1]) + sq[..., 2] == sq.sum(axis=-1) bit
+    # for bit (numpy reduces a 3-long axis left to right), ~6x cheaper
+    d = np.sqrt((sq[..., 0] + sq[..., 1]) + sq[..., 2])
     d = np.where(inside, d, np.float32(np.nan))
     if side == "left":   # outward = smaller column: step d[c-1] - d[c] at the first floor pixel c
         step = d[:, :-1] - d[:, 1:]

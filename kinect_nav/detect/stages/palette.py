@@ -12,7 +12,6 @@ import cv2
 import numpy as np
 
 from kinect_nav.config import DetectConfig
-from kinect_nav.detect.arrays import masked
 from kinect_nav.detect.colorspace import quant_channels
 from kinect_nav.detect.octree import color_codes, octree_quantize
 from kinect_nav.detect.regions import dominant_set
@@ -35,12 +34,13 @@ class Palette:
             st.color_q = st.color_s
         q = quant_channels(st.color_q, space, cfg.brightness_weight)
         codes = color_codes(q, cfg.octree_depth)
-        palette = octree_quantize(masked(codes, st.cand), None, cfg.octree_depth, cfg.palette_colors,
+        cand_idx = np.flatnonzero(st.cand)
+        palette = octree_quantize(codes.ravel().take(cand_idx), None, cfg.octree_depth, cfg.palette_colors,
                                   cfg.unseen_color_max_dist)
         dom = palette.dominant()
         st.pidx = palette.lut.take(codes)
         if not self.paper and cfg.dominant_merge_share > 0:
-            ccount = np.bincount(masked(st.pidx, st.cand), minlength=256)[: palette.size]
+            ccount = np.bincount(st.pidx.ravel().take(cand_idx), minlength=256)[: palette.size]
             dom_set = dominant_set(palette.means, ccount, dom, cfg.dominant_merge_share, cfg.dominant_merge_chroma)
             dom = dom if len(dom_set) == 1 else dom_set
         st.dom = dom

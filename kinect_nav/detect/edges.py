@@ -98,7 +98,8 @@ def _shift_dilate(m: np.ndarray, lo: int, hi: int) -> np.ndarray:
 
 
 def root_edges_inward(candidate_region: np.ndarray, dominant_region: np.ndarray, slack: int = 1,
-                      inward: int = 7, at: str = "colour") -> tuple[np.ndarray, np.ndarray]:
+                      inward: int = 7, at: str = "colour", sides: tuple | None = None
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """Root edges where the two regions' side boundaries may be up to ``inward`` pixels apart.
 
     The floor-height (candidate) region runs a little way up the rows' vertical
@@ -113,10 +114,11 @@ def root_edges_inward(candidate_region: np.ndarray, dominant_region: np.ndarray,
     floor-height boundary (outward of the true edge by at most the face's
     image width at the fine tolerance), from where the corresponding-edge
     search looks inward: this also finds the edge when a shaded strip along
-    the rows' base pulls the colour boundary inward.
+    the rows' base pulls the colour boundary inward.  ``sides``: the two regions'
+    ``side_boundaries`` when the caller has them.
     """
-    al, ar = side_boundaries(candidate_region)
-    bl, br = side_boundaries(dominant_region)
+    (al, ar), (bl, br) = sides if sides is not None else (side_boundaries(candidate_region),
+                                                          side_boundaries(dominant_region))
     if at == "colour":
         # left: A's boundary at column j + k, k in [-inward, slack]
         return bl & _shift_dilate(al, -inward, slack), br & _shift_dilate(ar, -slack, inward)
@@ -145,7 +147,8 @@ def corresponding_pixels_inward(rows: np.ndarray, cols: np.ndarray, canny: np.nd
     c = cols[:, None] + off[None, :]
     inside = (c >= 0) & (c < w)
     cc = np.clip(c, 0, w - 1)
-    hit = (canny[rows[:, None], cc] > 0) & inside
+    # (a flat take: the same pixels as canny[rows[:, None], cc], several times cheaper)
+    hit = (np.ascontiguousarray(canny).ravel().take(cc + (rows * w)[:, None]) > 0) & inside
     anyhit = hit.any(axis=1)
     first = np.argmax(hit, axis=1)
     r = rows[anyhit]
@@ -184,11 +187,28 @@ def split_by_centre(left: np.ndarray, right: np.ndarray, line: tuple[float, floa
     """Drop left-boundary pixels right of the centre line and right-boundary pixels left of it."""
     if line is None:
         return left, right
-    h, w = left.shape
+    is_left = centre_side_mask(left.shape, line)
+    return left & is_left, right & ~is_left
+
+
+def centre_side_mask(shape: tuple, line: tuple[float, float]) -> np.ndarray:
+    """The pixels left of the centre line col = a * row + b (bool map of ``shape``)."""
+    h, w = shape
     centre = line[0] * np.arange(h, dtype=np.float32) + np.float32(line[1])
     cols = np.arange(w, dtype=np.float32)
-    is_left = cols[None, :] < centre[:, None]
-    return left & is_left, right & ~is_left
+    return cols[None, :] < centre[:, None]
+
+
+def band_hits(image: np.ndarray, rows: np.ndarray, cols: np.ndarray, ok: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """The nonzero pixels of ``image`` at (rows[i], cols[i, k]) where ``ok[i, k]``, in (i, k)
+    order: one flat gather instead of 2-D boolean indexing (the same pixels, the same order)."""
+    h, w = image.shape
+    flat = cols + (rows * w)[:, None]
+    flat[~ok] = 0
+    img = np.ascontiguousarray(image).ravel()
+    idx = np.flatnonzero(ok & (img.take(flat) != 0))
+    return rows.take(idx // cols.shape[1]), cols.ravel().take(idx)
 
 
 def canny_on_line(canny, line, lo, hi, tol):
@@ -202,8 +222,5 @@ def canny_on_line(canny, line, lo, hi, tol):
     centre = line.col(rows)
     k = int(math.ceil(tol))
     cols = np.rint(centre).astype(np.intp)[:, None] + np.arange(-k, k + 1)[None, :]
-    rr = np.broadcast_to(rows[:, None], cols.shape)
     ok = (cols >= 0) & (cols < canny.shape[1]) & (np.abs(cols - centre[:, None]) <= tol)
-    rr, cols = rr[ok], cols[ok]
-    hit = canny[rr, cols] > 0
-    return rr[hit], cols[hit]
+    return band_hits(canny, rows, cols, ok)

@@ -14,7 +14,8 @@ import cv2
 import numpy as np
 
 from kinect_nav.config import DetectConfig
-from kinect_nav.detect.edges import corresponding_pixels, corresponding_pixels_inward, side_boundaries, split_by_centre
+from kinect_nav.detect.arrays import nonzero2
+from kinect_nav.detect.edges import corresponding_pixels, corresponding_pixels_inward
 from kinect_nav.detect.growth import directional_growth
 from kinect_nav.detect.stages.roots import upsample_pixels
 from kinect_nav.detect.state import FrameState
@@ -33,7 +34,7 @@ class Growth:
     def __call__(self, st: FrameState) -> bool:
         cfg, s, canny = self.cfg, st.geom.s, st.canny
         for side, root in zip(SIDES, st.root_maps):
-            ri, ci = np.nonzero(root)
+            ri, ci = nonzero2(root)
             fr, fc = upsample_pixels(ri, ci, s)
             if side is Side.RIGHT:
                 fc = fc + (s - 1)  # the last floor column of a right-boundary pixel's block
@@ -48,7 +49,7 @@ class Growth:
         # the dominant-colour region's side boundaries, split by the centre line: the guard band
         # and the bridge stage's boundary fill both use them
         if self.boundary_sides:
-            st.region_b_sides = split_by_centre(*side_boundaries(st.region_b), st.centre)
+            st.region_b_sides = st.split_sides(*st.region_sides("b"))
         if self.guard:
             k = np.ones((2 * cfg.guard_px + 1, 2 * cfg.guard_px + 1), np.uint8)
             hh, ww = canny.shape

@@ -34,12 +34,13 @@ class Palette:
             st.color_q = st.color_s
         q = quant_channels(st.color_q, space, cfg.brightness_weight)
         codes = color_codes(q, cfg.octree_depth)
-        palette = octree_quantize(codes[st.cand], None, cfg.octree_depth, cfg.palette_colors,
+        cand_idx = np.flatnonzero(st.cand)
+        palette = octree_quantize(codes.ravel().take(cand_idx), None, cfg.octree_depth, cfg.palette_colors,
                                   cfg.unseen_color_max_dist)
         dom = palette.dominant()
-        st.pidx = palette.lut[codes]
+        st.pidx = palette.lut.take(codes)
         if not self.paper and cfg.dominant_merge_share > 0:
-            ccount = np.bincount(st.pidx[st.cand], minlength=256)[: palette.size]
+            ccount = np.bincount(st.pidx.ravel().take(cand_idx), minlength=256)[: palette.size]
             dom_set = dominant_set(palette.means, ccount, dom, cfg.dominant_merge_share, cfg.dominant_merge_chroma)
             dom = dom if len(dom_set) == 1 else dom_set
         st.dom = dom

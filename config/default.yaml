@@ -268,7 +268,7 @@ steering:
 # the navigation loop's safety policy
 daemon:
   # below this the robot is sent STOP(low confidence); chosen from the reliability table of docs/accuracy.md (wrong steers within 1 % above it on the held-out suites) [range 0.0..1.0]
-  min_confidence: 0.4
+  min_confidence: 0.5
   # frames without a detection before STOP(corridor lost) [range 1..10000]
   lost_after_frames: 15
   # forward speed limit at full confidence [mm/s; range 0..65535]

@@ -292,7 +292,7 @@ class SteeringConfig:
 
 @dataclass(frozen=True)
 class DaemonConfig:
-    min_confidence: float = opt(0.4, "below this the robot is sent STOP(low confidence); chosen from the "
+    min_confidence: float = opt(0.5, "below this the robot is sent STOP(low confidence); chosen from the "
                                      "reliability table of docs/accuracy.md (wrong steers within 1 % above it "
                                      "on the held-out suites)", min=0.0, max=1.0)
     lost_after_frames: int = opt(15, "frames without a detection before STOP(corridor lost)", min=1, max=10000)

@@ -20,6 +20,7 @@ import math
 import cv2
 import numpy as np
 
+from kinect_nav.detect.arrays import nonzero2
 from kinect_nav.detect.bridge import ImageLine, fit_line
 from kinect_nav.detect.edges import canny_on_line, side_boundaries
 from kinect_nav.detect.regions import component_overlapping, largest_component
@@ -149,7 +150,7 @@ def boundary_lines(floor: np.ndarray, s: int, r0: int, tolerance: float = 2.0) -
         return []
     out = []
     for m, shift in zip(side_boundaries(region), (0, s - 1)):
-        ri, ci = np.nonzero(m)
+        ri, ci = nonzero2(m)
         if ri.size < 8:
             continue
         line = fit_line(ri, ci, threshold=max(1.0, tolerance / s), iterations=24, max_points=200)
@@ -180,7 +181,8 @@ def material_lines(appearance: np.ndarray, standing: np.ndarray, seed: tuple, s:
     ``appearance``: (hs, ws, 4) float32 reduced colour and texture; ``standing``: reduced
     cells whose depth stands above the floor; ``seed``: (row slice, col slice) of the floor
     the robot stands on (the corridor's material is read there); ``same_material(samples,
-    ref)``: the verification's test of one material (brightness kept, a shadow allowed).
+    ref, with_colour=True)``: the verification's test of one material (brightness kept, a
+    shadow allowed), with the mask of its colour tests alone.
     The region is the connected floor of that material through the seed; its outermost
     column per row is a boundary (holes, a hose or weeds on the path, do not count), except
     where it reaches the image's border.  A change of material at floor height (a path
@@ -194,7 +196,9 @@ def material_lines(appearance: np.ndarray, standing: np.ndarray, seed: tuple, s:
     if int(free.sum()) < 12:
         return []
     ref = np.median(win[free], axis=0)
-    same = same_material(appearance.reshape(-1, appearance.shape[2]), ref).reshape(hs, ws) & ~standing
+    # the material test and its colour tests alone (read again below), in one pass
+    same, colour_same = same_material(appearance.reshape(-1, appearance.shape[2]), ref, with_colour=True)
+    same = same.reshape(hs, ws) & ~standing
     same = cv2.morphologyEx(same.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     seed_mask = np.zeros((hs, ws), bool)
     seed_mask[seed] = True
@@ -204,8 +208,7 @@ def material_lines(appearance: np.ndarray, standing: np.ndarray, seed: tuple, s:
     # the texture is read over a window (TEXTURE_WINDOW cells), which straddles the boundary
     # near it: there the cells are judged on colour and brightness alone
     near = cv2.dilate(region.astype(np.uint8), np.ones((TEXTURE_WINDOW, TEXTURE_WINDOW), np.uint8)) > 0
-    colour_same = same_material(appearance[..., :3].reshape(-1, 3), ref[:3]).reshape(hs, ws)
-    region |= near & colour_same & ~standing
+    region |= near & colour_same.reshape(hs, ws) & ~standing
     rows = np.flatnonzero(region.any(axis=1))
     if rows.size < min_rows:
         return []

@@ -285,19 +285,31 @@ def appearance_relation(inner: np.ndarray, outer: np.ndarray) -> str:
     return _relation(_stats(inner), _stats(outer), inner.shape[1] >= 4 and outer.shape[1] >= 4)
 
 
-def _same_mask(samples: np.ndarray, ref: np.ndarray) -> np.ndarray:
+def _same_mask(samples: np.ndarray, ref: np.ndarray, with_colour: bool = False):
     """Samples (N, 3 or 4) of the reference material: its chromaticity, its brightness or darker by
-    a shadow (25-125 % of it), and (4th column) a texture contrast within TEXTURE_RATIO of it."""
-    L, c = _appearance(samples)
+    a shadow (25-125 % of it), and (4th column) a texture contrast within TEXTURE_RATIO of it.
+
+    ``with_colour``: (that mask, the mask of the colour tests alone), the second being what the
+    samples' first 3 columns against ``ref[:3]`` give.  The 3-long axes are written out column by
+    column (a reduction over a 3-long axis is ~9x slower on this numpy), in the order ``sum(axis=1)``
+    adds them, so the same values."""
     Lr, cr = _appearance(ref[None, :])
-    dc = np.abs(c - cr).sum(axis=1)
+    x0 = samples[:, 0].astype(np.float32) + 1.0
+    x1 = samples[:, 1].astype(np.float32) + 1.0
+    x2 = samples[:, 2].astype(np.float32) + 1.0
+    L = x0 + x1
+    L += x2
+    dc = np.abs(x0 / L - cr[0, 0])
+    dc += np.abs(x1 / L - cr[0, 1])
+    dc += np.abs(x2 / L - cr[0, 2])
     q = L / Lr[0]
     same = (dc < 0.06) & (q > 0.25) & (q < 1.25)
+    colour = same.copy() if with_colour else None
     if samples.shape[1] >= 4 and not _saturated(ref[:3]):
         t = (samples[:, 3] + 0.01) / (float(ref[3]) + 0.01)
-        same &= ((t < TEXTURE_RATIO * 1.5) & (t > 1.0 / (TEXTURE_RATIO * 1.5))) | \
-            (samples[:, :3].max(axis=1) >= SATURATED)
-    return same
+        sat = np.maximum(np.maximum(samples[:, 0], samples[:, 1]), samples[:, 2]) >= SATURATED
+        same &= ((t < TEXTURE_RATIO * 1.5) & (t > 1.0 / (TEXTURE_RATIO * 1.5))) | sat
+    return (same, colour) if with_colour else same
 
 
 #: the public name of the one-material test (the material proposals use it too)

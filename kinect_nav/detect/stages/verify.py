@@ -33,12 +33,16 @@ from kinect_nav.geometry import horizon_row, pixels_to_floor, world_to_pixel
 def _distinct(props, g, tol_px: float = 3.0):
     """The proposals without repeats: a line within ``tol_px`` of an earlier one at two rows of the
     floor (the first proposal wins: the paper's edges, which carry their pixels, come first)."""
-    probe = np.array([g.r0 + 0.3 * (g.intr.height - g.r0), g.intr.height - 1.0])
-    out = []
+    # (ImageLine.col's float64 arithmetic in Python floats: the same IEEE operations, without numpy's
+    # per-call cost)
+    p0, p1 = float(g.r0 + 0.3 * (g.intr.height - g.r0)), float(g.intr.height - 1.0)
+    out, cols = [], []
     for p in props:
-        c = p[0].col(probe)
-        if not any(np.all(np.abs(c - q[0].col(probe)) < tol_px) for q in out):
+        a, b = float(p[0].a), float(p[0].b)
+        c0, c1 = a * p0 + b, a * p1 + b
+        if not any(abs(c0 - q0) < tol_px and abs(c1 - q1) < tol_px for q0, q1 in cols):
             out.append(p)
+            cols.append((c0, c1))
     return out
 
 

@@ -146,7 +146,7 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
     a = np.array([p[0].a for p in proposals])
     b = np.array([p[0].b for p in proposals])
     hi = np.array([float(p[0].row_max) for p in proposals])
-    t = np.linspace(0.0, 1.0, samples)
+    t = _linspace(0.0, 1.0, samples)
     v = lo[:, None] + (hi - lo)[:, None] * t[None, :]
     u = a[:, None] * v + b[:, None]
     X, Y, ok = pixels_to_floor(u, v, maps.intr, maps.mount)
@@ -170,9 +170,9 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
     dv = maps.valid[rr, cc] & inside[..., None]
     hit = dv & (np.abs(maps.height[rr, cc]) <= np.float32(line_height_m))
     on, n_depth = [], np.zeros(n, np.int64)
-    for cols in (_INWARD_LEFT, _INWARD_RIGHT):
-        seen = dv[..., cols].any(axis=2).sum(axis=1)
-        got = hit[..., cols].any(axis=2).sum(axis=1)
+    for c1, c2 in ((1, 2), (3, 4)):     # at or inward: columns 0, 1, 2 (left) or 0, 3, 4 (right)
+        seen = (dv[..., 0] | dv[..., c1] | dv[..., c2]).sum(axis=1)
+        got = (hit[..., 0] | hit[..., c1] | hit[..., c2]).sum(axis=1)
         n_depth = np.maximum(n_depth, seen)
         on.append(np.where(seen > 0, got / np.maximum(seen, 1), 0.0))
     canny = _canny_shares(maps, u, v - maps.r0, ok)
@@ -332,6 +332,25 @@ def _saturated(rgb) -> bool:
 TEXTURE_RATIO = 1.8
 
 
+#: np.arange(n) as float64, by n (for :func:`_linspace`)
+_ARANGE: dict = {}
+
+
+def _linspace(lo, hi, n: int) -> np.ndarray:
+    """``np.linspace(lo, hi, n)`` of two floats, ``n >= 2``, by its own arithmetic (``k * step + lo``,
+    the last value ``hi``): the same values at a fraction of its cost."""
+    if n < 2:
+        return np.linspace(lo, hi, n)
+    ar = _ARANGE.get(n)
+    if ar is None:
+        ar = _ARANGE[n] = np.arange(n, dtype=np.float64)
+    lo, hi = float(lo), float(hi)
+    y = ar * ((hi - lo) / (n - 1))
+    y += lo
+    y[-1] = hi
+    return y
+
+
 # --------------------------------------------------------------------------- pairs
 
 def _floor_grid(left: FloorEdge, right: FloorEdge, y_lo: float, y_hi: float, fractions: np.ndarray,
@@ -339,13 +358,13 @@ def _floor_grid(left: FloorEdge, right: FloorEdge, y_lo: float, y_hi: float, fra
     """Floor points between the two lines (fractions across) or beyond one of them.
 
     ``outward_m`` = (side index, near, far): a strip beyond that side's line."""
-    ys = np.linspace(y_lo, y_hi, n_y)
+    ys = _linspace(y_lo, y_hi, n_y)
     xl, xr = left.x_at(ys), right.x_at(ys)
     if outward_m is None:
         X = xr[:, None] + (xl - xr)[:, None] * fractions[None, :]
     else:
         k, near, far = outward_m
-        d = np.linspace(near, far, fractions.size)
+        d = _linspace(near, far, fractions.size)
         X = (xl[:, None] + d[None, :]) if k == 0 else (xr[:, None] - d[None, :])
     Y = np.repeat(ys[:, None], X.shape[1], axis=1)
     return X.ravel(), Y.ravel()
@@ -353,8 +372,8 @@ def _floor_grid(left: FloorEdge, right: FloorEdge, y_lo: float, y_hi: float, fra
 
 def _strip(edge: FloorEdge, sign: float, y_lo: float, y_hi: float, near: float = 0.04, far: float = 0.15):
     """Floor points of a strip beside ``edge``, on the side of +X (sign 1) or -X (sign -1)."""
-    ys = np.linspace(y_lo, y_hi, 6)
-    d = np.linspace(near, far, 3)
+    ys = _linspace(y_lo, y_hi, 6)
+    d = _linspace(near, far, 3)
     X = edge.x_at(ys)[:, None] + sign * d[None, :]
     return X.ravel(), np.repeat(ys[:, None], d.size, axis=1).ravel()
 
@@ -483,7 +502,7 @@ def _inner_lines(left: FloorEdge, right: FloorEdge, geo: PairGeometry, others: S
         yo_lo, yo_hi = max(o.y_lo, y_lo), min(o.y_hi, y_hi)
         if yo_hi - yo_lo < 0.6 * (y_hi - y_lo):
             continue
-        yy = np.linspace(yo_lo, yo_hi, 5)
+        yy = _linspace(yo_lo, yo_hi, 5)
         xo, xl, xr = o.x_at(yy), left.x_at(yy), right.x_at(yy)
         margin = 0.1 * width
         if not np.all((xo < xl - margin) & (xo > xr + margin)):

@@ -77,14 +77,16 @@ class _FloorPixels:
         centre = a[:, None] * self.rows_f[None, :] + b[:, None]
         cols = np.rint(centre).astype(np.intp)[..., None] + self.offsets
         ok = (cols >= 0) & (cols < ww) & (np.abs(cols - centre[..., None]) <= self.tol)
-        flat = np.clip(cols, 0, ww - 1)
+        flat = np.minimum(np.maximum(cols, 0), ww - 1)
         flat += (self.rows * ww)[:, None]
         ok &= self.on_floor.take(flat)
         return ok, cols
 
     def of(self, mask: np.ndarray, cols: np.ndarray):
-        """(rows, cols) of one line's mask (rows, offsets)."""
-        return np.broadcast_to(self.rows[:, None], mask.shape)[mask], cols[mask]
+        """(rows, cols) of one line's mask (rows, offsets), in raster order (a ``take`` of the mask's
+        flat indices: what boolean indexing gives, ~4x cheaper on this numpy)."""
+        idx = np.flatnonzero(mask)
+        return idx // mask.shape[1], cols.reshape(-1).take(idx)
 
 
 def floor_segments(canny: np.ndarray, above_floor: np.ndarray, s: int, r0: int, *, max_lines: int = 6,

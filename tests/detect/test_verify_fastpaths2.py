@@ -45,3 +45,18 @@ def test_linspace_matches_numpy():
                 [tuple(rng.normal(0, 3, 2)) for _ in range(50)]:
             got, want = _linspace(lo, hi, n), np.linspace(lo, hi, n)
             assert got.dtype == want.dtype and np.array_equal(got, want), (lo, hi, n)
+
+
+def test_floor_pixels_of_matches_boolean_indexing():
+    from kinect_nav.detect.proposals import _FloorPixels
+    rng = np.random.default_rng(9)
+    canny = np.where(rng.random((120, 160)) < 0.1, 255, 0).astype(np.uint8)
+    above = rng.random((60, 80)) < 0.2
+    pix = _FloorPixels(canny, above, 2, 2.0)
+    a, b = rng.normal(0, 0.8, 6), rng.uniform(-20, 180, 6)
+    mask, cols = pix.masks(a, b)
+    for k in range(a.size):
+        r, c = pix.of(mask[k], cols[k])
+        want_r = np.broadcast_to(pix.rows[:, None], mask[k].shape)[mask[k]]
+        assert r.dtype == want_r.dtype and np.array_equal(r, want_r)
+        assert c.dtype == cols[k].dtype and np.array_equal(c, cols[k][mask[k]])

@@ -107,6 +107,16 @@ class PairScore:
     terms: dict
 
 
+def _at(a: np.ndarray, flat: np.ndarray) -> np.ndarray:
+    """``a[r, c]`` of a 2-D (or 3-D: per-pixel vectors) map at the flat indices ``r * width + c``: a
+    ``take`` (what the fancy index gives, ~2-3x cheaper on this numpy)."""
+    if not a.flags.c_contiguous:
+        a = np.ascontiguousarray(a)
+    if a.ndim == 2:
+        return a.reshape(-1).take(flat)
+    return a.reshape((-1,) + a.shape[2:]).take(flat, axis=0)
+
+
 def floor_edge(line: ImageLine, source: str, maps: FloorMaps, horizon_at, line_height_m: float,
                samples: int = 32, pixels=None) -> Optional[FloorEdge]:
     """Measure one image line against the floor; None where it does not reach the floor."""
@@ -167,8 +177,9 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
     ww = maps.valid.shape[1]
     cc = np.minimum(np.maximum(ci[..., None] + _OFFSETS, 0), ww - 1)
     rr = ri[..., None]
-    dv = maps.valid[rr, cc] & inside[..., None]
-    hit = dv & (np.abs(maps.height[rr, cc]) <= np.float32(line_height_m))
+    flat = rr * ww + cc
+    dv = _at(maps.valid, flat) & inside[..., None]
+    hit = dv & (np.abs(_at(maps.height, flat)) <= np.float32(line_height_m))
     on, n_depth = [], np.zeros(n, np.int64)
     for c1, c2 in ((1, 2), (3, 4)):     # at or inward: columns 0, 1, 2 (left) or 0, 3, 4 (right)
         seen = (dv[..., 0] | dv[..., c1] | dv[..., c2]).sum(axis=1)
@@ -214,7 +225,8 @@ def _canny_shares(maps: FloorMaps, u: np.ndarray, v_roi: np.ndarray, ok: np.ndar
     good = ok & (r >= 0) & (r < hh)
     r = np.minimum(np.maximum(r, 0), hh - 1)
     c = np.minimum(np.maximum(c, -tol), ww - 1 + tol) + tol
-    hitc = _canny_near(maps, tol)[r, c] & good
+    near = _canny_near(maps, tol)
+    hitc = _at(near, r * near.shape[1] + c) & good
     return np.where(good.sum(axis=1) > 0, hitc.sum(axis=1) / np.maximum(good.sum(axis=1), 1), 0.0)
 
 
@@ -415,10 +427,11 @@ def _read(maps: FloorMaps, floor_sets, over_sets, floor_z: float):
     # the floor points: the reduced maps
     ri, ci, inside = maps.cell(u[:n_floor], v[:n_floor])
     inside &= zc[:n_floor] > 0
-    col = maps.colour[ri, ci]
+    flat = ri * maps.valid.shape[1] + ci
+    col = _at(maps.colour, flat)
     if maps.texture is not None:   # appearance = colour plus texture (4th column)
-        col = np.concatenate([col.astype(np.float32), maps.texture[ri, ci][:, None]], axis=1)
-    dv, h = maps.valid[ri, ci] & inside, maps.height[ri, ci]
+        col = np.concatenate([col.astype(np.float32), _at(maps.texture, flat)[:, None]], axis=1)
+    dv, h = _at(maps.valid, flat) & inside, _at(maps.height, flat)
     floor_out, k = [], 0
     for x, _ in floor_sets:
         sl = slice(k, k + x.size)
@@ -433,7 +446,7 @@ def _read(maps: FloorMaps, floor_sets, over_sets, floor_z: float):
         r = np.rint(v[n_floor:]).astype(np.intp)
         c = np.rint(u[n_floor:]).astype(np.intp)
         ok = (r >= 0) & (r < hh) & (c >= 0) & (c < ww)
-        d = maps.depth[np.minimum(np.maximum(r, 0), hh - 1), np.minimum(np.maximum(c, 0), ww - 1)]
+        d = _at(maps.depth, np.minimum(np.maximum(r, 0), hh - 1) * ww + np.minimum(np.maximum(c, 0), ww - 1))
         seen = ok & (zo > 0) & (d > 0)
         occ = seen & (np.abs(d - zo) <= 0.06 + 0.03 * zo)
     over_out, k = [], 0

@@ -60,3 +60,13 @@ def test_floor_pixels_of_matches_boolean_indexing():
         want_r = np.broadcast_to(pix.rows[:, None], mask[k].shape)[mask[k]]
         assert r.dtype == want_r.dtype and np.array_equal(r, want_r)
         assert c.dtype == cols[k].dtype and np.array_equal(c, cols[k][mask[k]])
+
+
+def test_at_matches_fancy_indexing():
+    from kinect_nav.detect.verify import _at
+    rng = np.random.default_rng(11)
+    for a in (rng.random((30, 40)).astype(np.float32), rng.random((30, 40)) < 0.5,
+              rng.integers(0, 256, (30, 40, 3)).astype(np.uint8), rng.random((40, 30)).T):
+        r, c = rng.integers(0, 30, (7, 5)), rng.integers(0, 40, (7, 5))
+        got, want = _at(a, r * 40 + c), a[r, c]
+        assert got.dtype == want.dtype and np.array_equal(got, want)

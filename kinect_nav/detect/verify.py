@@ -107,6 +107,16 @@ class PairScore:
     terms: dict
 
 
+def _at(a: np.ndarray, flat: np.ndarray) -> np.ndarray:
+    """``a[r, c]`` of a 2-D (or 3-D: per-pixel vectors) map at the flat indices ``r * width + c``: a
+    ``take`` (what the fancy index gives, ~2-3x cheaper on this numpy)."""
+    if not a.flags.c_contiguous:
+        a = np.ascontiguousarray(a)
+    if a.ndim == 2:
+        return a.reshape(-1).take(flat)
+    return a.reshape((-1,) + a.shape[2:]).take(flat, axis=0)
+
+
 def floor_edge(line: ImageLine, source: str, maps: FloorMaps, horizon_at, line_height_m: float,
                samples: int = 32, pixels=None) -> Optional[FloorEdge]:
     """Measure one image line against the floor; None where it does not reach the floor."""
@@ -146,7 +156,7 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
     a = np.array([p[0].a for p in proposals])
     b = np.array([p[0].b for p in proposals])
     hi = np.array([float(p[0].row_max) for p in proposals])
-    t = np.linspace(0.0, 1.0, samples)
+    t = _linspace(0.0, 1.0, samples)
     v = lo[:, None] + (hi - lo)[:, None] * t[None, :]
     u = a[:, None] * v + b[:, None]
     X, Y, ok = pixels_to_floor(u, v, maps.intr, maps.mount)
@@ -167,12 +177,13 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
     ww = maps.valid.shape[1]
     cc = np.minimum(np.maximum(ci[..., None] + _OFFSETS, 0), ww - 1)
     rr = ri[..., None]
-    dv = maps.valid[rr, cc] & inside[..., None]
-    hit = dv & (np.abs(maps.height[rr, cc]) <= np.float32(line_height_m))
+    flat = rr * ww + cc
+    dv = _at(maps.valid, flat) & inside[..., None]
+    hit = dv & (np.abs(_at(maps.height, flat)) <= np.float32(line_height_m))
     on, n_depth = [], np.zeros(n, np.int64)
-    for cols in (_INWARD_LEFT, _INWARD_RIGHT):
-        seen = dv[..., cols].any(axis=2).sum(axis=1)
-        got = hit[..., cols].any(axis=2).sum(axis=1)
+    for c1, c2 in ((1, 2), (3, 4)):     # at or inward: columns 0, 1, 2 (left) or 0, 3, 4 (right)
+        seen = (dv[..., 0] | dv[..., c1] | dv[..., c2]).sum(axis=1)
+        got = (hit[..., 0] | hit[..., c1] | hit[..., c2]).sum(axis=1)
         n_depth = np.maximum(n_depth, seen)
         on.append(np.where(seen > 0, got / np.maximum(seen, 1), 0.0))
     canny = _canny_shares(maps, u, v - maps.r0, ok)
@@ -214,7 +225,8 @@ def _canny_shares(maps: FloorMaps, u: np.ndarray, v_roi: np.ndarray, ok: np.ndar
     good = ok & (r >= 0) & (r < hh)
     r = np.minimum(np.maximum(r, 0), hh - 1)
     c = np.minimum(np.maximum(c, -tol), ww - 1 + tol) + tol
-    hitc = _canny_near(maps, tol)[r, c] & good
+    near = _canny_near(maps, tol)
+    hitc = _at(near, r * near.shape[1] + c) & good
     return np.where(good.sum(axis=1) > 0, hitc.sum(axis=1) / np.maximum(good.sum(axis=1), 1), 0.0)
 
 
@@ -285,19 +297,31 @@ def appearance_relation(inner: np.ndarray, outer: np.ndarray) -> str:
     return _relation(_stats(inner), _stats(outer), inner.shape[1] >= 4 and outer.shape[1] >= 4)
 
 
-def _same_mask(samples: np.ndarray, ref: np.ndarray) -> np.ndarray:
+def _same_mask(samples: np.ndarray, ref: np.ndarray, with_colour: bool = False):
     """Samples (N, 3 or 4) of the reference material: its chromaticity, its brightness or darker by
-    a shadow (25-125 % of it), and (4th column) a texture contrast within TEXTURE_RATIO of it."""
-    L, c = _appearance(samples)
+    a shadow (25-125 % of it), and (4th column) a texture contrast within TEXTURE_RATIO of it.
+
+    ``with_colour``: (that mask, the mask of the colour tests alone), the second being what the
+    samples' first 3 columns against ``ref[:3]`` give.  The 3-long axes are written out column by
+    column (a reduction over a 3-long axis is ~9x slower on this numpy), in the order ``sum(axis=1)``
+    adds them, so the same values."""
     Lr, cr = _appearance(ref[None, :])
-    dc = np.abs(c - cr).sum(axis=1)
+    x0 = samples[:, 0].astype(np.float32) + 1.0
+    x1 = samples[:, 1].astype(np.float32) + 1.0
+    x2 = samples[:, 2].astype(np.float32) + 1.0
+    L = x0 + x1
+    L += x2
+    dc = np.abs(x0 / L - cr[0, 0])
+    dc += np.abs(x1 / L - cr[0, 1])
+    dc += np.abs(x2 / L - cr[0, 2])
     q = L / Lr[0]
     same = (dc < 0.06) & (q > 0.25) & (q < 1.25)
+    colour = same.copy() if with_colour else None
     if samples.shape[1] >= 4 and not _saturated(ref[:3]):
         t = (samples[:, 3] + 0.01) / (float(ref[3]) + 0.01)
-        same &= ((t < TEXTURE_RATIO * 1.5) & (t > 1.0 / (TEXTURE_RATIO * 1.5))) | \
-            (samples[:, :3].max(axis=1) >= SATURATED)
-    return same
+        sat = np.maximum(np.maximum(samples[:, 0], samples[:, 1]), samples[:, 2]) >= SATURATED
+        same &= ((t < TEXTURE_RATIO * 1.5) & (t > 1.0 / (TEXTURE_RATIO * 1.5))) | sat
+    return (same, colour) if with_colour else same
 
 
 #: the public name of the one-material test (the material proposals use it too)
@@ -320,6 +344,25 @@ def _saturated(rgb) -> bool:
 TEXTURE_RATIO = 1.8
 
 
+#: np.arange(n) as float64, by n (for :func:`_linspace`)
+_ARANGE: dict = {}
+
+
+def _linspace(lo, hi, n: int) -> np.ndarray:
+    """``np.linspace(lo, hi, n)`` of two floats, ``n >= 2``, by its own arithmetic (``k * step + lo``,
+    the last value ``hi``): the same values at a fraction of its cost."""
+    if n < 2:
+        return np.linspace(lo, hi, n)
+    ar = _ARANGE.get(n)
+    if ar is None:
+        ar = _ARANGE[n] = np.arange(n, dtype=np.float64)
+    lo, hi = float(lo), float(hi)
+    y = ar * ((hi - lo) / (n - 1))
+    y += lo
+    y[-1] = hi
+    return y
+
+
 # --------------------------------------------------------------------------- pairs
 
 def _floor_grid(left: FloorEdge, right: FloorEdge, y_lo: float, y_hi: float, fractions: np.ndarray,
@@ -327,13 +370,13 @@ def _floor_grid(left: FloorEdge, right: FloorEdge, y_lo: float, y_hi: float, fra
     """Floor points between the two lines (fractions across) or beyond one of them.
 
     ``outward_m`` = (side index, near, far): a strip beyond that side's line."""
-    ys = np.linspace(y_lo, y_hi, n_y)
+    ys = _linspace(y_lo, y_hi, n_y)
     xl, xr = left.x_at(ys), right.x_at(ys)
     if outward_m is None:
         X = xr[:, None] + (xl - xr)[:, None] * fractions[None, :]
     else:
         k, near, far = outward_m
-        d = np.linspace(near, far, fractions.size)
+        d = _linspace(near, far, fractions.size)
         X = (xl[:, None] + d[None, :]) if k == 0 else (xr[:, None] - d[None, :])
     Y = np.repeat(ys[:, None], X.shape[1], axis=1)
     return X.ravel(), Y.ravel()
@@ -341,8 +384,8 @@ def _floor_grid(left: FloorEdge, right: FloorEdge, y_lo: float, y_hi: float, fra
 
 def _strip(edge: FloorEdge, sign: float, y_lo: float, y_hi: float, near: float = 0.04, far: float = 0.15):
     """Floor points of a strip beside ``edge``, on the side of +X (sign 1) or -X (sign -1)."""
-    ys = np.linspace(y_lo, y_hi, 6)
-    d = np.linspace(near, far, 3)
+    ys = _linspace(y_lo, y_hi, 6)
+    d = _linspace(near, far, 3)
     X = edge.x_at(ys)[:, None] + sign * d[None, :]
     return X.ravel(), np.repeat(ys[:, None], d.size, axis=1).ravel()
 
@@ -384,10 +427,11 @@ def _read(maps: FloorMaps, floor_sets, over_sets, floor_z: float):
     # the floor points: the reduced maps
     ri, ci, inside = maps.cell(u[:n_floor], v[:n_floor])
     inside &= zc[:n_floor] > 0
-    col = maps.colour[ri, ci]
+    flat = ri * maps.valid.shape[1] + ci
+    col = _at(maps.colour, flat)
     if maps.texture is not None:   # appearance = colour plus texture (4th column)
-        col = np.concatenate([col.astype(np.float32), maps.texture[ri, ci][:, None]], axis=1)
-    dv, h = maps.valid[ri, ci] & inside, maps.height[ri, ci]
+        col = np.concatenate([col.astype(np.float32), _at(maps.texture, flat)[:, None]], axis=1)
+    dv, h = _at(maps.valid, flat) & inside, _at(maps.height, flat)
     floor_out, k = [], 0
     for x, _ in floor_sets:
         sl = slice(k, k + x.size)
@@ -402,7 +446,7 @@ def _read(maps: FloorMaps, floor_sets, over_sets, floor_z: float):
         r = np.rint(v[n_floor:]).astype(np.intp)
         c = np.rint(u[n_floor:]).astype(np.intp)
         ok = (r >= 0) & (r < hh) & (c >= 0) & (c < ww)
-        d = maps.depth[np.minimum(np.maximum(r, 0), hh - 1), np.minimum(np.maximum(c, 0), ww - 1)]
+        d = _at(maps.depth, np.minimum(np.maximum(r, 0), hh - 1) * ww + np.minimum(np.maximum(c, 0), ww - 1))
         seen = ok & (zo > 0) & (d > 0)
         occ = seen & (np.abs(d - zo) <= 0.06 + 0.03 * zo)
     over_out, k = [], 0
@@ -471,7 +515,7 @@ def _inner_lines(left: FloorEdge, right: FloorEdge, geo: PairGeometry, others: S
         yo_lo, yo_hi = max(o.y_lo, y_lo), min(o.y_hi, y_hi)
         if yo_hi - yo_lo < 0.6 * (y_hi - y_lo):
             continue
-        yy = np.linspace(yo_lo, yo_hi, 5)
+        yy = _linspace(yo_lo, yo_hi, 5)
         xo, xl, xr = o.x_at(yy), left.x_at(yy), right.x_at(yy)
         margin = 0.1 * width
         if not np.all((xo < xl - margin) & (xo > xr + margin)):

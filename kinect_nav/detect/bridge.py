@@ -55,17 +55,20 @@ def _draws(seed: int, iterations: int) -> np.ndarray:
 _PAIRS: dict = {}
 
 
-def _pair_draws(seed: int, iterations: int, q: int) -> tuple[np.ndarray, np.ndarray]:
-    """The draws scaled to ``q`` ranks, ``(u * q).astype(intp)`` of each column (made once per q)."""
-    got = _PAIRS.get((seed, iterations, q))
+def _pair_draws(seed: int, iterations: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The draws as ranks among ``m`` sorted points: ``(u * q).astype(intp)`` of the first column
+    (a rank in the lowest q = int(0.4 m)) and ``(m - q) + (u * q).astype(intp)`` of the second (a
+    rank in the highest q), made once per m."""
+    got = _PAIRS.get((seed, iterations, m))
     if got is None:
         u = _draws(seed, iterations)
-        got = (u[:, 0] * q).astype(np.intp), (u[:, 1] * q).astype(np.intp)
+        q = max(1, int(0.4 * m))
+        got = (u[:, 0] * q).astype(np.intp), (m - q) + (u[:, 1] * q).astype(np.intp)
         for a in got:
             a.setflags(write=False)
         if len(_PAIRS) > 4096:
             _PAIRS.clear()
-        _PAIRS[(seed, iterations, q)] = got
+        _PAIRS[(seed, iterations, m)] = got
     return got
 
 
@@ -91,25 +94,30 @@ def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterati
     r = np.asarray(rows, np.float64)
     c = np.asarray(cols, np.float64)
     n = r.size
-    if n < 8 or r.max() - r.min() < 4:   # (np.ptp)
+    if n < 8:
         return None
-    if n > max_points:
+    subset = n > max_points
+    if subset:
+        if r.max() - r.min() < 4:   # (np.ptp)
+            return None
         # an evenly spread subset (deterministic; cheaper than a random choice without replacement)
         sel = _spread(n, max_points)
         rs, cs = r[sel], c[sel]
+        order = np.argsort(rs, kind="stable")
     else:
         rs, cs = r, c
+        order = np.argsort(rs, kind="stable")
+        if rs[order[-1]] - rs[order[0]] < 4:   # (np.ptp: the sorted ends are the min and the max)
+            return None
     m = rs.size
     # pairs that span the edge: one point from the lower rows, one from the upper rows (a line
     # through two points far apart is well determined; near pairs waste iterations)
-    order = np.argsort(rs, kind="stable")
-    q = max(1, int(0.4 * m))
-    lo, hi = _pair_draws(seed, iterations, q)
+    lo, hi = _pair_draws(seed, iterations, m)
     i = order[lo]
-    j = order[(m - q) + hi]
-    ri, rj = rs[i], rs[j]
-    dr = rj - ri
-    good = np.abs(dr) >= 2
+    j = order[hi]
+    ri = rs[i]
+    dr = rs[j] - ri          # >= 0: j's rank is above i's
+    good = dr >= 2
     if not good.all():
         if not good.any():
             return None
@@ -127,15 +135,30 @@ def fit_line(rows: np.ndarray, cols: np.ndarray, threshold: float = 2.0, iterati
     res += b[:, None]
     np.subtract(cs, res, out=res)
     np.abs(res, out=res)
-    score = (res <= threshold).sum(axis=1)
+    hits = res <= threshold
+    score = hits.sum(axis=1, dtype=np.int32)   # (counts: exact in any integer type)
     k = int(np.argmax(score))
     ak, bk = float(a[k]), float(b[k])
-    for _ in range(2):  # least-squares refinement on the inliers
-        inl = np.abs(c - (ak * r + bk)) <= threshold
-        sol = _lsq(r[inl], c[inl])
-        if sol is None:
-            break
-        ak, bk = sol
+    # least-squares refinement on the inliers, twice.  Without a subset, the best hypothesis's
+    # row of ``hits`` is its inlier mask (the same arithmetic).  When the second mask is the
+    # first, the second solution is the first (the same inputs) and its residuals are known.
+    inl = hits[k] if not subset else np.abs(c - (ak * r + bk)) <= threshold
+    ri_, ci_ = r[inl], c[inl]
+    sol = _lsq(ri_, ci_)
+    if sol is None:
+        return _summarise(ak, bk, r, c, threshold)
+    ak, bk = sol
+    res = c - (ak * r + bk)
+    inl2 = np.abs(res) <= threshold
+    if inl2.tobytes() == inl.tobytes():
+        return _summarised(ak, bk, r, res, inl2, ri_)
+    ri_ = r[inl2]
+    sol = _lsq(ri_, c[inl2])
+    if sol is None:
+        return _summarised(ak, bk, r, res, inl2, ri_)
+    if sol == (ak, bk):   # (the line of ``res``; its own values kept, signed zeros and all)
+        return _summarised(sol[0], sol[1], r, res, inl2, ri_)
+    ak, bk = sol
     return _summarise(ak, bk, r, c, threshold)
 
 
@@ -156,11 +179,22 @@ def _lsq(r: np.ndarray, c: np.ndarray):
 def _summarise(a: float, b: float, r: np.ndarray, c: np.ndarray, threshold: float) -> ImageLine:
     res = c - (a * r + b)
     inl = np.abs(res) <= threshold
-    n_in = int(np.count_nonzero(inl))
-    if not n_in:
-        return ImageLine(a, b, int(r.size), 0, 0, 0, float("inf"))
+    return _summarised(a, b, r, res, inl, None)
+
+
+def _summarised(a: float, b: float, r: np.ndarray, res: np.ndarray, inl: np.ndarray,
+                ri: np.ndarray | None) -> ImageLine:
+    """The line's summary from its residuals ``res`` and inlier mask (``ri``: ``r[inl]`` if known)."""
+    if ri is None:
+        n_in = int(np.count_nonzero(inl))
+        if not n_in:
+            return ImageLine(a, b, int(r.size), 0, 0, 0, float("inf"))
+        ri = r[inl]
+    else:
+        n_in = int(ri.size)
+        if not n_in:
+            return ImageLine(a, b, int(r.size), 0, 0, 0, float("inf"))
     x = res[inl]
-    ri = r[inl]
     rms = float(np.sqrt(np.square(x).sum() / n_in))      # (== sqrt(mean(x ** 2)))
     return ImageLine(a, b, int(r.size), n_in, int(ri.min()), int(ri.max()), rms)
 

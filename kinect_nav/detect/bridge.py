@@ -245,18 +245,26 @@ def innermost_line(rows: np.ndarray, cols: np.ndarray, side: str, threshold: flo
             return None
         off = c - line.col(r)
         inner = off > band if side == "left" else off < -band
-        if int(inner.sum()) < min_pixels:
+        n_inner = int(inner.sum())
+        if n_inner < min_pixels:
             return line
-        cand = fit_line(r[inner], c[inner], threshold=threshold, slope_hint=slope_hint)
-        if cand is None or cand.n_inliers < min_pixels or cand.n_inliers < 0.5 * int(inner.sum()):
+        ri, ci = r[inner], c[inner]
+        # a candidate's rows are some of these pixels' rows: if they span too few rows, no
+        # candidate can be long enough (the answer of fitting it, without the fit; int() as in
+        # the candidate's row_min/row_max, monotone, so this span bounds the candidate's)
+        span = line.row_max - line.row_min
+        if int(ri.max()) - int(ri.min()) < min_span_ratio * span:
+            return line
+        cand = fit_line(ri, ci, threshold=threshold, slope_hint=slope_hint)
+        if cand is None or cand.n_inliers < min_pixels or cand.n_inliers < 0.5 * n_inner:
             return line
         # a second corridor-edge candidate is parallel to the first and long: not a bag end,
         # a stain or a shadow stub
-        span, cspan = line.row_max - line.row_min, cand.row_max - cand.row_min
+        cspan = cand.row_max - cand.row_min
         if abs(cand.a - line.a) > max_slope_diff or cspan < min_span_ratio * span:
             return line
         line = cand
-        r, c = r[inner], c[inner]
+        r, c = ri, ci
     return line
 
 

@@ -62,9 +62,9 @@ def grow(allowed: np.ndarray, seeds_r: np.ndarray, seeds_c: np.ndarray, directio
     visited = bytearray(len(buf))
     out: list[int] = []
     seeds = (np.asarray(seeds_r, np.int64) + 1) * wp + (np.asarray(seeds_c, np.int64) + 1)
-    # a seed that is itself on an allowed pixel starts a walk; seeds count as visited
-    for p in seeds.tolist():
-        visited[p] = 1
+    # a seed that is itself on an allowed pixel starts a walk; seeds count as visited (marked
+    # through a numpy view of the bytearray: one scatter instead of a Python loop)
+    np.frombuffer(visited, np.uint8)[seeds] = 1
     steps = 0
     for p in seeds.tolist():
         while steps < max_steps:

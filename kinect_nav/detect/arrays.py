@@ -24,3 +24,32 @@ def masked(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     h, w = mask.shape
     v = np.ascontiguousarray(values).reshape((h * w,) + values.shape[2:])
     return v.take(np.flatnonzero(mask), axis=0)
+
+
+def gather(a: np.ndarray, flat: np.ndarray) -> np.ndarray:
+    """``a[r, c]`` of a 2-D (or 3-D: per-pixel vectors) map at the flat indices ``r * width + c``: a
+    ``take`` (what the fancy index gives, ~2-3x cheaper on this numpy)."""
+    if not a.flags.c_contiguous:
+        a = np.ascontiguousarray(a)
+    if a.ndim == 2:
+        return a.reshape(-1).take(flat)
+    return a.reshape((-1,) + a.shape[2:]).take(flat, axis=0)
+
+
+#: np.arange(n) as float64, by n (for :func:`linspace`)
+_ARANGES: dict = {}
+
+
+def linspace(lo, hi, n: int) -> np.ndarray:
+    """``np.linspace(lo, hi, n)`` of two floats, ``n >= 2``, by its own arithmetic (``k * step + lo``,
+    the last value ``hi``): the same values at a fraction of its cost."""
+    if n < 2:
+        return np.linspace(lo, hi, n)
+    ar = _ARANGES.get(n)
+    if ar is None:
+        ar = _ARANGES[n] = np.arange(n, dtype=np.float64)
+    lo, hi = float(lo), float(hi)
+    y = ar * ((hi - lo) / (n - 1))
+    y += lo
+    y[-1] = hi
+    return y

@@ -24,6 +24,7 @@ from kinect_nav.detect.arrays import nonzero2
 from kinect_nav.detect.bridge import ImageLine, fit_line
 from kinect_nav.detect.edges import canny_on_line, side_boundaries
 from kinect_nav.detect.regions import component_overlapping, largest_component
+from kinect_nav.detect.verify import TEXTURE_WINDOW, same_material
 
 
 def _line_from_segment(x1, y1, x2, y2) -> ImageLine | None:
@@ -171,20 +172,16 @@ def _to_full(line: ImageLine, s: int, r0: int, shift: float) -> ImageLine:
                      int(line.row_max * s + s - 1 + r0), line.rms * s)
 
 
-#: the side (cells) of the window the local texture is read over (verify.local_texture's k)
-TEXTURE_WINDOW = 5
-
-
 def material_lines(appearance: np.ndarray, standing: np.ndarray, seed: tuple, s: int, r0: int,
-                   same_material, canny: np.ndarray | None = None, tolerance: float = 2.0,
+                   canny: np.ndarray | None = None, tolerance: float = 2.0,
                    min_rows: int = 10) -> list[ImageLine]:
     """The side boundaries of the floor of the corridor's own material (full-image coordinates).
 
     ``appearance``: (hs, ws, 4) float32 reduced colour and texture; ``standing``: reduced
     cells whose depth stands above the floor; ``seed``: (row slice, col slice) of the floor
-    the robot stands on (the corridor's material is read there); ``same_material(samples,
-    ref, with_colour=True)``: the verification's test of one material (brightness kept, a
-    shadow allowed), with the mask of its colour tests alone.
+    the robot stands on (the corridor's material is read there with the verification's test
+    of one material, :func:`~kinect_nav.detect.verify.same_material`: brightness kept, a
+    shadow allowed).
     The region is the connected floor of that material through the seed; its outermost
     column per row is a boundary (holes, a hose or weeds on the path, do not count), except
     where it reaches the image's border.  A change of material at floor height (a path
@@ -232,34 +229,16 @@ def material_lines(appearance: np.ndarray, standing: np.ndarray, seed: tuple, s:
     return out
 
 
-def _refit(seg: ImageLine, pixels, tolerance: float) -> ImageLine | None:
-    """Least squares on the pixels along ``seg`` (``pixels(line)`` gives them), twice (the second
-    round on the refitted line's own band): the line is a good start, so no random sampling."""
-    line = seg
-    for _ in range(2):
-        r, c = pixels(line)
-        n = int(r.size)
-        if n < 8:
-            return None
-        r = r.astype(np.float64)
-        c = c.astype(np.float64)
-        rm, cm = r.mean(), c.mean()
-        dr = r - rm
-        den = float(np.dot(dr, dr))
-        if den < 1e-9:
-            return None
-        a = float(np.dot(dr, c - cm)) / den
-        line = ImageLine(a, cm - a * rm, n, n, int(r.min()), int(r.max()),
-                         float(np.sqrt(np.mean((c - (a * r + cm - a * rm)) ** 2))))
-    return line
-
-
 def _on_canny(line: ImageLine, canny: np.ndarray, r0: int, tolerance: float) -> ImageLine | None:
     """``line`` (full image) refitted on the Canny pixels within ``tolerance`` of it over its own
     rows, where they are a third of its rows or more and the refit stays within the band."""
     lo, hi = line.row_min - r0, line.row_max - r0
     roi = ImageLine(line.a, line.b + line.a * r0, line.n, line.n_inliers, lo, hi, line.rms)
-    fit = _refit(roi, lambda ln: canny_on_line(canny, ln, lo, hi, tolerance), tolerance)
+    fit = roi
+    for _ in range(2):   # the second round on the refitted line's own band
+        fit = _fit_pixels(*canny_on_line(canny, fit, lo, hi, tolerance))
+        if fit is None:
+            return None
     if fit is None or fit.n < max(8, (hi - lo + 1) // 3):
         return None
     probe = np.array([float(lo), float(hi)])

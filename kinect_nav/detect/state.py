@@ -14,11 +14,12 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Optional
 
 import numpy as np
 
-from kinect_nav.geometry import Intrinsics, Mount, horizon_row
+from kinect_nav.geometry import Intrinsics, Mount, horizon_row, pixels_to_floor, world_to_pixel
 from kinect_nav.side import Side
 
 EMPTY = np.zeros(0, np.intp)
@@ -53,6 +54,22 @@ class FrameGeometry:
         small = roi.scaled(ws, hs) if s > 1 else roi
         line = ((h1 - h0) / max(w - 1, 1), h0) if math.isfinite(h0) and math.isfinite(h1) else (0.0, math.inf)
         return FrameGeometry(intr, small, mount, hz, r0, hs, ws, s, line)
+
+    @cached_property
+    def nearest_floor_y(self) -> Optional[float]:
+        """Y (m) of the floor seen at the bottom centre of the image, straight ahead; None where
+        that pixel does not see the floor (per geometry, computed once)."""
+        _, y, ok = pixels_to_floor(np.array([self.intr.cx]), np.array([self.intr.height - 1.0]),
+                                   self.intr, self.mount)
+        return float(y[0]) if bool(ok[0]) else None
+
+    def floor_ahead(self, ys) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(u, v, in front) of the floor points straight ahead of the sensor (X = 0) at ``ys``:
+        full-image pixel coordinates, and whether the point is in front of the camera."""
+        ys = np.asarray(ys, np.float64)
+        P = np.stack([np.zeros_like(ys), ys, np.full_like(ys, -self.mount.height_m)], axis=1)
+        u, v, zc = world_to_pixel(P, self.intr, self.mount)
+        return u, v, zc > 0
 
     def horizon_roi(self, u) -> float:
         """The horizon's ROI row at column u (the horizon is a straight image line)."""

@@ -35,6 +35,7 @@ from typing import Optional, Sequence
 import cv2
 import numpy as np
 
+from kinect_nav.detect.arrays import gather, linspace
 from kinect_nav.detect.bridge import ImageLine
 from kinect_nav.geometry import Intrinsics, Mount, pixels_to_floor, world_to_pixel
 
@@ -107,16 +108,6 @@ class PairScore:
     terms: dict
 
 
-def _at(a: np.ndarray, flat: np.ndarray) -> np.ndarray:
-    """``a[r, c]`` of a 2-D (or 3-D: per-pixel vectors) map at the flat indices ``r * width + c``: a
-    ``take`` (what the fancy index gives, ~2-3x cheaper on this numpy)."""
-    if not a.flags.c_contiguous:
-        a = np.ascontiguousarray(a)
-    if a.ndim == 2:
-        return a.reshape(-1).take(flat)
-    return a.reshape((-1,) + a.shape[2:]).take(flat, axis=0)
-
-
 def floor_edge(line: ImageLine, source: str, maps: FloorMaps, horizon_at, line_height_m: float,
                samples: int = 32, pixels=None) -> Optional[FloorEdge]:
     """Measure one image line against the floor; None where it does not reach the floor."""
@@ -156,7 +147,7 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
     a = np.array([p[0].a for p in proposals])
     b = np.array([p[0].b for p in proposals])
     hi = np.array([float(p[0].row_max) for p in proposals])
-    t = _linspace(0.0, 1.0, samples)
+    t = linspace(0.0, 1.0, samples)
     v = lo[:, None] + (hi - lo)[:, None] * t[None, :]
     u = a[:, None] * v + b[:, None]
     X, Y, ok = pixels_to_floor(u, v, maps.intr, maps.mount)
@@ -178,8 +169,8 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
     cc = np.minimum(np.maximum(ci[..., None] + _OFFSETS, 0), ww - 1)
     rr = ri[..., None]
     flat = rr * ww + cc
-    dv = _at(maps.valid, flat) & inside[..., None]
-    hit = dv & (np.abs(_at(maps.height, flat)) <= np.float32(line_height_m))
+    dv = gather(maps.valid, flat) & inside[..., None]
+    hit = dv & (np.abs(gather(maps.height, flat)) <= np.float32(line_height_m))
     on, n_depth = [], np.zeros(n, np.int64)
     for c1, c2 in ((1, 2), (3, 4)):     # at or inward: columns 0, 1, 2 (left) or 0, 3, 4 (right)
         seen = (dv[..., 0] | dv[..., c1] | dv[..., c2]).sum(axis=1)
@@ -226,7 +217,7 @@ def _canny_shares(maps: FloorMaps, u: np.ndarray, v_roi: np.ndarray, ok: np.ndar
     r = np.minimum(np.maximum(r, 0), hh - 1)
     c = np.minimum(np.maximum(c, -tol), ww - 1 + tol) + tol
     near = _canny_near(maps, tol)
-    hitc = _at(near, r * near.shape[1] + c) & good
+    hitc = gather(near, r * near.shape[1] + c) & good
     return np.where(good.sum(axis=1) > 0, hitc.sum(axis=1) / np.maximum(good.sum(axis=1), 1), 0.0)
 
 
@@ -245,7 +236,11 @@ def _appearance(rgb: np.ndarray):
     return L, x / L[:, None]
 
 
-def local_texture(rgb: np.ndarray, k: int = 5) -> np.ndarray:
+#: the side (reduced cells) of the window the local texture is read over
+TEXTURE_WINDOW = 5
+
+
+def local_texture(rgb: np.ndarray, k: int = TEXTURE_WINDOW) -> np.ndarray:
     """Local contrast of the grey level (std / mean over k x k), float32: a cast shadow scales the
     brightness and keeps it; gravel beside paving, or smooth foil beside concrete, changes it."""
     g = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY).astype(np.float32)
@@ -297,7 +292,7 @@ def appearance_relation(inner: np.ndarray, outer: np.ndarray) -> str:
     return _relation(_stats(inner), _stats(outer), inner.shape[1] >= 4 and outer.shape[1] >= 4)
 
 
-def _same_mask(samples: np.ndarray, ref: np.ndarray, with_colour: bool = False):
+def same_material(samples: np.ndarray, ref: np.ndarray, with_colour: bool = False):
     """Samples (N, 3 or 4) of the reference material: its chromaticity, its brightness or darker by
     a shadow (25-125 % of it), and (4th column) a texture contrast within TEXTURE_RATIO of it.
 
@@ -324,10 +319,6 @@ def _same_mask(samples: np.ndarray, ref: np.ndarray, with_colour: bool = False):
     return (same, colour) if with_colour else same
 
 
-#: the public name of the one-material test (the material proposals use it too)
-same_material = _same_mask
-
-
 #: what a shadow-like step (darker, same chromaticity and texture) beyond an edge is worth as evidence
 #: that the floor ends there: a cast shadow along the corridor is not an edge, a darker material may be
 SHADOW_EVIDENCE = 0.1
@@ -344,23 +335,6 @@ def _saturated(rgb) -> bool:
 TEXTURE_RATIO = 1.8
 
 
-#: np.arange(n) as float64, by n (for :func:`_linspace`)
-_ARANGE: dict = {}
-
-
-def _linspace(lo, hi, n: int) -> np.ndarray:
-    """``np.linspace(lo, hi, n)`` of two floats, ``n >= 2``, by its own arithmetic (``k * step + lo``,
-    the last value ``hi``): the same values at a fraction of its cost."""
-    if n < 2:
-        return np.linspace(lo, hi, n)
-    ar = _ARANGE.get(n)
-    if ar is None:
-        ar = _ARANGE[n] = np.arange(n, dtype=np.float64)
-    lo, hi = float(lo), float(hi)
-    y = ar * ((hi - lo) / (n - 1))
-    y += lo
-    y[-1] = hi
-    return y
 
 
 # --------------------------------------------------------------------------- pairs
@@ -370,13 +344,13 @@ def _floor_grid(left: FloorEdge, right: FloorEdge, y_lo: float, y_hi: float, fra
     """Floor points between the two lines (fractions across) or beyond one of them.
 
     ``outward_m`` = (side index, near, far): a strip beyond that side's line."""
-    ys = _linspace(y_lo, y_hi, n_y)
+    ys = linspace(y_lo, y_hi, n_y)
     xl, xr = left.x_at(ys), right.x_at(ys)
     if outward_m is None:
         X = xr[:, None] + (xl - xr)[:, None] * fractions[None, :]
     else:
         k, near, far = outward_m
-        d = _linspace(near, far, fractions.size)
+        d = linspace(near, far, fractions.size)
         X = (xl[:, None] + d[None, :]) if k == 0 else (xr[:, None] - d[None, :])
     Y = np.repeat(ys[:, None], X.shape[1], axis=1)
     return X.ravel(), Y.ravel()
@@ -384,8 +358,8 @@ def _floor_grid(left: FloorEdge, right: FloorEdge, y_lo: float, y_hi: float, fra
 
 def _strip(edge: FloorEdge, sign: float, y_lo: float, y_hi: float, near: float = 0.04, far: float = 0.15):
     """Floor points of a strip beside ``edge``, on the side of +X (sign 1) or -X (sign -1)."""
-    ys = _linspace(y_lo, y_hi, 6)
-    d = _linspace(near, far, 3)
+    ys = linspace(y_lo, y_hi, 6)
+    d = linspace(near, far, 3)
     X = edge.x_at(ys)[:, None] + sign * d[None, :]
     return X.ravel(), np.repeat(ys[:, None], d.size, axis=1).ravel()
 
@@ -428,10 +402,10 @@ def _read(maps: FloorMaps, floor_sets, over_sets, floor_z: float):
     ri, ci, inside = maps.cell(u[:n_floor], v[:n_floor])
     inside &= zc[:n_floor] > 0
     flat = ri * maps.valid.shape[1] + ci
-    col = _at(maps.colour, flat)
+    col = gather(maps.colour, flat)
     if maps.texture is not None:   # appearance = colour plus texture (4th column)
-        col = np.concatenate([col.astype(np.float32), _at(maps.texture, flat)[:, None]], axis=1)
-    dv, h = _at(maps.valid, flat) & inside, _at(maps.height, flat)
+        col = np.concatenate([col.astype(np.float32), gather(maps.texture, flat)[:, None]], axis=1)
+    dv, h = gather(maps.valid, flat) & inside, gather(maps.height, flat)
     floor_out, k = [], 0
     for x, _ in floor_sets:
         sl = slice(k, k + x.size)
@@ -446,7 +420,7 @@ def _read(maps: FloorMaps, floor_sets, over_sets, floor_z: float):
         r = np.rint(v[n_floor:]).astype(np.intp)
         c = np.rint(u[n_floor:]).astype(np.intp)
         ok = (r >= 0) & (r < hh) & (c >= 0) & (c < ww)
-        d = _at(maps.depth, np.minimum(np.maximum(r, 0), hh - 1) * ww + np.minimum(np.maximum(c, 0), ww - 1))
+        d = gather(maps.depth, np.minimum(np.maximum(r, 0), hh - 1) * ww + np.minimum(np.maximum(c, 0), ww - 1))
         seen = ok & (zo > 0) & (d > 0)
         occ = seen & (np.abs(d - zo) <= 0.06 + 0.03 * zo)
     over_out, k = [], 0
@@ -515,7 +489,7 @@ def _inner_lines(left: FloorEdge, right: FloorEdge, geo: PairGeometry, others: S
         yo_lo, yo_hi = max(o.y_lo, y_lo), min(o.y_hi, y_hi)
         if yo_hi - yo_lo < 0.6 * (y_hi - y_lo):
             continue
-        yy = _linspace(yo_lo, yo_hi, 5)
+        yy = linspace(yo_lo, yo_hi, 5)
         xo, xl, xr = o.x_at(yy), left.x_at(yy), right.x_at(yy)
         margin = 0.1 * width
         if not np.all((xo < xl - margin) & (xo > xr + margin)):
@@ -567,7 +541,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
     # one material: every strip along the corridor (a column of the grid) mostly of the corridor's
     # material; scattered weeds or debris lower every strip a little, a strip of another material
     # (foil inside the pair) empties one
-    same = _same_mask(col, ref) & inside
+    same = same_material(col, ref) & inside
     per_col = same.reshape(-1, _FRAC.size).sum(axis=0) / np.maximum(inside.reshape(-1, _FRAC.size).sum(axis=0), 1)
     seen = inside.reshape(-1, _FRAC.size).sum(axis=0) >= 2
     uniform = float(per_col[seen].min()) if seen.any() else 0.0

@@ -1,6 +1,5 @@
 """The whole detector on analytic scenes with known edges."""
 
-import dataclasses
 
 import numpy as np
 import pytest
@@ -131,4 +130,3 @@ def test_extending_edges_along_their_lines_carries_the_edge_past_a_break():
 def test_low_clutter_does_not_block_the_corridor():
     """A patch 3 cm above the floor between the edges (weeds, a hose) is off the floor plane
     but lower than detect.block_min_height_m: it does not count towards 'blocked'."""
-    from kinect_nav.recordings import default_calibration

@@ -1,6 +1,5 @@
 """Stages 1, 2, 11 of the detector: valid points, corridor candidates, floor plane, colour space."""
 
-import math
 
 import numpy as np
 import pytest

@@ -140,7 +140,6 @@ def test_mount_drift_is_measured_and_the_frame_floor_used(true_mount):
     X, Y, ok = pixels_to_floor(u, v, CAL.color, true_mount)
     assert ok.all()
     # the same rays in the calibrated frame, at the true depths
-    from kinect_nav.geometry import backproject  # noqa: F401  (documentation of the idea)
     Pt = np.stack([X, Y, np.full(3, -true_mount.height_m)], axis=1)
     cam = Pt @ true_mount.camera_to_world()          # camera frame
     Pc = cam @ calibrated.camera_to_world().T        # paper frame of the calibrated mount
@@ -190,30 +189,32 @@ def test_proposals_of_one_edge_each_are_one_corridor_steered_by_the_inner_edges(
 
 
 def test_a_thin_line_lying_on_the_path_is_not_its_edge():
-    """A hose or a painted line along the path: beyond it, the corridor's own floor comes back
-    with nothing standing on it, so the line is not the floor's end on that side."""
-    maps, _ = _maps(SimpleScene(width_m=1.3))   # the rows stand at +-0.65 m
+    """A painted strip (or a hose) along the path: just beyond its near side the material
+    differs, as beyond an edge, but 20-40 cm out the corridor's own floor comes back with
+    nothing standing on it, so the line is not the floor's end on that side."""
+    maps, _ = _maps(SimpleScene(width_m=1.5))   # the rows stand at +-0.75 m
     kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
     colour = maps.colour.copy()
-    P = np.array([[0.30, 1.2, -0.5], [0.30, 4.0, -0.5]])
-    u, v, _ = world_to_pixel(P, CAL.color, Mount())
-    for k in range(int(v[1]), int(v[0]) + 1):      # a 3 cm orange hose along X = 0.30 m
-        t = (k - v[1]) / max(v[0] - v[1], 1)
-        c = u[1] + t * (u[0] - u[1])
-        w = max(1, int(0.03 / 0.30 * abs(c - CAL.color.cx) + 1))
-        colour[k, int(c) - w:int(c) + w + 1] = (230, 120, 30)
-    hose = dataclasses.replace(maps, colour=colour)
-    real = score_pair(_edge(0.65), _edge(-0.65), hose, [], **kw)
-    on_hose = score_pair(_edge(0.28), _edge(-0.65), hose, [], **kw)
-    assert real is not None and on_hose is not None
-    assert on_hose.terms["outside"][0] < 0.5 <= real.terms["outside"][0]
+    # a 12 cm orange strip on the floor from X = 0.30 to 0.42 m, 1.2 to 4 m ahead
+    near = world_to_pixel(np.array([[0.30, 1.2, -0.5], [0.30, 4.0, -0.5]]), CAL.color, Mount())
+    far = world_to_pixel(np.array([[0.42, 1.2, -0.5], [0.42, 4.0, -0.5]]), CAL.color, Mount())
+    (un, vn, _), (uf, _, _) = near, far
+    for k in range(int(vn[1]), int(vn[0]) + 1):
+        t = (k - vn[1]) / max(vn[0] - vn[1], 1)
+        c_near, c_far = un[1] + t * (un[0] - un[1]), uf[1] + t * (uf[0] - uf[1])
+        colour[k, int(c_far):int(c_near) + 1] = (230, 120, 30)
+    strip = dataclasses.replace(maps, colour=colour)
+    real = score_pair(_edge(0.75), _edge(-0.75), strip, [], **kw)
+    on_strip = score_pair(_edge(0.29), _edge(-0.75), strip, [], **kw)
+    assert real is not None and on_strip is not None
+    assert on_strip.terms["outside"][0] < 0.5 <= real.terms["outside"][0]
 
 
 def test_material_lines_find_a_path_between_foil_at_the_same_height():
     """Grey path, white foil beside it at path height: no height step, but the floor of the
     robot's own material ends at the path's edge on each side."""
     from kinect_nav.detect.proposals import material_lines
-    from kinect_nav.detect.verify import local_texture, same_material
+    from kinect_nav.detect.verify import local_texture
     from kinect_nav.geometry import world_heights
     scene = SimpleScene(foil_m=0.35, floor_rgb=(150, 150, 150))
     mount = Mount()
@@ -223,7 +224,7 @@ def test_material_lines_find_a_path_between_foil_at_the_same_height():
     standing = (depth > 0) & (height > 0.05)
     h, w = depth.shape
     seed = (slice(h - 20, h), slice(w // 2 - 10, w // 2 + 11))
-    lines = material_lines(app, standing, seed, 1, 0, same_material)
+    lines = material_lines(app, standing, seed, 1, 0)
     assert len(lines) == 2
     for line, x in zip(sorted(lines, key=lambda ln: ln.col(400.0)), (0.45, -0.45)):
         # the path's edge X = +-0.45 m (left of the image is +X) at 2 m ahead

@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from kinect_nav.detect.verify import SATURATED, TEXTURE_RATIO, _appearance, _linspace, _saturated, same_material
+from kinect_nav.detect.arrays import gather, linspace
+from kinect_nav.detect.verify import SATURATED, TEXTURE_RATIO, _appearance, _saturated, same_material
 
 
 def _same_direct(samples, ref):
@@ -43,7 +44,7 @@ def test_linspace_matches_numpy():
     for n in (1, 2, 3, 4, 5, 6, 8, 9, 32):
         for lo, hi in [(0.0, 1.0), (0.2, 0.4), (1.5, 1.5), (-0.3, 7.1)] + \
                 [tuple(rng.normal(0, 3, 2)) for _ in range(50)]:
-            got, want = _linspace(lo, hi, n), np.linspace(lo, hi, n)
+            got, want = linspace(lo, hi, n), np.linspace(lo, hi, n)
             assert got.dtype == want.dtype and np.array_equal(got, want), (lo, hi, n)
 
 
@@ -63,10 +64,9 @@ def test_floor_pixels_of_matches_boolean_indexing():
 
 
 def test_at_matches_fancy_indexing():
-    from kinect_nav.detect.verify import _at
     rng = np.random.default_rng(11)
     for a in (rng.random((30, 40)).astype(np.float32), rng.random((30, 40)) < 0.5,
               rng.integers(0, 256, (30, 40, 3)).astype(np.uint8), rng.random((40, 30)).T):
         r, c = rng.integers(0, 30, (7, 5)), rng.integers(0, 40, (7, 5))
-        got, want = _at(a, r * 40 + c), a[r, c]
+        got, want = gather(a, r * 40 + c), a[r, c]
         assert got.dtype == want.dtype and np.array_equal(got, want)

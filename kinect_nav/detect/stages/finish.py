@@ -9,6 +9,7 @@ and, beyond the paper, followed ahead for an obstacle (:class:`ObstacleLookahead
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Optional
 
 import numpy as np
@@ -16,12 +17,18 @@ import numpy as np
 from kinect_nav.config import DetectConfig
 from kinect_nav.detect.bridge import ImageLine, fit_line
 from kinect_nav.detect.state import FrameGeometry, FrameState
-from kinect_nav.geometry import pixels_to_floor, world_to_pixel
 
 
 #: the blocked test looks at the floor up to this far ahead (the Kinect's depth range): beyond it
 #: the edge lines converge on the vanishing point and cross, which is no evidence of a blockage
 BLOCKED_RANGE_M = 6.0
+
+
+@lru_cache(maxsize=16)
+def _blocked_far_row(g: FrameGeometry) -> float:
+    """The image row of the floor BLOCKED_RANGE_M straight ahead (once per geometry)."""
+    _, v, ahead = g.floor_ahead([BLOCKED_RANGE_M])
+    return float(v[0]) if bool(ahead[0]) and np.isfinite(v[0]) else 0.0
 
 
 def corridor_blocked(off_floor: np.ndarray, left: ImageLine, right: ImageLine, r0: int, s: int,
@@ -61,16 +68,13 @@ class ObstacleLookahead:
 
     def _lookahead_rows(self, g: FrameGeometry, shape):
         h, w = shape
-        intr, mount = g.intr, g.mount
-        _, y_bottom, ok_b = pixels_to_floor(np.array([intr.cx]), np.array([h - 1.0]), intr, mount)
-        y0 = float(y_bottom[0]) if bool(ok_b[0]) else 0.5
+        y0 = g.nearest_floor_y if g.nearest_floor_y is not None else 0.5
         L = float(self.cfg.obstacle_lookahead_m)
         if L <= y0 + 0.2:
             return None
         ys = np.linspace(max(y0, 0.3), L, 16)
-        P = np.stack([np.zeros_like(ys), ys, np.full_like(ys, -mount.height_m)], axis=1)
-        _, v, zc = world_to_pixel(P, intr, mount)
-        good = (zc > 0) & np.isfinite(v) & (v >= g.r0) & (v <= h - 1)
+        _, v, ahead = g.floor_ahead(ys)
+        good = ahead & np.isfinite(v) & (v >= g.r0) & (v <= h - 1)
         if good.sum() < 2:
             return None
         return ys, np.where(good, v, float(g.r0)), good
@@ -105,16 +109,6 @@ class Finish:
         self.cfg = cfg
         self.support_band = support_band
         self.obstacle = obstacle
-        self._far_key = self._far_row = None
-
-    def _blocked_far_row(self, g: FrameGeometry, h: int) -> float:
-        """The image row of the floor BLOCKED_RANGE_M straight ahead (cached per geometry)."""
-        if self._far_key != (g, h):
-            P = np.array([[0.0, BLOCKED_RANGE_M, -g.mount.height_m]])
-            _, v, zc = world_to_pixel(P, g.intr, g.mount)
-            self._far_key = (g, h)
-            self._far_row = float(v[0]) if bool(zc[0] > 0) and np.isfinite(v[0]) else 0.0
-        return self._far_row
 
     def __call__(self, st: FrameState):
         """(edge map, [(rows, cols, n_root, line) per side], blocked, obstacle_m)."""
@@ -144,8 +138,7 @@ class Finish:
         blocked = obstacle = None
         off_floor = st.blocking if st.blocking is not None else st.veto
         if off_floor is not None and out[0][3] is not None and out[1][3] is not None:
-            blocked = corridor_blocked(off_floor, out[0][3], out[1][3], g.r0, g.s,
-                                       self._blocked_far_row(g, h))
+            blocked = corridor_blocked(off_floor, out[0][3], out[1][3], g.r0, g.s, _blocked_far_row(g))
             if self.obstacle is not None and cfg.obstacle_lookahead_m > 0:
                 obstacle = self.obstacle(off_floor, out[0][3], out[1][3], g, (h, w))
         st.lap("fit")

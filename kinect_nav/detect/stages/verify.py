@@ -26,8 +26,8 @@ from kinect_nav.detect.proposals import boundary_lines, floor_segments, material
 from kinect_nav.detect.edges import canny_on_line
 from kinect_nav.detect.state import EMPTY, FrameState
 from kinect_nav.detect.verify import (FloorMaps, choose_pair, effective_mount, floor_edges, local_texture,
-                                      mount_drift, same_floor_line, same_material, score_pair)
-from kinect_nav.geometry import horizon_row, pixels_to_floor, world_to_pixel
+                                      mount_drift, same_floor_line, score_pair)
+from kinect_nav.geometry import horizon_row
 
 
 def _distinct(props, g, tol_px: float = 3.0):
@@ -184,7 +184,7 @@ class Verify:
             return []
         app = np.concatenate([st.color_q.astype(np.float32), texture[..., None]], axis=2)
         standing = st.valid & (st.height > np.float32(cfg.block_min_height_m))
-        return [(line, "material", None) for line in material_lines(app, standing, seed, g.s, g.r0, same_material,
+        return [(line, "material", None) for line in material_lines(app, standing, seed, g.s, g.r0,
                                                                               st.canny)]
 
     def _seed(self, g):
@@ -192,12 +192,9 @@ class Verify:
         ahead of the sensor at the nearest floor the camera sees (cached per geometry)."""
         if self._seed_key != g:
             self._seed_key, self._seed_win = g, None
-            h = g.intr.height
-            _, yb, ok = pixels_to_floor(np.array([g.intr.cx]), np.array([h - 1.0]), g.intr, g.mount)
-            if bool(ok[0]):
-                P = np.array([[0.0, float(yb[0]) + 0.15, -g.mount.height_m]])
-                u, v, zc = world_to_pixel(P, g.intr, g.mount)
-                if bool(zc[0] > 0) and np.isfinite(u[0]) and np.isfinite(v[0]):
+            if g.nearest_floor_y is not None:
+                u, v, ahead = g.floor_ahead([g.nearest_floor_y + 0.15])
+                if bool(ahead[0]) and np.isfinite(u[0]) and np.isfinite(v[0]):
                     rc = int((float(v[0]) - g.r0) / g.s)
                     cc = int(float(u[0]) / g.s)
                     half_w, half_h = max(3, g.ws // 40), max(2, g.hs // 40)

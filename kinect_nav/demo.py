@@ -38,8 +38,8 @@ from kinect_nav.side import Side
 ROOT = Path(__file__).resolve().parents[1]
 #: frames of the demo drive, and every how many frames of the 30 fps `drive` scenario one is
 #: kept: 2 s of driving at 15 fps, looped by the daemon (``capture.loop``).  Rendering is most of
-#: a fresh clone's wait (about 0.5 s of CPU per frame); the daemon's detector takes ~60 ms a
-#: frame on one core (docs/performance.md), so it could not use more than ~15 fps here anyway.
+#: a fresh clone's wait (about 0.5 s of CPU per frame); the daemon's detector takes 33-50 ms a
+#: frame on one core here (docs/performance.md), so it keeps up with 15 fps and not with 30.
 #: 60 frames at 30 fps (the drive until this change) took 55-64 s on the loaded 2-core machine.
 DRIVE_FRAMES = 30
 DRIVE_EVERY = 2

@@ -46,6 +46,14 @@ def _distinct(props, g, tol_px: float = 3.0):
     return out
 
 
+def _raster(line, lo: int, hi: int, width: int, height: int):
+    """(rows, cols) of the image line's pixels from row ``lo`` to ``hi``, one per row, inside the image."""
+    rows = np.arange(max(int(lo), 0), min(int(hi), height - 1) + 1, dtype=np.intp)
+    cols = np.rint(line.a * rows + line.b).astype(np.intp)
+    keep = (cols >= 0) & (cols < width)
+    return rows[keep], cols[keep]
+
+
 #: a pair of the cheap proposals scoring this high, with no rival, is decided without the floor segments
 CLEAR_SCORE = 0.75
 
@@ -138,6 +146,12 @@ class Verify:
                 roi_line = dataclasses.replace(fe.line, b=fe.line.b + fe.line.a * r0)
                 rr, cc = canny_on_line(st.canny, roi_line, far_lo, st.canny.shape[0] - 1, cfg.bridge_tolerance_px)
                 rows, cols = rr + r0, cc
+                if rows.size < cfg.min_edge_pixels:
+                    # a verified floor line with (nearly) no image edge along it (a bench's front
+                    # over the floor beneath it, a row's foot in the shade): the line itself where it
+                    # lies on the floor is the edge
+                    rows, cols = _raster(fe.line, max(far_lo + r0, fe.line.row_min), fe.line.row_max, intr.width,
+                                         intr.height)
                 lo, hi = (int(rows.min()), int(rows.max())) if rows.size else (fe.line.row_min, fe.line.row_max)
                 line = dataclasses.replace(fe.line, n=int(rows.size), n_inliers=int(rows.size),
                                            row_min=min(lo, fe.line.row_min), row_max=max(hi, fe.line.row_max))

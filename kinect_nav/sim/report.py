@@ -45,6 +45,10 @@ class RunEnd(str, Enum):
 
 STEADY_AFTER_M = 2.0
 STUCK_LIMIT_S = 2.0
+#: a row end's final stop is the expected one only with the footprint's front this close to the rows'
+#: end or past it (the wall is then within the detector's obstacle look-ahead, 2.5 m by default); a
+#: robot that stands still farther back is stuck, not stopped for the wall
+ROW_END_WINDOW_M = 2.5
 
 
 @dataclass(frozen=True)
@@ -116,7 +120,8 @@ def measure(samples: list[dict], world: SimWorld, footprint: Footprint, dt: floa
     front = footprint.front_y(x[-1], y[-1], yaw[-1])
     final_command = samples[-1].get("command", "")
     ended_still = final_stop is not None and end == RunEnd.STOOD_STILL
-    expected = [final_stop] if (world.row_end and ended_still) else []
+    reached_end = bool(world.row_end and front >= world.scene.row_end - ROW_END_WINDOW_M)
+    expected = [final_stop] if (reached_end and ended_still) else []
     unexpected = [(b - a) * dt for a, b in stops if (a, b) not in expected]
     row_hit, wall_hit = contacts(world, footprint, x, y, yaw)
     out = {
@@ -139,7 +144,9 @@ def measure(samples: list[dict], world: SimWorld, footprint: Footprint, dt: floa
     }
     if world.row_end:
         out["final_command"] = final_command
-        out["stopped_before_wall"] = bool(ended_still and final_command.startswith("stop") and not wall_hit.any())
+        out["reached_row_end"] = reached_end
+        out["stopped_before_wall"] = bool(reached_end and ended_still and final_command.startswith("stop")
+                                          and not wall_hit.any())
         out["wall_clearance_m"] = round(world.end_wall_y - front, 3)
     return out
 

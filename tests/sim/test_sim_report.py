@@ -65,6 +65,9 @@ def test_row_end_stop_before_the_wall_is_not_stuck():
     halted = samples([0.0] * len(vs), vs)
     halted[-1]["command"] = "failsafe"              # halted by the failsafe, not a STOP: not a row end done right
     assert not measure(halted, w, Footprint(), DT, RunEnd.STOOD_STILL)["stopped_before_wall"]
+    vs = [0.0] + [0.4] * 20 + [0.0] * 30            # stands still 0.8 m into the row: stuck, not a row end
+    r = measure(samples([0.0] * len(vs), vs), w, Footprint(), DT, RunEnd.STOOD_STILL)
+    assert not r["reached_row_end"] and not r["stopped_before_wall"] and r["stuck"]
     vs = [0.0] + [0.4] * 264                        # never stops: through the wall
     r = measure(samples([0.0] * len(vs), vs), w, Footprint(), DT, RunEnd.WALL)
     assert not r["stopped_before_wall"] and r["wall_hit"] and r["collisions"] == 1

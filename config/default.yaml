@@ -256,8 +256,8 @@ steering:
   max_direction_diff_deg: 12.0
   # largest share of the area between the two edges whose depth stands above the floor (an obstacle, a wall, a row head: no corridor) [range 0.0..1.0]
   max_corridor_blocked: 0.15
-  # an estimate below this confidence is reported as not detected [range 0.0..1.0]
-  min_confidence: 0.15
+  # an estimate below this confidence is reported as not detected (replay's 'detected': well enough to steer by); the daemon's min_confidence is the same by default, so replay's detected frames are those the robot drives on [range 0.0..1.0]
+  min_confidence: 0.5
   # alpha-beta filter: position gain (1 = no smoothing) [range 0.01..1.0]
   filter_alpha: 0.7
   # alpha-beta filter: rate gain [range 0.0..1.0]

@@ -282,7 +282,9 @@ class SteeringConfig:
     max_corridor_blocked: float = opt(0.15, "largest share of the area between the two edges whose depth stands "
                                             "above the floor (an obstacle, a wall, a row head: no corridor)",
                                       min=0.0, max=1.0)
-    min_confidence: float = opt(0.15, "an estimate below this confidence is reported as not detected",
+    min_confidence: float = opt(0.5, "an estimate below this confidence is reported as not detected (replay's "
+                                     "'detected': well enough to steer by); the daemon's min_confidence is the "
+                                     "same by default, so replay's detected frames are those the robot drives on",
                                 min=0.0, max=1.0)
     filter_alpha: float = opt(0.7, "alpha-beta filter: position gain (1 = no smoothing)", min=0.01, max=1.0)
     filter_beta: float = opt(0.1, "alpha-beta filter: rate gain", min=0.0, max=1.0)

@@ -29,7 +29,11 @@ confidence threshold 0.0, 0.05 .. 0.95, the frames that a consumer requiring
 that confidence would steer by: ``detection_rate`` (detected with confidence >=
 threshold / visible frames), ``wrong_steer_rate`` among them, and
 ``false_detection_rate`` on the negative frames -- what ``daemon.min_confidence``
-is chosen from (:func:`reliability_plot` draws it).
+is chosen from (:func:`reliability_plot` draws it).  The replay behind the figures
+runs with ``steering.min_confidence`` at 0 (only the label depends on it, not the
+filter); a frame counts as detected at or above the configured
+``steering.min_confidence``, as replay's ``detected`` does, and the frames below
+it feed the table only.
 
 Targets (issue 3): detection >= 98 %, false detections <= 2 %, heading MAE <=
 1.0 deg, offset MAE <= 2 cm, edge F1 >= 0.85 in the paper's conditions.
@@ -37,6 +41,7 @@ Targets (issue 3): detection >= 98 %, false detections <= 2 %, heading MAE <=
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
@@ -80,11 +85,15 @@ class Tally:
     n_truth: int = 0
     ms: list = field(default_factory=list)
     bad: int = 0
-    #: per detected visible frame: its confidence and whether it was a wrong steer
+    #: per visible frame with both edges found (at any confidence): its confidence and whether it
+    #: was a wrong steer -- the reliability table's frames
     conf_detected: list = field(default_factory=list)
     wrong: list = field(default_factory=list)
-    #: per detected negative frame: its confidence
+    #: per negative frame with both edges found (at any confidence): its confidence
     conf_false: list = field(default_factory=list)
+    #: the confidence from which a frame counts as detected (``steering.min_confidence``): the
+    #: headline figures are those of replay's ``detected``; the table goes below it
+    min_confidence: float = 0.0
 
     def add(self, other: "Tally") -> None:
         for k in ("visible", "detected_visible", "negative", "detected_negative", "tp_pred", "n_pred",
@@ -92,6 +101,12 @@ class Tally:
             setattr(self, k, getattr(self, k) + getattr(other, k))
         for k in ("heading_err_deg", "offset_err_cm", "ms", "conf_detected", "wrong", "conf_false"):
             getattr(self, k).extend(getattr(other, k))
+        self.min_confidence = max(self.min_confidence, other.min_confidence)   # one run, one threshold
+
+    def _wrong_detected(self) -> int:
+        """The wrong steers among the detected frames (confidence >= ``min_confidence``)."""
+        conf = np.asarray(self.conf_detected, np.float64)
+        return int(np.asarray(self.wrong, bool)[conf >= self.min_confidence - 1e-9].sum())
 
     def reliability(self, thresholds: Iterable[float] = THRESHOLDS) -> list[dict]:
         """One row per confidence threshold: the frames detected with confidence >= it."""
@@ -138,8 +153,8 @@ class Tally:
             "edge_recall": r,
             "edge_f1": f1,
             "median_ms": stat(self.ms, np.median),
-            "wrong_steers": int(sum(self.wrong)),
-            "wrong_steer_rate": rate(int(sum(self.wrong)), len(self.wrong)),
+            "wrong_steers": self._wrong_detected(),
+            "wrong_steer_rate": rate(self._wrong_detected(), self.detected_visible),
         }
 
 
@@ -170,25 +185,31 @@ def _angle_diff(a: float, b: float) -> float:
 def score_frame(tally: Tally, out: dict, truth: dict, pred_edges: Optional[np.ndarray],
                 truth_edges: Optional[np.ndarray]) -> None:
     visible = bool(truth.get("corridor_visible", False))
-    detected = bool(out.get("detected", False))
+    found = bool(out.get("detected", False))        # both edges, at any confidence
+    conf = float(out.get("confidence") or 0.0)
+    detected = found and conf >= tally.min_confidence - 1e-9
     if out.get("error") is not None:
         tally.bad += 1
     elif out.get("ms") is not None:
         tally.ms.append(float(out["ms"]))
     if visible:
         tally.visible += 1
-        if detected:
-            tally.detected_visible += 1
+        if found:
             th, to = truth.get("heading_rad"), truth.get("offset_m")
             wrong = False
             if th is not None and out.get("heading_rad") is not None:
-                tally.heading_err_deg.append(math.degrees(_angle_diff(float(out["heading_rad"]), float(th))))
-                wrong |= tally.heading_err_deg[-1] > WRONG_HEADING_DEG
+                he = math.degrees(_angle_diff(float(out["heading_rad"]), float(th)))
+                wrong |= he > WRONG_HEADING_DEG
+                if detected:
+                    tally.heading_err_deg.append(he)
             if to is not None and out.get("offset_m") is not None:
-                tally.offset_err_cm.append(100.0 * abs(float(out["offset_m"]) - float(to)))
-                wrong |= tally.offset_err_cm[-1] > WRONG_OFFSET_CM
-            tally.conf_detected.append(float(out.get("confidence") or 0.0))
+                oe = 100.0 * abs(float(out["offset_m"]) - float(to))
+                wrong |= oe > WRONG_OFFSET_CM
+                if detected:
+                    tally.offset_err_cm.append(oe)
+            tally.conf_detected.append(conf)
             tally.wrong.append(wrong)
+            tally.detected_visible += int(detected)
         if truth_edges is not None:
             pe = pred_edges if pred_edges is not None else np.zeros_like(truth_edges)
             a, b, c, d = edge_match_counts(pe, truth_edges)
@@ -199,8 +220,8 @@ def score_frame(tally: Tally, out: dict, truth: dict, pred_edges: Optional[np.nd
     else:
         tally.negative += 1
         tally.detected_negative += int(detected)
-        if detected:
-            tally.conf_false.append(float(out.get("confidence") or 0.0))
+        if found:
+            tally.conf_false.append(conf)
 
 
 # --------------------------------------------------------------------------- suite
@@ -270,7 +291,9 @@ def _read_label_png(path: Path) -> Optional[np.ndarray]:
 def evaluate_recording(entry: Entry, config: Config, replay_dir: Optional[Path] = None) -> Tally:
     """Replay one recording (or read its replay output from replay_dir/<name>.jsonl) and score it."""
     truth_rows = {int(t["frame"]): t for t in _read_jsonl(entry.path / "truth.jsonl")}
-    tally = Tally()
+    # replay's detected is the estimate at or above steering.min_confidence; the frames below it
+    # are replayed too (the same filter, only the label differs) for the reliability table
+    tally = Tally(min_confidence=config.steering.min_confidence)
     if replay_dir is not None:
         jl = Path(replay_dir) / f"{entry.name}.jsonl"
         if not jl.is_file():
@@ -297,8 +320,9 @@ def evaluate_recording(entry: Entry, config: Config, replay_dir: Optional[Path] 
         te = _read_label_png(entry.path / "truth" / f"{res.index:06d}.png") if t.get("corridor_visible") else None
         score_frame(tally, res.to_json(), t, res.edges, te)
 
+    every = dataclasses.replace(config, steering=dataclasses.replace(config.steering, min_confidence=0.0))
     with tempfile.TemporaryDirectory(prefix="kinect-nav-eval-") as tmp:
-        replay(entry.path, config, Path(tmp) / "out.jsonl", progress=False, on_result=on_result)
+        replay(entry.path, every, Path(tmp) / "out.jsonl", progress=False, on_result=on_result)
     return tally
 
 

@@ -171,6 +171,24 @@ def floor_line(line, calib: Calibration, image_h: int, horizon: float) -> Option
                      line.n_inliers / max(line.n, 1))
 
 
+#: the verification's one-material share (``uniform``: the least share of the corridor's own
+#: material over the strips along the pair) at and above which it takes nothing from the confidence
+ONE_MATERIAL_FULL = 0.9
+
+
+def one_material_factor(terms: Optional[dict]) -> float:
+    """What the inside's one-material share says of a pair: ``sqrt(min(1, uniform / 0.9))``, 1.0 for
+    a pair that was not verified (``terms`` None).
+
+    The pair's score only falls below a share of 0.6; between 0.6 and 0.9 a strip along the
+    corridor is partly of another surface (a band of other pavers, a sunlit strip, the foil between
+    the path and the row), which is where an edge placed on that strip's boundary steers 10-15 cm
+    off.  Chosen on the tuning data of docs/accuracy.md (round 4)."""
+    if not terms or "uniform" not in terms:
+        return 1.0
+    return math.sqrt(min(1.0, max(0.0, float(terms["uniform"])) / ONE_MATERIAL_FULL))
+
+
 def _ramp(x: float, lo: float, hi: float) -> float:
     """0 at lo, 1 at hi (linear, clipped)."""
     if hi <= lo:
@@ -365,7 +383,7 @@ class Steering:
         f_w = min(_ramp(width, wmin, wmin + margin), 1.0 - _ramp(width, wmax - margin, wmax))
         f_fit = min(_ramp(L.inlier_ratio, 0.15, 0.5), _ramp(R.inlier_ratio, 0.15, 0.5))
         conf = f_len * f_dir * f_w * (0.4 + 0.6 * f_fit)  # a ragged (leafy) edge is still an edge
-        conf *= det.score  # the pair's verification in the floor plane
+        conf *= det.score * one_material_factor(det.pair_terms)  # the pair's verification in the floor plane
         est = Estimate(True, heading, offset, conf, width, raw_heading_rad=heading, raw_offset_m=offset,
                        left=L, right=R)
         if width <= 0 or ddir > cfg.max_direction_diff_deg or not (wmin <= width <= wmax):

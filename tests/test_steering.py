@@ -110,7 +110,8 @@ def test_filter_smooths_noise():
 
 
 def test_bounded_hold_from_one_edge():
-    cfg = load_config(None).steering
+    # the hold itself, below the default threshold (a held estimate is at reduced confidence)
+    cfg = load_config(None, ["steering.min_confidence=0.15"]).steering
     st = Steering(cfg, CAL)
     for i in range(5):
         st.update(_det(_line_through(0.45, 0), _line_through(-0.45, 0)), timestamp=i / 30)

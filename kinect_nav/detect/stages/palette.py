@@ -12,8 +12,8 @@ import cv2
 import numpy as np
 
 from kinect_nav.config import DetectConfig
-from kinect_nav.detect.colorspace import quant_channels
-from kinect_nav.detect.octree import color_codes, octree_quantize
+from kinect_nav.detect.colorspace import quant_codes
+from kinect_nav.detect.octree import octree_quantize
 from kinect_nav.detect.regions import dominant_set
 from kinect_nav.detect.state import FrameState
 
@@ -32,8 +32,7 @@ class Palette:
             st.color_q = cv2.blur(st.color_s, (cfg.color_blur_px, cfg.color_blur_px))
         else:
             st.color_q = st.color_s
-        q = quant_channels(st.color_q, space, cfg.brightness_weight)
-        codes = color_codes(q, cfg.octree_depth)
+        codes = quant_codes(st.color_q, space, cfg.brightness_weight, cfg.octree_depth)
         cand_idx = np.flatnonzero(st.cand)
         palette = octree_quantize(codes.ravel().take(cand_idx), None, cfg.octree_depth, cfg.palette_colors,
                                   cfg.unseen_color_max_dist)

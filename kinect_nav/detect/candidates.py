@@ -79,9 +79,10 @@ def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsic
     if flat.size > max_points:
         flat = flat[:: int(np.ceil(flat.size / max_points))]
     F = world_factors(intr, mount).reshape(3, -1)
-    d = np.asarray(depth_m, np.float32).ravel()[flat]
-    X, Y, Z = (F[0, flat] * d).astype(np.float64), (F[1, flat] * d).astype(np.float64), \
-        (F[2, flat] * d).astype(np.float64)
+    # (flat takes and boolean compress: the same values as the fancy indices, several times cheaper)
+    d = np.asarray(depth_m, np.float32).ravel().take(flat)
+    X, Y, Z = (F[0].take(flat) * d).astype(np.float64), (F[1].take(flat) * d).astype(np.float64), \
+        (F[2].take(flat) * d).astype(np.float64)
     keep = None                   # all points (A itself: the same values and layout as A[all])
     sol = None
     A = np.stack([X, Y, np.ones(flat.size)], axis=1)
@@ -90,7 +91,7 @@ def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsic
             keep = np.abs(Z - A @ sol) <= thr
         if (flat.size if keep is None else np.count_nonzero(keep)) < 30:
             break
-        Ak, Zk = (A, Z) if keep is None else (A[keep], Z[keep])
+        Ak, Zk = (A, Z) if keep is None else (A.compress(keep, axis=0), Z.compress(keep))
         try:  # normal equations of the 3-parameter fit: a 3x3 solve
             sol = np.linalg.solve(Ak.T @ Ak, Ak.T @ Zk)
         except np.linalg.LinAlgError:

@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 
+from kinect_nav.detect.arrays import unique_ints
+
 
 def side_boundaries(region: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Left and right boundary pixels of a region (bool maps).
@@ -68,7 +70,7 @@ def corresponding_pixels(rows: np.ndarray, cols: np.ndarray, canny: np.ndarray, 
     ok = (c >= 0) & (c < w) & (r >= 0) & (r < h)
     flat = r[ok] * w + c[ok]
     flat = flat[canny.ravel()[flat] > 0]
-    flat = np.unique(flat)
+    flat = unique_ints(flat)
     return (flat // w).astype(np.intp), (flat % w).astype(np.intp)
 
 
@@ -153,8 +155,20 @@ def corresponding_pixels_inward(rows: np.ndarray, cols: np.ndarray, canny: np.nd
     first = np.argmax(hit, axis=1)
     r = rows[anyhit]
     cs = cc[anyhit, first[anyhit]]
-    flat = np.unique(r * w + cs)
+    flat = unique_ints(r * w + cs)
     return (flat // w).astype(np.intp), (flat % w).astype(np.intp)
+
+
+_ARANGE32: dict = {}
+
+
+def _aranges_f32(n: int) -> np.ndarray:
+    """``np.arange(n, dtype=np.float32)``, made once per n (read-only)."""
+    a = _ARANGE32.get(n)
+    if a is None:
+        a = _ARANGE32[n] = np.arange(n, dtype=np.float32)
+        a.setflags(write=False)
+    return a
 
 
 def region_centre_line(region: np.ndarray) -> tuple[float, float] | None:
@@ -165,16 +179,22 @@ def region_centre_line(region: np.ndarray) -> tuple[float, float] | None:
     notch or hole in a region (whose sides also have left and right
     boundaries) from feeding the wrong edge.  None without 3 rows of support.
     """
-    r = np.asarray(region, bool)
-    n = r.sum(axis=1).astype(np.float64)
+    r = np.ascontiguousarray(region, bool)
+    h, w = r.shape
+    # pixels per row, and the sum of their columns: integers, exact in float32 in any order (the
+    # same values as a per-row float32 product on the rows kept; one pass over the map)
+    r32 = r.view(np.uint8).astype(np.float32)
+    n = cv2.reduce(r32, 1, cv2.REDUCE_SUM).ravel().astype(np.float64)
     rows = np.flatnonzero(n >= 2)
     if rows.size < 3:
         return None
-    cols = np.arange(r.shape[1], dtype=np.float64)
-    mean = (r[rows].astype(np.float32) @ cols.astype(np.float32)) / n[rows]
-    wts = n[rows]
-    rm = np.average(rows, weights=wts)
-    cm = np.average(mean, weights=wts)
+    colsum = (r32 @ _aranges_f32(w)).take(rows)
+    wts = n.take(rows)
+    mean = colsum / wts
+    # (np.average's arithmetic, without its checks)
+    scl = wts.sum()
+    rm = np.multiply(rows, wts, dtype=np.float64).sum() / scl
+    cm = np.multiply(mean, wts, dtype=np.float64).sum() / scl
     var = np.sum(wts * (rows - rm) ** 2)
     if var <= 0:
         return 0.0, float(cm)

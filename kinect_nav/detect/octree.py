@@ -38,6 +38,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from kinect_nav.detect.arrays import unique_ints
+
 NO_COLOR = 255
 _SPREAD_CACHE: dict = {}
 _LUT16_CACHE: dict = {}
@@ -140,7 +142,7 @@ def reduce_counts(counts_leaf: np.ndarray, depth: int, max_leaves: int, nonzero:
     level = depth
     while prefixes.size > max_leaves and level > 1:  # the root is never a leaf
         # all leaves are at `level`; their parents are the nodes of level - 1
-        parents, first = np.unique(prefixes >> 3, return_index=True)
+        parents = unique_ints(prefixes >> 3)
         inverse = np.searchsorted(parents, prefixes >> 3)
         pcount = np.bincount(inverse, weights=counts, minlength=parents.size).astype(np.int64)
         nchild = np.bincount(inverse, minlength=parents.size)

@@ -33,6 +33,16 @@ def component_overlapping(mask: np.ndarray, reference: np.ndarray | None, connec
     return labels == 1 + int(np.argmax(area[1:]))
 
 
+def select_labels(labels: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """``keep[labels]``: the bool map of the pixels whose label is kept (``keep``: one bool per
+    label).  One cv2.LUT pass when the labels fit a byte (~5x cheaper), else a flat take."""
+    if keep.size <= 256:
+        lut = np.zeros(256, np.uint8)
+        lut[: keep.size] = keep
+        return cv2.LUT(labels.astype(np.uint8), lut).view(bool)
+    return keep.take(labels)
+
+
 def is_dominant(palette_index: np.ndarray, dominant) -> np.ndarray:
     """Pixels whose palette index is the dominant colour (an int) or one of a set of them."""
     if np.isscalar(dominant):
@@ -109,11 +119,9 @@ def fill_holes(mask: np.ndarray) -> np.ndarray:
     hole in the dominant-colour region, and every hole has left and right
     boundaries of its own, which are not corridor edges.
     """
-    m = np.asarray(mask, bool)
-    h, w = m.shape
-    pad = np.zeros((h + 2, w + 2), np.uint8)
-    pad[1:-1, 1:-1] = m
-    ff = pad.copy()
-    flood_mask = np.zeros((h + 4, w + 4), np.uint8)
-    cv2.floodFill(ff, flood_mask, (0, 0), 2, flags=4)
-    return (ff[1:-1, 1:-1] != 2)
+    m = np.ascontiguousarray(mask, bool)
+    # the region padded by one background pixel all round, flooded from a corner (no flood mask:
+    # ~3x cheaper than with an all-zero one, the same fill)
+    ff = cv2.copyMakeBorder(m.view(np.uint8), 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+    cv2.floodFill(ff, None, (0, 0), 2, flags=4)
+    return ff[1:-1, 1:-1] != 2

@@ -27,3 +27,68 @@ def test_quant_codes_other_spaces_take_the_direct_path():
     np.testing.assert_array_equal(quant_codes(img, "rgb", 0.25, 4), color_codes(quant_channels(img, "rgb"), 4))
     np.testing.assert_array_equal(quant_codes(img, "chroma", 0.25, 6),
                                   color_codes(quant_channels(img, "chroma", 0.25), 6))
+
+
+def test_unique_ints_is_np_unique():
+    from kinect_nav.detect.arrays import unique_ints
+
+    rng = np.random.default_rng(3)
+    for n in (0, 1, 2, 7, 600):
+        x = rng.integers(0, 50, n)
+        got = unique_ints(x)
+        assert got.dtype == np.unique(x).dtype
+        np.testing.assert_array_equal(got, np.unique(x))
+
+
+def test_select_labels_is_fancy_index():
+    from kinect_nav.detect.regions import select_labels
+
+    rng = np.random.default_rng(4)
+    for n in (2, 5, 256, 257, 1000):
+        labels = rng.integers(0, n, (40, 60)).astype(np.int32)
+        keep = rng.random(n) < 0.5
+        got = select_labels(labels, keep)
+        assert got.dtype == bool
+        np.testing.assert_array_equal(got, keep[labels])
+
+
+def _centre_line_direct(region):
+    """The centre line as first written (np.average, per-row float32 products)."""
+    r = np.asarray(region, bool)
+    n = r.sum(axis=1).astype(np.float64)
+    rows = np.flatnonzero(n >= 2)
+    if rows.size < 3:
+        return None
+    cols = np.arange(r.shape[1], dtype=np.float64)
+    mean = (r[rows].astype(np.float32) @ cols.astype(np.float32)) / n[rows]
+    wts = n[rows]
+    rm = np.average(rows, weights=wts)
+    cm = np.average(mean, weights=wts)
+    var = np.sum(wts * (rows - rm) ** 2)
+    if var <= 0:
+        return 0.0, float(cm)
+    a = float(np.sum(wts * (rows - rm) * (mean - cm)) / var)
+    return a, float(cm - a * rm)
+
+
+def test_region_centre_line_and_fill_holes_as_direct():
+    import cv2
+
+    from kinect_nav.detect.edges import region_centre_line
+    from kinect_nav.detect.regions import fill_holes
+
+    rng = np.random.default_rng(5)
+    for k in range(20):
+        m = np.zeros((120, 320), np.uint8)
+        pts = np.array([[rng.integers(0, 320), 119], [rng.integers(100, 220), rng.integers(0, 60)],
+                        [rng.integers(0, 320), 119]], np.int32)
+        cv2.fillPoly(m, [pts], 1)
+        m[rng.random(m.shape) < 0.02] ^= 1
+        reg = m.view(bool)
+        assert region_centre_line(reg) == _centre_line_direct(reg)
+        # holes: background not connected to the border (the first version: pad, a zero flood mask)
+        pad = np.zeros((122, 322), np.uint8)
+        pad[1:-1, 1:-1] = reg
+        cv2.floodFill(pad, np.zeros((124, 324), np.uint8), (0, 0), 2, flags=4)
+        np.testing.assert_array_equal(fill_holes(reg), pad[1:-1, 1:-1] != 2)
+    assert region_centre_line(np.zeros((10, 10), bool)) is None

@@ -13,7 +13,8 @@ import numpy as np
 
 from kinect_nav.config import DetectConfig
 from kinect_nav.detect.arrays import masked
-from kinect_nav.detect.regions import dominant_binary_map, fill_holes, is_dominant, largest_component
+from kinect_nav.detect.regions import (dominant_binary_map, fill_holes, is_dominant, largest_component,
+                                      select_labels)
 from kinect_nav.detect.state import FrameState
 
 
@@ -49,7 +50,7 @@ class Regions:
                 inside = np.bincount(masked(labels, region_b), minlength=n_lab) > 0
                 keep_lab = inside & (area >= max(1.0, cfg.candidate_piece_share * float(area.max())))
                 keep_lab[0] = False
-                region_a = keep_lab[labels]
+                region_a = select_labels(labels, keep_lab)
         if not self.paper:
             region_a = fill_holes(region_a)
             region_b = fill_holes(region_b)

@@ -262,12 +262,30 @@ _CAM_TO_RFU = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 _RFU_TO_PAPER = np.diag([-1.0, 1.0, 1.0])
 
 
+_C2W: dict = {}
+
+
 def _camera_to_world(tilt_down_deg: float, roll_deg: float) -> np.ndarray:
+    """The rotation of :meth:`Mount.camera_to_world`, made once per pair of angles (read-only):
+    the detector asks for it several times a frame.  (Keyed with the angles' signs: -0.0 and 0.0
+    are equal keys but give matrices with differently signed zeros.)"""
+    key = (tilt_down_deg, roll_deg, math.copysign(1.0, tilt_down_deg), math.copysign(1.0, roll_deg))
+    got = _C2W.get(key)
+    if got is None:
+        if len(_C2W) > 256:
+            _C2W.clear()
+        got = _C2W[key] = _camera_to_world_made(tilt_down_deg, roll_deg)
+    return got
+
+
+def _camera_to_world_made(tilt_down_deg: float, roll_deg: float) -> np.ndarray:
     # In the right-handed (right, forward, up) frame: tilting down by t is a
     # rotation of -t about the right axis; rolling the left side up by r is a
     # rotation of +r about the (tilted) forward axis, composed intrinsically.
     R = _rot_x(-math.radians(tilt_down_deg)) @ _rot_y(math.radians(roll_deg))
-    return _RFU_TO_PAPER @ R @ _CAM_TO_RFU
+    out = _RFU_TO_PAPER @ R @ _CAM_TO_RFU
+    out.setflags(write=False)
+    return out
 
 
 def backproject(depth_m: np.ndarray, intr: Intrinsics) -> np.ndarray:

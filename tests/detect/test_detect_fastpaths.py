@@ -92,3 +92,16 @@ def test_region_centre_line_and_fill_holes_as_direct():
         cv2.floodFill(pad, np.zeros((124, 324), np.uint8), (0, 0), 2, flags=4)
         np.testing.assert_array_equal(fill_holes(reg), pad[1:-1, 1:-1] != 2)
     assert region_centre_line(np.zeros((10, 10), bool)) is None
+
+
+def test_upsample_mask_is_nearest_resize():
+    import cv2
+
+    from kinect_nav.detect.stages.growth import upsample_mask
+
+    rng = np.random.default_rng(6)
+    for s in (1, 2, 3):
+        m = (rng.random((13, 17)) < 0.4).astype(np.uint8)
+        got = upsample_mask(m, s)
+        assert got.dtype == np.uint8 and got.flags.c_contiguous
+        np.testing.assert_array_equal(got, cv2.resize(m, (17 * s, 13 * s), interpolation=cv2.INTER_NEAREST) * 255)

@@ -22,6 +22,17 @@ from kinect_nav.detect.state import FrameState
 from kinect_nav.side import SIDES, Side
 
 
+def upsample_mask(m: np.ndarray, s: int) -> np.ndarray:
+    """A 0/1 uint8 map of the reduced grid as a 0/255 map of the full grid, each cell an s x s block
+    (what ``cv2.resize(m, None, fx=s, fy=s, interpolation=cv2.INTER_NEAREST) * 255`` gives).  For
+    s = 2 each value becomes two equal bytes of one uint16 (0 or 0xffff) and each row is repeated:
+    ~8x cheaper than the resize."""
+    if s == 2:
+        return np.repeat(m.astype(np.uint16) * np.uint16(0xFFFF), 2, axis=0).view(np.uint8)
+    h, w = m.shape
+    return cv2.resize(m, (w * s, h * s), interpolation=cv2.INTER_NEAREST) * np.uint8(255)
+
+
 class Growth:
     name = "growth"
 
@@ -54,11 +65,11 @@ class Growth:
             k = np.ones((2 * cfg.guard_px + 1, 2 * cfg.guard_px + 1), np.uint8)
             hh, ww = canny.shape
             for work, g in zip(st.sides, st.region_b_sides):
-                g = cv2.dilate(g.view(np.uint8), k)
-                g = cv2.resize(g, (st.geom.ws * s, st.geom.hs * s), interpolation=cv2.INTER_NEAREST)
+                g = upsample_mask(cv2.dilate(g.view(np.uint8), k), s)    # 0 / 255, full resolution
                 if g.shape != (hh, ww):
                     g = cv2.copyMakeBorder(g, 0, hh - g.shape[0], 0, ww - g.shape[1], cv2.BORDER_REPLICATE)
-                work.allowed = cv2.bitwise_and(canny, canny, mask=g)
+                # (canny is 0 / 255: its AND with a 0 / 255 mask is the masked copy, cheaper)
+                work.allowed = cv2.bitwise_and(canny, g)
         st.lap("guard")
         for side in SIDES:
             work = st.side(side)

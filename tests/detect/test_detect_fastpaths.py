@@ -105,3 +105,18 @@ def test_upsample_mask_is_nearest_resize():
         got = upsample_mask(m, s)
         assert got.dtype == np.uint8 and got.flags.c_contiguous
         np.testing.assert_array_equal(got, cv2.resize(m, (17 * s, 13 * s), interpolation=cv2.INTER_NEAREST) * 255)
+
+
+def test_masked_mean_is_numpy_mean():
+    from kinect_nav.detect.stages.bridge import masked_mean
+
+    rng = np.random.default_rng(8)
+    img = rng.integers(0, 256, (120, 320, 3)).astype(np.uint8)
+    for share in (0.0, 0.001, 0.3, 1.0):
+        mask = rng.random((120, 320)) < share
+        got = masked_mean(img, mask)
+        if not mask.any():
+            assert got is None
+            continue
+        ref = img[mask].mean(axis=0)
+        assert got.dtype == ref.dtype and got.tobytes() == ref.tobytes()

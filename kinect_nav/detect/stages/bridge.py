@@ -25,13 +25,25 @@ import cv2
 import numpy as np
 
 from kinect_nav.config import DetectConfig
-from kinect_nav.detect.arrays import masked, nonzero2
+from kinect_nav.detect.arrays import nonzero2
 from kinect_nav.detect.bridge import ImageLine, bridge_gaps, fit_line
 from kinect_nav.detect.edges import canny_on_line
 from kinect_nav.detect.footpoints import face_foot_points
 from kinect_nav.detect.refine import refined_line
 from kinect_nav.detect.state import FrameState
 from kinect_nav.side import SIDES
+
+
+def masked_mean(image: np.ndarray, mask: np.ndarray):
+    """``image[mask].mean(axis=0)`` of a uint8 (H, W, 3) image (float64 per channel), None for an
+    empty mask.  The channel sums are integers, exact in float64 in any order, so the masked sums of
+    OpenCV divided by the count are numpy's mean bit for bit, without gathering the pixels."""
+    m = np.ascontiguousarray(mask).view(np.uint8)
+    n = cv2.countNonZero(m)
+    if not n:
+        return None
+    sums = cv2.sumElems(cv2.bitwise_and(image, image, mask=m))
+    return np.array(sums[:3], np.float64) / n
 
 
 class Bridge:
@@ -81,7 +93,7 @@ class Bridge:
                 if line is not None and full and cfg.refine_edges and refined is None:
                     if blur_full is None:
                         blur_full = cv2.blur(st.color_roi, (3, 3))
-                        floor_ref = masked(st.color_q, st.region_a).mean(axis=0) if st.region_a.any() else None
+                        floor_ref = masked_mean(st.color_q, st.region_a)
                     if floor_ref is not None:
                         refined = refined_line(blur_full, floor_ref, line, side.value, cfg.refine_window_px,
                                                cfg.refine_min_step, cfg.bridge_tolerance_px, cfg.min_edge_pixels)

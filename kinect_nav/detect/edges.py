@@ -21,8 +21,9 @@ def side_boundaries(region: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     r = np.asarray(region, bool)
     left = np.zeros_like(r)
     right = np.zeros_like(r)
-    left[:, 1:] = r[:, 1:] & ~r[:, :-1]
-    right[:, :-1] = r[:, :-1] & ~r[:, 1:]
+    # (a & ~b of bools is a > b: one ufunc into the output, no temporaries)
+    np.greater(r[:, 1:], r[:, :-1], out=left[:, 1:])
+    np.greater(r[:, :-1], r[:, 1:], out=right[:, :-1])
     return left, right
 
 
@@ -148,7 +149,7 @@ def corresponding_pixels_inward(rows: np.ndarray, cols: np.ndarray, canny: np.nd
     off = d if side == "left" else -d
     c = cols[:, None] + off[None, :]
     inside = (c >= 0) & (c < w)
-    cc = np.clip(c, 0, w - 1)
+    cc = np.minimum(np.maximum(c, 0), w - 1)     # (np.clip of ints, without its wrapper's cost)
     # (a flat take: the same pixels as canny[rows[:, None], cc], several times cheaper)
     hit = (np.ascontiguousarray(canny).ravel().take(cc + (rows * w)[:, None]) > 0) & inside
     anyhit = hit.any(axis=1)

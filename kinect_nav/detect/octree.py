@@ -131,6 +131,19 @@ def _cell_centres(depth: int, level: int) -> np.ndarray:
     return out
 
 
+_CENTRE_T_CACHE: dict = {}
+
+
+def _cell_centres_t(depth: int, level: int) -> np.ndarray:
+    """``_cell_centres(depth, level).T`` as a C-contiguous (3, 8**level) array (cached)."""
+    key = (depth, level)
+    got = _CENTRE_T_CACHE.get(key)
+    if got is None:
+        got = _CENTRE_T_CACHE[key] = np.ascontiguousarray(_cell_centres(depth, level).T)
+        got.setflags(write=False)
+    return got
+
+
 def reduce_counts(counts_leaf: np.ndarray, depth: int, max_leaves: int, nonzero: np.ndarray | None = None):
     """The reduction on node counts only: (levels, prefixes) of the final leaves, as arrays.
 
@@ -193,19 +206,27 @@ def octree_quantize(codes: np.ndarray, channels: np.ndarray | None = None, depth
             sums = _cell_centres(depth, depth)[nz] * counts_leaf[nz, None]
         lo = np.searchsorted(nz, starts)
         hi = np.searchsorted(nz, ends)
-        for i in range(n):  # at most palette_colors leaves
-            means[i] = sums[lo[i]:hi[i]].sum(axis=0) / max(int(counts[i]), 1)
+        # each leaf's sum over its code range as a difference of running sums: the sums are of
+        # 8-bit values times counts (integers, or halves at depth 8), exact in float64 in any order,
+        # so this is the per-leaf sum bit for bit, without a loop over the leaves
+        run = np.zeros((nz.size + 1, 3), np.float64)
+        np.cumsum(sums, axis=0, out=run[1:])
+        means[:] = (run[hi] - run[lo]) / np.maximum(counts, 1)[:, None]
     if not n:
         lut = np.full(nleaf, NO_COLOR, np.uint8)
     else:
         # unseen colours: nearest palette colour of their coarse cell, if close enough
         coarse = min(_COARSE, depth)
-        cc = _cell_centres(depth, coarse)
-        sq = (cc[:, None, :] - means[None, :, :]) ** 2
-        # == sq.sum(axis=2) bit for bit (numpy reduces a 3-long axis left to right), ~6x cheaper
-        d2 = (sq[..., 0] + sq[..., 1]) + sq[..., 2]
-        near = np.argmin(d2, axis=1)
-        ok = d2[np.arange(cc.shape[0]), near] <= max_dist ** 2
+        cct = _cell_centres_t(depth, coarse)
+        # squared distances, one (palette colour, cell) plane per channel: the same float32
+        # arithmetic as (cc[:, None, :] - means[None]) ** 2 summed left to right over the 3-long axis,
+        # laid out so that no numpy loop runs over an axis of 3 or 8 (~10x cheaper)
+        m = means.T
+        d2 = (cct[0][None, :] - m[0][:, None]) ** 2
+        d2 += (cct[1][None, :] - m[1][:, None]) ** 2
+        d2 += (cct[2][None, :] - m[2][:, None]) ** 2
+        near = np.argmin(d2, axis=0)             # (the first minimum, as argmin along the cells' rows)
+        ok = d2.min(axis=0) <= max_dist ** 2     # (the value at the argmin)
         coarse_lut = np.where(ok, near, NO_COLOR).astype(np.uint8)
         lut = np.repeat(coarse_lut, 8 ** (depth - coarse))
         for i in range(n):  # at most palette_colors ranges

@@ -90,3 +90,43 @@ def test_empty_input():
     pal = octree_quantize(np.zeros(0, np.int64), None, 5, 8)
     assert pal.size == 0 and pal.dominant() == -1
     assert np.all(pal.lut == NO_COLOR)
+
+
+def _quantize_direct_lut_and_means(codes, depth, palette_colors, max_dist):
+    """The palette's means and look-up table as first written (a loop over the leaves, the
+    distances on a (cells, colours, 3) array)."""
+    from kinect_nav.detect.octree import _cell_centres, reduce_counts
+
+    nleaf = 8 ** depth
+    counts_leaf = np.bincount(codes, minlength=nleaf)
+    nz = np.flatnonzero(counts_leaf != 0)
+    levels, prefixes, counts = reduce_counts(counts_leaf, depth, palette_colors, nz)
+    n = prefixes.size
+    shift = 3 * (depth - levels)
+    starts, ends = prefixes << shift, (prefixes + 1) << shift
+    means = np.zeros((n, 3), np.float32)
+    sums = _cell_centres(depth, depth)[nz] * counts_leaf[nz, None]
+    lo, hi = np.searchsorted(nz, starts), np.searchsorted(nz, ends)
+    for i in range(n):
+        means[i] = sums[lo[i]:hi[i]].sum(axis=0) / max(int(counts[i]), 1)
+    cc = _cell_centres(depth, min(3, depth))
+    sq = (cc[:, None, :] - means[None, :, :]) ** 2
+    d2 = sq.sum(axis=2)
+    near = np.argmin(d2, axis=1)
+    ok = d2[np.arange(cc.shape[0]), near] <= max_dist ** 2
+    lut = np.repeat(np.where(ok, near, NO_COLOR).astype(np.uint8), 8 ** (depth - min(3, depth)))
+    for i in range(n):
+        lut[starts[i]:ends[i]] = i
+    return means, lut
+
+
+@pytest.mark.parametrize("depth", [2, 3, 4, 5, 8])
+def test_octree_means_and_lut_as_direct(depth):
+    rng = np.random.default_rng(depth)
+    for k in (1, 3, 8):
+        cols = (rng.integers(0, 4, (2000, 3)) * 60 + rng.integers(0, 12, (2000, 3))).astype(np.uint8)
+        codes = color_codes(cols, depth).ravel()
+        pal = octree_quantize(codes, None, depth, k, 48.0)
+        means, lut = _quantize_direct_lut_and_means(codes, depth, k, 48.0)
+        assert pal.means.tobytes() == means.tobytes()
+        np.testing.assert_array_equal(pal.lut, lut)

@@ -32,10 +32,12 @@ def colour_features(rgb: np.ndarray) -> np.ndarray:
     """(..., 3) float32: chromaticity r, g scaled to 0..765 and brightness (R+G+B)/3 weighted."""
     x = np.asarray(rgb, np.float32)
     # dark pixels stay near grey; (x0 + x1) + x2 == x.sum(axis=-1) bit for bit, ~6x cheaper
-    s = ((x[..., 0] + x[..., 1]) + x[..., 2])[..., None] + np.float32(30.0)
+    s = ((x[..., 0] + x[..., 1]) + x[..., 2]) + np.float32(30.0)
     out = np.empty(x.shape[:-1] + (3,), np.float32)
-    out[..., :2] = x[..., :2] / s * np.float32(765.0)
-    out[..., 2] = (s[..., 0] - 30.0) * np.float32(BRIGHTNESS_WEIGHT / 3.0)
+    # (channel by channel: the same arithmetic, without numpy looping over a 2- or 3-long axis)
+    for ch in (0, 1):
+        out[..., ch] = x[..., ch] / s * np.float32(765.0)
+    out[..., 2] = (s - 30.0) * np.float32(BRIGHTNESS_WEIGHT / 3.0)
     return out
 
 
@@ -62,12 +64,16 @@ def refine_edge(image: np.ndarray, floor_ref: np.ndarray, line: ImageLine, side:
     cols = centre[:, None] + off[None, :]
     inside = (cols >= 1) & (cols < w - 1)
     cc = np.clip(cols, 0, w - 1)
-    f = colour_features(image[rows[:, None], cc])                     # (n, k, 3)
+    # (a flat take of whole pixels: the same values as image[rows[:, None], cc], cheaper)
+    img = np.ascontiguousarray(image)
+    f = colour_features(img.reshape(h * w, -1).take(cc + (rows * w)[:, None], axis=0))   # (n, k, 3)
     ref = colour_features(np.asarray(floor_ref, np.float32)[None, :])[0]
-    sq = (f - ref) ** 2
-    # distance to the floor colour; (sq[..., 0] + sq[..., 1]) + sq[..., 2] == sq.sum(axis=-1) bit
-    # for bit (numpy reduces a 3-long axis left to right), ~6x cheaper
-    d = np.sqrt((sq[..., 0] + sq[..., 1]) + sq[..., 2])
+    # distance to the floor colour; (sq0 + sq1) + sq2 == sq.sum(axis=-1) bit for bit (numpy reduces a
+    # 3-long axis left to right), channel by channel (no numpy loop over the 3-long axis)
+    d = (f[..., 0] - ref[0]) ** 2
+    d += (f[..., 1] - ref[1]) ** 2
+    d += (f[..., 2] - ref[2]) ** 2
+    np.sqrt(d, out=d)
     d = np.where(inside, d, np.float32(np.nan))
     if side == "left":   # outward = smaller column: step d[c-1] - d[c] at the first floor pixel c
         step = d[:, :-1] - d[:, 1:]

@@ -120,3 +120,16 @@ def test_masked_mean_is_numpy_mean():
             continue
         ref = img[mask].mean(axis=0)
         assert got.dtype == ref.dtype and got.tobytes() == ref.tobytes()
+
+
+def test_colour_features_as_first_written():
+    from kinect_nav.detect.refine import BRIGHTNESS_WEIGHT, colour_features
+
+    rng = np.random.default_rng(9)
+    x8 = rng.integers(0, 256, (37, 15, 3)).astype(np.uint8)
+    x = x8.astype(np.float32)
+    s = ((x[..., 0] + x[..., 1]) + x[..., 2])[..., None] + np.float32(30.0)
+    ref = np.empty(x.shape, np.float32)
+    ref[..., :2] = x[..., :2] / s * np.float32(765.0)
+    ref[..., 2] = (s[..., 0] - 30.0) * np.float32(BRIGHTNESS_WEIGHT / 3.0)
+    assert colour_features(x8).tobytes() == ref.tobytes()

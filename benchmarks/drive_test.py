@@ -31,6 +31,7 @@ from machine import describe  # benchmarks/machine.py (this script's folder is o
 
 from kinect_nav.config import load_config
 from kinect_nav.errors import KinectNavError
+from kinect_nav.sim.report import Footprint, clear_start_offset
 
 #: (scenario, start offset m, start yaw deg, row end): off-centre and turned, both ways
 ROWS = [
@@ -69,8 +70,9 @@ def _job(args) -> dict:
                 "start": {"offset_m": offset, "yaw_deg": yaw}}
 
 
-def _random_rows(n: int, seed: int) -> list:
-    """N positive scenarios of the random suite of ``seed`` (negative draws are skipped)."""
+def _random_rows(n: int, seed: int, footprint=None) -> list:
+    """N positive scenarios of the random suite of ``seed`` (negative draws are skipped); with
+    ``footprint``, each start offset is kept clear of the rows (``sim.report.clear_start_offset``)."""
     try:
         from kinect_nav.synth.randomized import random_scenario
     except ImportError:
@@ -84,7 +86,11 @@ def _random_rows(n: int, seed: int) -> list:
             continue
         i = len(rows)
         sign = 1 if i % 2 == 0 else -1
-        rows.append((sc.name, sign * 0.08, sign * (-1) ** (i // 2) * 5.0, i == n - 1, sc))
+        yaw = sign * (-1) ** (i // 2) * 5.0
+        offset = sign * 0.08
+        if footprint is not None:
+            offset = clear_start_offset(offset, yaw, sc.scene.corridor_width / 2.0, footprint)
+        rows.append((sc.name, offset, yaw, i == n - 1, sc))
     return rows
 
 
@@ -153,7 +159,7 @@ def main(argv=None) -> int:
     overrides = [f"capture.sim.row_length_m={args.length}", f"capture.sim.width={int(w)}",
                  f"capture.sim.height={int(h)}", *args.overrides]
     if args.random:
-        rows = _random_rows(args.random, args.seed)
+        rows = _random_rows(args.random, args.seed, Footprint.from_config(load_config(None, overrides).capture.sim))
     else:
         rows = [(n, o, y, e, None) for n, o, y, e in ROWS if not args.rows or n in args.rows]
     jobs = [(str(Path(args.out) / f"{i:02d}_{r[0]}{'_end' if r[3] else ''}"), r[0], r[1], r[2], r[3], args.seed,

@@ -78,6 +78,26 @@ class Footprint:
         return float(self.corners(x, y, yaw)[..., :2, 1].max())
 
 
+#: a start pose leaves at least this between the footprint and either row (m)
+START_CLEARANCE_M = 0.05
+
+
+def clear_start_offset(offset: float, yaw_deg: float, half_width: float, footprint: Footprint,
+                       clearance: float = START_CLEARANCE_M) -> float:
+    """``offset`` moved towards the centre (1 mm at a time) until the footprint at that start pose
+    (turned ``yaw_deg``) stands ``clearance`` clear of both rows; 0 where even the centre is not.
+    A robot is not started touching a row: a 0.73 m corridor with a 0.5 m footprint leaves 11.5 cm
+    a side, and 8 cm off-centre turned 5 deg the footprint's corner stands 1 cm from the row."""
+    sign = 1.0 if offset >= 0 else -1.0
+    o = abs(offset)
+    while o > 0.0:
+        c = footprint.corners(sign * o, 0.0, math.radians(yaw_deg))
+        if float(np.abs(c[..., 0]).max()) <= half_width - clearance:
+            break
+        o = max(0.0, round(o - 0.001, 3))
+    return sign * o
+
+
 def _stats(v: np.ndarray, scale: float) -> dict:
     if v.size == 0:
         return {"mean": None, "p95": None, "max": None}

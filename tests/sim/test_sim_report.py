@@ -86,3 +86,19 @@ def test_draw_writes_the_top_down_png(tmp_path):
     img = cv2.imread(str(tmp_path / "t.png"))
     assert img is not None and img.shape[1] > img.shape[0] > 100
     assert ((img[..., 2] > 200) & (img[..., 1] < 60) & (img[..., 0] < 60)).any()   # the stop is marked red
+
+
+def test_a_start_pose_is_kept_clear_of_the_rows():
+    from kinect_nav.sim.report import START_CLEARANCE_M, clear_start_offset
+
+    fp = Footprint(0.7, 0.5, 0.0)
+    # a 0.9 m corridor: 8 cm off and turned 5 deg is clear, kept as it is
+    assert clear_start_offset(0.08, 5.0, 0.45, fp) == pytest.approx(0.08)
+    # a 0.73 m corridor: moved in until the footprint stands 5 cm clear, on the same side
+    got = clear_start_offset(-0.08, -5.0, 0.365, fp)
+    assert -0.08 < got < 0.0
+    corners = fp.corners(got, 0.0, math.radians(-5.0))
+    assert abs(corners[..., 0]).max() <= 0.365 - START_CLEARANCE_M + 1e-9
+    assert abs(fp.corners(got - 0.002, 0.0, math.radians(-5.0))[..., 0]).max() > 0.365 - START_CLEARANCE_M
+    # narrower than the footprint itself: the centre
+    assert clear_start_offset(0.08, 5.0, 0.26, fp) == 0.0

@@ -134,6 +134,7 @@ class Tally:
 
         p = rate(self.tp_pred, self.n_pred)
         r = rate(self.tp_truth, self.n_truth)
+        wrong = self._wrong_detected()
         f1 = None
         if p is not None and r is not None:
             f1 = 0.0 if p + r == 0 else 2 * p * r / (p + r)
@@ -153,8 +154,8 @@ class Tally:
             "edge_recall": r,
             "edge_f1": f1,
             "median_ms": stat(self.ms, np.median),
-            "wrong_steers": self._wrong_detected(),
-            "wrong_steer_rate": rate(self._wrong_detected(), self.detected_visible),
+            "wrong_steers": wrong,
+            "wrong_steer_rate": rate(wrong, self.detected_visible),
         }
 
 

@@ -15,6 +15,7 @@ from typing import Optional
 import numpy as np
 
 from kinect_nav.config import DetectConfig
+from kinect_nav.detect.arrays import unique_ints
 from kinect_nav.detect.bridge import ImageLine, fit_line
 from kinect_nav.detect.state import FrameGeometry, FrameState
 
@@ -120,7 +121,7 @@ class Finish:
             rows, cols, n_root, line = work.rows, work.cols, work.n_root, work.line
             if rows.size:
                 # one entry per pixel; a pixel already labelled by the other side keeps its label
-                flat = np.unique(rows.astype(np.int64) * w + cols)
+                flat = unique_ints(rows.astype(np.int64) * w + cols)
                 rows, cols = (flat // w).astype(np.intp), (flat % w).astype(np.intp)
                 free = edges[rows, cols] == 0
                 edges[rows[free], cols[free]] = label

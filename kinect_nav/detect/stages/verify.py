@@ -49,7 +49,7 @@ def _distinct(props, g, tol_px: float = 3.0):
 def _raster(line, lo: int, hi: int, width: int, height: int):
     """(rows, cols) of the image line's pixels from row ``lo`` to ``hi``, one per row, inside the image."""
     rows = np.arange(max(int(lo), 0), min(int(hi), height - 1) + 1, dtype=np.intp)
-    cols = np.rint(line.a * rows + line.b).astype(np.intp)
+    cols = np.rint(line.col(rows)).astype(np.intp)
     keep = (cols >= 0) & (cols < width)
     return rows[keep], cols[keep]
 

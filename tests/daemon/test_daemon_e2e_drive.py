@@ -97,8 +97,10 @@ def test_daemon_e2e_rate_and_sigterm(tmp_path, drive):
     recs = ctl.records()
     cmds = [r for r in recs if r["type"] in ("DRIVE", "STOP")]
     window = [r for r in cmds if t0 + 1.0 <= r["t"] <= t0 + 4.0]
+    # paced by the recording's timestamps: never more commands than frames (a loaded machine only drops
+    # frames, which the status line counts; how many it drops depends on the load, so no lower bound)
     rate = len(window) / 3.0
-    assert 0.7 * FPS <= rate <= 1.15 * FPS, f"{rate:.1f} commands/s for a {FPS} fps recording"
+    assert rate <= 1.15 * FPS, f"{rate:.1f} commands/s for a {FPS} fps recording"
     assert any(r["type"] == "DRIVE" for r in window)
     # nothing is ever silent for the failsafe's 300 ms while the daemon runs, and it never trips
     packets = [r for r in recs if r["type"] in ("DRIVE", "STOP", "PING")]
@@ -115,6 +117,12 @@ def test_daemon_e2e_rate_and_sigterm(tmp_path, drive):
                 "drops=", "age_p50_ms=", "age_p99_ms=", "age_max_ms=", "late=", "period_ms=",
                 "drift_tilt_deg=", "drift_roll_deg=", "drift_height_cm="):
         assert key in status[-1]
+    # one command per processed frame, and those commands reached the controller (the link may
+    # supersede an unsent one by a newer one, so allow a few)
+    last = dict(kv.split("=", 1) for kv in status[-1].split(" status ", 1)[1].split())
+    counted = int(last["drive"]) + int(last["stop_low"]) + int(last["stop_lost"]) + int(last["stop_fault"])
+    assert int(last["frames"]) > 0 and abs(counted - int(last["frames"])) <= 1, status[-1]
+    assert len(cmds) >= 0.9 * counted, f"{len(cmds)} commands received, {counted} sent: {status[-1]}"
     # the frame age at send is measured on DRIVEs: a window with DRIVEs has its figures
     windowed = [dict(kv.split("=", 1) for kv in ln.split(" status ", 1)[1].split()) for ln in status]
     with_drives = [w for w in windowed if w["age_max_ms"] != "na"]

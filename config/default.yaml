@@ -264,6 +264,12 @@ steering:
   filter_beta: 0.1
   # consecutive gated outliers after which the filter restarts [range 1..1000]
   outlier_reset_frames: 3
+  # consecutive frames that agreed with the track before a frame that disagrees with it loses confidence for it (a track no frame has confirmed yet says nothing against the next frame: it restarts on it) [range 0..1000]
+  track_support_frames: 2
+  # the heading gate widens by this much per second since the last frame (what the robot can turn meanwhile) [deg/s; range 0.0..3600.0]
+  gate_heading_rate_deg_s: 30.0
+  # the offset gate widens by this much per second since the last frame [m/s; range 0.0..100.0]
+  gate_offset_rate_m_s: 0.3
 
 # the navigation loop's safety policy
 daemon:

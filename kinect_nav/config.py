@@ -290,6 +290,15 @@ class SteeringConfig:
     filter_beta: float = opt(0.1, "alpha-beta filter: rate gain", min=0.0, max=1.0)
     outlier_reset_frames: int = opt(3, "consecutive gated outliers after which the filter restarts",
                                     min=1, max=1000)
+    track_support_frames: int = opt(2, "consecutive frames that agreed with the track before a frame that "
+                                       "disagrees with it loses confidence for it (a track no frame has "
+                                       "confirmed yet says nothing against the next frame: it restarts on it)",
+                                    min=0, max=1000)
+    gate_heading_rate_deg_s: float = opt(30.0, "the heading gate widens by this much per second since the last "
+                                              "frame (what the robot can turn meanwhile)", unit="deg/s",
+                                         min=0.0, max=3600.0)
+    gate_offset_rate_m_s: float = opt(0.3, "the offset gate widens by this much per second since the last frame",
+                                      unit="m/s", min=0.0, max=100.0)
 
 
 @dataclass(frozen=True)

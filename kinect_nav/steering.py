@@ -23,10 +23,18 @@ Temporal filter (:class:`Steering` composes three parts):
 * :class:`AlphaBetaFilter` on (heading, offset) per sequence, with the frames'
   timestamps;
 * :class:`OutlierGate`: a measurement further than the gates
-  (``steering.gate_heading_deg`` / ``gate_offset_m``) from the prediction is an
-  outlier: the frame reports its own measurement at half confidence and the
-  filter coasts; after ``outlier_reset_frames`` consecutive outliers the filter
-  restarts on the new value (the scene really changed);
+  (``steering.gate_heading_deg`` / ``gate_offset_m``, widened by
+  ``gate_heading_rate_deg_s`` / ``gate_offset_rate_m_s`` times the time since
+  the last frame) from the prediction is an outlier: the frame reports its own
+  measurement at half confidence and the filter coasts; after
+  ``outlier_reset_frames`` consecutive outliers the filter restarts on the new
+  value (the scene really changed).  Disagreeing with the track counts against a
+  frame only once ``track_support_frames`` consecutive frames have agreed with
+  it: a track that only one frame stands for says nothing about the next frame
+  (the filter restarts on that frame, at its own confidence), so frames that
+  are each their own view (a recording of separate poses) are not marked down
+  for disagreeing with one another; within the gates, the confidence falls with
+  the jump in proportion to the support;
 * :class:`HoldPolicy`, a bounded hold: when only ONE edge is found (or the pair
   is implausible and the track clearly predicts one of its edges) and a good
   two-edge estimate is at most ``hold_frames`` frames old, the centre line is
@@ -249,13 +257,28 @@ class AlphaBetaFilter:
 
 
 class OutlierGate:
-    """The gates (``gate_heading_deg``, ``gate_offset_m``) around the filter's prediction and
-    the count of consecutive outliers; after ``outlier_reset_frames`` the scene really changed."""
+    """The gates around the filter's prediction, the count of consecutive outliers (after
+    ``outlier_reset_frames`` the scene really changed) and the track's support.
 
-    def __init__(self, gate_heading_deg: float, gate_offset_m: float, reset_frames: int):
-        self.gate = np.array([math.radians(gate_heading_deg), gate_offset_m])
+    The gates are ``gate_heading_deg`` / ``gate_offset_m``, widened by ``rates`` (heading rad/s,
+    offset m/s: what the robot can move) times the time since the last frame (:meth:`set_dt`).
+    ``support`` counts the consecutive frames that agreed with the track since it started: a
+    track below ``support_frames`` is one frame's say, and a frame disagreeing with it is not
+    evidence against that frame (the track restarts on it instead)."""
+
+    def __init__(self, gate_heading_deg: float, gate_offset_m: float, reset_frames: int,
+                 support_frames: int = 0, rates: tuple = (0.0, 0.0)):
+        self.base = np.array([math.radians(gate_heading_deg), gate_offset_m])
+        self.rates = np.array(rates, dtype=np.float64)
+        self.gate = self.base.copy()
         self.reset_frames = reset_frames
+        self.support_frames = support_frames
         self.outliers = 0
+        self.support = 0
+
+    def set_dt(self, dt: float) -> None:
+        """The gates for a frame ``dt`` seconds after the last one."""
+        self.gate = self.base + self.rates * dt
 
     def jump(self, r: np.ndarray) -> float:
         """The innovation in gate units (the largest of heading and offset); > 1 is an outlier."""
@@ -264,13 +287,27 @@ class OutlierGate:
     def within(self, r: np.ndarray) -> bool:
         return bool(np.all(np.abs(r) <= self.gate))
 
+    @property
+    def supported(self) -> float:
+        """How far the track's support counts, 0 (just started) to 1 (``support_frames`` agreed)."""
+        if self.support_frames <= 0:
+            return 1.0
+        return min(1.0, self.support / self.support_frames)
+
     def outlier(self) -> bool:
         """Count one more outlier; True when the filter should restart on it."""
         self.outliers += 1
         return self.outliers >= self.reset_frames
 
-    def clear(self) -> None:
+    def agreed(self) -> None:
+        """A frame within the gates: the outlier run ends and the track gains support."""
         self.outliers = 0
+        self.support += 1
+
+    def clear(self) -> None:
+        """A new track: no outliers, no support."""
+        self.outliers = 0
+        self.support = 0
 
 
 class HoldPolicy:
@@ -334,7 +371,9 @@ class Steering:
         self.cfg = cfg
         self.calibration = calibration
         self.filter = AlphaBetaFilter(cfg.filter_alpha, cfg.filter_beta)
-        self.gate = OutlierGate(cfg.gate_heading_deg, cfg.gate_offset_m, cfg.outlier_reset_frames)
+        self.gate = OutlierGate(cfg.gate_heading_deg, cfg.gate_offset_m, cfg.outlier_reset_frames,
+                                cfg.track_support_frames,
+                                (math.radians(cfg.gate_heading_rate_deg_s), cfg.gate_offset_rate_m_s))
         self.hold = HoldPolicy(cfg.hold_frames, cfg.min_edge_length_m)
 
     def reset(self) -> None:
@@ -431,8 +470,13 @@ class Steering:
         else:
             xp = f.predict(dt)
             r = z - xp
+            gate.set_dt(dt)
             jump = gate.jump(r)
-            if jump > 1.0:
+            support = gate.supported
+            if jump > 1.0 and support < 1.0:
+                # no frame has confirmed the track yet: it says nothing against this frame
+                self._restart(z, timestamp)
+            elif jump > 1.0:
                 est.confidence *= 0.5
                 if gate.outlier():
                     self._restart(z, timestamp)
@@ -444,11 +488,11 @@ class Steering:
                     est.outlier = True
                     return est
             else:
-                gate.clear()
+                gate.agreed()
                 f.correct(xp, r, dt, timestamp)
                 self.hold.good()
                 est.heading_rad, est.offset_m = float(f.x[0]), float(f.x[1])
-                est.confidence *= 1.0 - 0.5 * jump ** 2
+                est.confidence *= 1.0 - 0.5 * support * jump ** 2
         self.hold.note_width(est.width_m)
         return est
 
@@ -459,6 +503,7 @@ class Steering:
                 and not est.reason.ends_corridor):
             return None
         xp = f.predict(dt)
+        self.gate.set_dt(dt)
         side = hold.side_to_hold(est, xp, self.gate)
         if side is None:
             return None

@@ -96,6 +96,38 @@ def test_filter_gates_an_outlier_and_restarts_on_a_real_change():
     assert not e.outlier and e.offset_m == pytest.approx(0.4, abs=0.01)
 
 
+def test_an_unconfirmed_track_says_nothing_against_the_next_frame():
+    """Frames that are each their own view (separate poses): a frame far from a track that no second
+    frame confirmed is its own estimate, at its own confidence; once the track is confirmed, the same
+    jump is an outlier at half confidence."""
+    cfg = load_config(None).steering
+    a = (_line_through(0.45, 0), _line_through(-0.45, 0))
+    b = (_line_through(0.85, 0.2), _line_through(-0.05, 0.2))       # 0.4 m left and turned 11 deg
+    alone = Steering(cfg, CAL).update(_det(*b))
+    st = Steering(cfg, CAL)
+    st.update(_det(*a), timestamp=0.0)
+    e = st.update(_det(*b), timestamp=1 / 30)
+    assert e.detected and not e.outlier and e.confidence == pytest.approx(alone.confidence)
+    assert e.offset_m == pytest.approx(alone.offset_m) and e.heading_rad == pytest.approx(alone.heading_rad)
+    st = Steering(cfg, CAL)
+    for i in range(cfg.track_support_frames + 1):
+        st.update(_det(*a), timestamp=i / 30)
+    e = st.update(_det(*b), timestamp=(cfg.track_support_frames + 1) / 30)
+    assert e.outlier and e.confidence == pytest.approx(0.5 * alone.confidence)
+
+
+def test_the_gates_widen_with_the_time_since_the_last_frame():
+    cfg = load_config(None, ["steering.gate_offset_m=0.25", "steering.gate_offset_rate_m_s=0.3"]).steering
+    a = (_line_through(0.45, 0), _line_through(-0.45, 0))
+    b = (_line_through(0.75, 0), _line_through(-0.15, 0))           # 0.3 m left: beyond 0.25 m
+    for gap, outlier in ((1 / 30, True), (0.5, False)):             # 0.26 m after 1/30 s, 0.40 m after 0.5 s
+        st = Steering(cfg, CAL)
+        for i in range(cfg.track_support_frames + 1):
+            st.update(_det(*a), timestamp=i / 30)
+        e = st.update(_det(*b), timestamp=cfg.track_support_frames / 30 + gap)
+        assert e.outlier is outlier, gap
+
+
 def test_filter_smooths_noise():
     cfg = load_config(None).steering
     rng = np.random.default_rng(0)
@@ -228,8 +260,18 @@ def test_alpha_beta_filter_gate_and_hold_policy():
     assert f.x == pytest.approx([0.05, 0.1]) and f.v == pytest.approx([0.1, 0.2])
     f.correct(f.predict(0.1), np.array([100.0, 100.0]), 0.1, 1.2)
     assert f.v == pytest.approx([1.0, 0.5])                                  # bounded rates
-    g = OutlierGate(10.0, 0.25, reset_frames=2)
+    g = OutlierGate(10.0, 0.25, reset_frames=2, support_frames=2, rates=(math.radians(10.0), 0.5))
     assert g.jump(np.array([math.radians(5.0), 0.5])) == pytest.approx(2.0)
+    g.set_dt(0.5)
+    assert g.jump(np.array([math.radians(5.0), 0.5])) == pytest.approx(1.0)   # 15 deg, 0.5 m after 0.5 s
+    g.set_dt(0.0)
+    assert g.supported == 0.0
+    g.agreed()
+    assert g.supported == 0.5 and not g.outlier()
+    g.agreed()
+    assert g.supported == 1.0 and g.outliers == 0
+    g.clear()
+    assert g.supported == 0.0
     assert g.within(np.array([0.1, 0.2])) and not g.within(np.array([0.0, 0.3]))
     assert not g.outlier() and g.outlier()                                   # the second restarts
     g.clear()

@@ -31,7 +31,7 @@ from machine import describe  # benchmarks/machine.py (this script's folder is o
 
 from kinect_nav.config import load_config
 from kinect_nav.errors import KinectNavError
-from kinect_nav.sim.report import Footprint, clear_start_offset
+from kinect_nav.sim.report import Footprint, clear_start_pose
 
 #: (scenario, start offset m, start yaw deg, row end): off-centre and turned, both ways
 ROWS = [
@@ -72,7 +72,7 @@ def _job(args) -> dict:
 
 def _random_rows(n: int, seed: int, footprint=None) -> list:
     """N positive scenarios of the random suite of ``seed`` (negative draws are skipped); with
-    ``footprint``, each start offset is kept clear of the rows (``sim.report.clear_start_offset``)."""
+    ``footprint``, each start pose is kept clear of the rows (``sim.report.clear_start_pose``)."""
     try:
         from kinect_nav.synth.randomized import random_scenario
     except ImportError:
@@ -89,7 +89,7 @@ def _random_rows(n: int, seed: int, footprint=None) -> list:
         yaw = sign * (-1) ** (i // 2) * 5.0
         offset = sign * 0.08
         if footprint is not None:
-            offset = clear_start_offset(offset, yaw, sc.scene.corridor_width / 2.0, footprint)
+            offset, yaw = clear_start_pose(offset, yaw, sc.scene.corridor_width / 2.0, footprint)
         rows.append((sc.name, offset, yaw, i == n - 1, sc))
     return rows
 

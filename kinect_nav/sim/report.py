@@ -82,20 +82,31 @@ class Footprint:
 START_CLEARANCE_M = 0.05
 
 
-def clear_start_offset(offset: float, yaw_deg: float, half_width: float, footprint: Footprint,
-                       clearance: float = START_CLEARANCE_M) -> float:
-    """``offset`` moved towards the centre (1 mm at a time) until the footprint at that start pose
-    (turned ``yaw_deg``) stands ``clearance`` clear of both rows; 0 where even the centre is not.
-    A robot is not started touching a row: a 0.73 m corridor with a 0.5 m footprint leaves 11.5 cm
-    a side, and 8 cm off-centre turned 5 deg the footprint's corner stands 1 cm from the row."""
+def clear_start_pose(offset: float, yaw_deg: float, half_width: float, footprint: Footprint,
+                     clearance: float = START_CLEARANCE_M) -> tuple[float, float]:
+    """(offset, yaw_deg) of a start pose whose footprint stands ``clearance`` clear of both rows.
+
+    The offset is moved towards the centre first (1 mm at a time); where even the centre is not
+    clear at ``yaw_deg``, the turn is taken back towards straight (0.1 deg at a time); (0, 0) where
+    not even that is clear.  A robot is not started touching a row: a 0.73 m corridor with a
+    0.5 m footprint leaves 11.5 cm a side, and 8 cm off-centre turned 5 deg the footprint's corner
+    stands 1 cm from the row; in a 0.6 m corridor a 0.7 m footprint turned 5 deg touches a row
+    from the centre."""
+    def clear(o: float, yaw: float) -> bool:
+        c = footprint.corners(o, 0.0, math.radians(yaw))
+        return float(np.abs(c[..., 0]).max()) <= half_width - clearance
+
     sign = 1.0 if offset >= 0 else -1.0
     o = abs(offset)
-    while o > 0.0:
-        c = footprint.corners(sign * o, 0.0, math.radians(yaw_deg))
-        if float(np.abs(c[..., 0]).max()) <= half_width - clearance:
-            break
+    while o > 0.0 and not clear(sign * o, yaw_deg):
         o = max(0.0, round(o - 0.001, 3))
-    return sign * o
+    if o > 0.0 or clear(0.0, yaw_deg):
+        return sign * o, yaw_deg
+    ysign = 1.0 if yaw_deg >= 0 else -1.0
+    y = abs(yaw_deg)
+    while y > 0.0 and not clear(0.0, ysign * y):
+        y = max(0.0, round(y - 0.1, 1))
+    return 0.0, ysign * y
 
 
 def _stats(v: np.ndarray, scale: float) -> dict:

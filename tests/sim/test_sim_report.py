@@ -89,16 +89,25 @@ def test_draw_writes_the_top_down_png(tmp_path):
 
 
 def test_a_start_pose_is_kept_clear_of_the_rows():
-    from kinect_nav.sim.report import START_CLEARANCE_M, clear_start_offset
+    from kinect_nav.sim.report import START_CLEARANCE_M, clear_start_pose
 
     fp = Footprint(0.7, 0.5, 0.0)
+
+    def reach(o, yaw):
+        return abs(fp.corners(o, 0.0, math.radians(yaw))[..., 0]).max()
+
     # a 0.9 m corridor: 8 cm off and turned 5 deg is clear, kept as it is
-    assert clear_start_offset(0.08, 5.0, 0.45, fp) == pytest.approx(0.08)
-    # a 0.73 m corridor: moved in until the footprint stands 5 cm clear, on the same side
-    got = clear_start_offset(-0.08, -5.0, 0.365, fp)
-    assert -0.08 < got < 0.0
-    corners = fp.corners(got, 0.0, math.radians(-5.0))
-    assert abs(corners[..., 0]).max() <= 0.365 - START_CLEARANCE_M + 1e-9
-    assert abs(fp.corners(got - 0.002, 0.0, math.radians(-5.0))[..., 0]).max() > 0.365 - START_CLEARANCE_M
-    # narrower than the footprint itself: the centre
-    assert clear_start_offset(0.08, 5.0, 0.26, fp) == 0.0
+    assert clear_start_pose(0.08, 5.0, 0.45, fp) == (pytest.approx(0.08), 5.0)
+    # a 0.73 m corridor: moved in until the footprint stands 5 cm clear, on the same side, still turned
+    got, yaw = clear_start_pose(-0.08, -5.0, 0.365, fp)
+    assert -0.08 < got < 0.0 and yaw == -5.0
+    assert reach(got, yaw) <= 0.365 - START_CLEARANCE_M + 1e-9
+    assert reach(got - 0.002, yaw) > 0.365 - START_CLEARANCE_M
+    # a 0.64 m corridor: the centre turned 5 deg comes within 5 cm of a row; the turn is taken back
+    assert reach(0.0, -5.0) > 0.32 - START_CLEARANCE_M
+    got, yaw = clear_start_pose(0.0, -5.0, 0.32, fp)
+    assert got == 0.0 and -5.0 < yaw < -0.5
+    assert reach(0.0, yaw) <= 0.32 - START_CLEARANCE_M + 1e-9
+    assert reach(0.0, yaw - 0.2) > 0.32 - START_CLEARANCE_M
+    # narrower than the footprint itself: the centre, straight
+    assert clear_start_pose(0.08, 5.0, 0.26, fp) == (0.0, 0.0)

@@ -109,6 +109,21 @@ class Pipeline:
         """Forget the temporal filter state (start of a new sequence)."""
         self.steering.reset()
 
+    def warm_up(self) -> float:
+        """Process one made-up frame of this calibration (a flat floor with a path on it) and forget
+        it; returns the seconds it took.
+
+        The per-calibration tables (floor heights per pixel, the palette's look-ups) are built on the
+        first frame that needs them (the palette's tables alone took 34 ms of a 60 ms first frame, against
+        10 ms for the frames after it).  The
+        daemon calls this when the camera comes up, so its first DRIVE is as fresh as the rest.  The
+        tables are pure functions of the calibration: the results of real frames do not change."""
+        t0 = time.perf_counter()
+        rgb, depth = _warm_up_frame(self.calibration)
+        self.process(Frame(index=0, timestamp=0.0, color=rgb, depth=depth))
+        self.reset()
+        return time.perf_counter() - t0
+
     def process(self, frame: Frame, debug: bool = False) -> Result:
         t0 = time.perf_counter()
         index = int(getattr(frame, "index", -1) or 0) if frame is not None else -1
@@ -161,3 +176,26 @@ class Pipeline:
             return Result(index, ts, False, None, None, 0.0, False, False,
                           (time.perf_counter() - t0) * 1e3, None, {}, None,
                           f"detector failed: {type(exc).__name__}: {exc}")
+
+
+def _warm_up_frame(calibration: Calibration) -> tuple[np.ndarray, np.ndarray]:
+    """(rgb, depth) of a flat floor seen from the calibrated mount, a 0.9 m path of one colour
+    between two of another: cheap to make (a few float32 operations on the per-calibration
+    factors the detector builds anyway) and enough to exercise every stage."""
+    from kinect_nav.detect.candidates import height_factor
+
+    intr, mount = calibration.color, calibration.mount
+    Fz = height_factor(intr, mount)                                # Z = Fz * depth (cached per calibration)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        depth = np.float32(-mount.height_m) / Fz
+    floor = np.isfinite(depth) & (depth > 0) & (depth < 8.0)
+    depth[~floor] = 0.0
+    # the path: within 0.45 m of the optical axis' column at each row's floor distance (lateral
+    # X = (u - cx) / fx * depth for a camera without roll: near enough for a warm-up)
+    u = np.arange(intr.width, dtype=np.float32)[None, :]
+    path = floor & (np.abs((u - np.float32(intr.cx)) / np.float32(intr.fx) * depth) <= np.float32(0.45))
+    rgb = np.empty(depth.shape + (3,), np.uint8)
+    rgb[...] = (60, 110, 45)                                       # the rows' green
+    rgb[path] = (150, 130, 110)                                    # the path
+    rgb[~floor] = (200, 210, 220)                                  # above the horizon
+    return rgb, depth

@@ -123,3 +123,20 @@ def test_obstacle_lookahead_can_be_switched_off():
     rgb, depth, _ = render(SimpleScene(obstacle_y_m=2.0, heading_rad=0.05))
     j = Pipeline(load_config(None, ["detect.obstacle_lookahead_m=0"]), CAL).process(Frame(0, 0.0, rgb, depth)).to_json()
     assert j["detected"] and "obstacle_m" not in j
+
+
+def test_warm_up_changes_no_result_and_forgets_its_frame():
+    """The daemon warms the detector up on an analytic frame when the camera comes up: what real
+    frames give afterwards is what they give without it, and the track starts on the first real frame."""
+    cfg = load_config(None)
+    frames = [Frame(i, i / 30.0, *render(SimpleScene(heading_rad=h, offset_m=o, shadow=sh, seed=i))[:2])
+              for i, (h, o, sh) in enumerate([(0.1, -0.1, False), (0.12, -0.08, True), (-0.05, 0.1, False)])]
+    cold = Pipeline(cfg, CAL)
+    want = [cold.process(f).to_json() for f in frames]
+    warm = Pipeline(cfg, CAL)
+    took = warm.warm_up()
+    assert took > 0 and warm.steering.track is None
+    got = [warm.process(f).to_json() for f in frames]
+    for g, w in zip(got, want):
+        g.pop("ms"), w.pop("ms")
+        assert g == w

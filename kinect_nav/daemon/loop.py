@@ -83,6 +83,8 @@ FAULT_REPEAT_S = 1.0
 SLOW_ITERATION_S = 1.0
 #: a DRIVE whose frame is older than this many frame periods is counted as late
 LATE_PERIODS = 1.5
+#: the frame period assumed for that until the camera's own is measured (its first 5 frames): the Kinect's 30 fps
+NOMINAL_PERIOD_S = 1.0 / 30.0
 
 
 def _default_capture_factory(config) -> FrameSource:
@@ -271,9 +273,12 @@ class Daemon:
                 log.error("cannot queue %s on the motor link: %s", kind, exc)
             return
         age = None if arrival is None else time.monotonic() - arrival
-        period = self.camera.frame_period_s()
-        late = age is not None and period is not None and age > LATE_PERIODS * period
+        period = self.camera.frame_period_s() or NOMINAL_PERIOD_S
+        late = age is not None and age > LATE_PERIODS * period
         self.stats.count_command(kind, age, late=late)
+        if late and kind == "drive" and (self.stats.late_drives <= 3 or self.stats.late_drives % 100 == 0):
+            log.warning("late DRIVE %d: sent %.1f ms after its frame's capture (%.1f frame periods of %.1f ms)",
+                        self.stats.late_drives, 1000.0 * age, age / period, 1000.0 * period)
         self.telemetry.command(command)   # every DRIVE/STOP queued on the link
 
     def _fault_stop(self, now: float) -> None:
@@ -285,6 +290,7 @@ class Daemon:
         if self.pipeline is None or event.calibration is not self._calibration:
             self.pipeline = self.pipeline_factory(self.config, event.calibration)
             self._calibration = event.calibration
+            self._warm_up()
         else:
             self.pipeline.reset()
         if event.reopened:
@@ -292,6 +298,18 @@ class Daemon:
         self._camera_down = False
         self.policy.reset()
         self._last_index = None
+
+    def _warm_up(self) -> None:
+        """The new pipeline's per-calibration tables built before its first frame (when it can)."""
+        warm = getattr(self.pipeline, "warm_up", None)
+        if warm is None:
+            return
+        try:
+            took = warm()
+        except Exception:  # a warm-up that fails must not stop the robot's loop: the first frame builds them
+            log.exception("detector warm-up failed; the first frame builds the tables")
+            return
+        log.info("detector warmed up for this calibration in %.0f ms", 1000.0 * took)
 
     # ------------------------------------------------------------------ periodic work
     def _tick(self) -> None:
@@ -349,6 +367,7 @@ class Daemon:
             self.camera.restart(new)
         elif new.detect != old.detect or new.steering != old.steering:
             self.pipeline = self.pipeline_factory(new, self._calibration)
+            self._warm_up()
         log.warning("configuration reloaded (%s)", ", ".join(changed) if changed else "no change")
         self.notifier.ready(status=self.reporter.readiness())
 

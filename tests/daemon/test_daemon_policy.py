@@ -179,3 +179,32 @@ def test_daemon_loop_a_recording_absent_at_start_is_fatal():
     with pytest.raises(RecordingError):
         d.run()
     assert link.closed and link.sent[-1] == ("STOP", 3)
+
+
+class WarmPipeline(FakePipeline):
+    warmed = 0
+
+    def warm_up(self):
+        WarmPipeline.warmed += 1
+        return 0.001
+
+
+def test_daemon_warms_the_detector_up_and_judges_the_first_drives_late_too():
+    """The pipeline is warmed up once when the camera comes up; a DRIVE on a frame captured long
+    before counts as late even before the camera's period is measured (the Kinect's 30 fps then)."""
+    import time as _time
+
+    cfg = load_config(None, ["capture.path=fake", "capture.realtime=false"])
+    old = _time.monotonic() - 1.0
+    frames = [dataclasses.replace(_frame(i), arrival=old) for i in range(3)]
+    link = FakeLink()
+    cap = FakeCapture(frames)
+    WarmPipeline.warmed = 0
+    d = Daemon(cfg, capture_factory=lambda c: cap, pipeline_factory=WarmPipeline, link_factory=lambda s: link)
+    t = threading.Thread(target=d.run)
+    t.start()
+    t.join(20)
+    assert not t.is_alive()
+    assert WarmPipeline.warmed == 1
+    assert [s[0] for s in link.sent].count("DRIVE") == 3
+    assert d.stats.late_drives == 3

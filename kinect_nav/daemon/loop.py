@@ -105,6 +105,16 @@ def _default_link_factory(serial_cfg) -> Link:
     return MotorLink.from_config(serial_cfg)
 
 
+def _warn_thresholds(config) -> None:
+    """Say so where replay's ``detected`` (steering.min_confidence) and the daemon's DRIVE
+    (daemon.min_confidence) part: both are 0.5 by default, and docs/conventions.md reads replay's
+    detected as what the robot steers by."""
+    s, d = config.steering.min_confidence, config.daemon.min_confidence
+    if abs(s - d) > 1e-9:
+        log.warning("steering.min_confidence (%g) differs from daemon.min_confidence (%g): the frames replay "
+                    "calls detected are not the frames the robot drives on", s, d)
+
+
 class Daemon:
     """The navigation loop (see the module docstring).
 
@@ -164,6 +174,7 @@ class Daemon:
         """Run until stopped; returns the exit status (0 for every planned end)."""
         log.info("starting: capture %s %s, motor link %s", self.config.capture.backend,
                  self.config.capture.path or self.config.capture.device or "", self.config.serial.port)
+        _warn_thresholds(self.config)
         self.telemetry = open_telemetry(self.config.telemetry, daemon=True)  # UsageError: exit 2
         self.link.start()
         try:

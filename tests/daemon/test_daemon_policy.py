@@ -208,3 +208,14 @@ def test_daemon_warms_the_detector_up_and_judges_the_first_drives_late_too():
     assert WarmPipeline.warmed == 1
     assert [s[0] for s in link.sent].count("DRIVE") == 3
     assert d.stats.late_drives == 3
+
+
+def test_daemon_says_when_replay_and_the_robot_use_different_thresholds(caplog):
+    import logging
+
+    for overrides, warned in (((), False), (("daemon.min_confidence=0.6",), True)):
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="kinect_nav.daemon.loop"):
+            _run([_frame(0)], overrides=overrides)
+        said = [r.getMessage() for r in caplog.records if "differs from daemon.min_confidence" in r.getMessage()]
+        assert bool(said) is warned, said

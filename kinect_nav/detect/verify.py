@@ -278,6 +278,24 @@ def _relation(a: np.ndarray, b: np.ndarray, texture: bool) -> str:
     return "different"
 
 
+#: the floor beyond a line along the corridor brighter than this times the corridor's floor (one
+#: chromaticity) is another, lighter material, not the same floor
+BRIGHTER_BEYOND = 1.12
+
+
+def _edge_relation(a: np.ndarray, b: np.ndarray, texture: bool) -> str:
+    """:func:`_relation` of the corridor's floor (``a``) and the floor beyond a line along it
+    (``b``), where the line may be the corridor's edge: a floor brighter beyond it by more than
+    BRIGHTER_BEYOND is 'different'.  A shadow only ever darkens the floor beyond an edge, and light
+    changes smoothly across a path, not at a straight line along it; the 20 % of 'same' allow
+    for that change, which a light cover beside a darker path (a white mat beside grey concrete in
+    diffuse light, 12-25 % brighter) must not pass as."""
+    rel = _relation(a, b, texture)
+    if rel == "same" and float(b[0]) > BRIGHTER_BEYOND * float(a[0]):
+        return "different"
+    return rel
+
+
 def appearance_relation(inner: np.ndarray, outer: np.ndarray) -> str:
     """How the floor beyond a line (``outer`` samples, N x 3, or 4 with the texture) compares with
     the floor before it.
@@ -509,8 +527,10 @@ def _is_boundary(far, near) -> bool:
     """An inner line is a material boundary, not a shadow's: the floor differs across it."""
     a_in, c_in = far[0], far[3]
     a_out, c_out = near[0], near[3]
-    return bool(a_in.sum() >= 4 and a_out.sum() >= 4 and
-                appearance_relation(c_in[a_in], c_out[a_out]) == "different")
+    if not (a_in.sum() >= 4 and a_out.sum() >= 4):
+        return False
+    return _edge_relation(_stats(c_in[a_in]), _stats(c_out[a_out]),
+                          c_in.shape[1] >= 4 and c_out.shape[1] >= 4) == "different"
 
 
 def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: float, block_height_m: float,
@@ -558,7 +578,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         if so.sum() >= 4:
             stands = max(stands, float(oo.sum()) / float(so.sum()))
         colo = colo[ins]
-        rel = _relation(st_in, _stats(colo), cin.shape[1] >= 4 and colo.shape[1] >= 4)
+        rel = _edge_relation(st_in, _stats(colo), cin.shape[1] >= 4 and colo.shape[1] >= 4)
         ev = {"different": 1.0, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
         # farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
         # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow)

@@ -47,6 +47,21 @@ def test_a_path_on_foil_at_the_same_height_is_found_by_its_material_edge(scene):
     assert det.score > 0.5
 
 
+@pytest.mark.parametrize("lighter", [1.15, 1.22])
+def test_a_cover_a_little_lighter_than_the_path_is_not_the_path(lighter):
+    """A cover of the path's own chromaticity, 15-22 % lighter (a white mat beside grey concrete in
+    diffuse light), within the 20 % that 'same' allows for light changing across a path: brighter
+    beyond a line along the corridor is another material (a shadow only darkens), so the corridor
+    is the path, not the path with the cover on both sides (1.4 m)."""
+    floor = (150, 130, 110)
+    scene = SimpleScene(width_m=0.8, heading_rad=0.05, offset_m=0.05, foil_m=0.3,
+                        floor_rgb=floor, foil_rgb=tuple(int(round(c * lighter)) for c in floor))
+    det, est, precision, recall = _estimate(scene)
+    assert est.detected, est.reason
+    assert est.width_m == pytest.approx(0.8, abs=0.05)
+    assert abs(est.offset_m - scene.offset_m) < 0.03 and recall > 0.8
+
+
 def test_without_verification_the_foil_scene_is_not_steered_right():
     """The same scene through the paper's steps alone: the edges are not the path's (the
     verification is what finds them; this keeps the test above from passing trivially)."""

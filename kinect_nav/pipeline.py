@@ -114,10 +114,10 @@ class Pipeline:
         it; returns the seconds it took.
 
         The per-calibration tables (floor heights per pixel, the palette's look-ups) are built on the
-        first frame that needs them (the palette's tables alone took 34 ms of a 60 ms first frame, against
-        10 ms for the frames after it).  The
-        daemon calls this when the camera comes up, so its first DRIVE is as fresh as the rest.  The
-        tables are pure functions of the calibration: the results of real frames do not change."""
+        first frame that needs them (the palette's tables alone took 34 ms of a 60 ms first frame,
+        against 10 ms for the frames after it).  The daemon calls this when the camera comes up, so
+        its first DRIVE is as fresh as the rest.  The tables are pure functions of the calibration:
+        the results of real frames do not change."""
         t0 = time.perf_counter()
         rgb, depth = _warm_up_frame(self.calibration)
         self.process(Frame(index=0, timestamp=0.0, color=rgb, depth=depth))
@@ -181,7 +181,7 @@ class Pipeline:
 def _warm_up_frame(calibration: Calibration) -> tuple[np.ndarray, np.ndarray]:
     """(rgb, depth) of a flat floor seen from the calibrated mount, a 0.9 m path of one colour
     between two of another: cheap to make (a few float32 operations on the per-calibration
-    factors the detector builds anyway) and enough to exercise every stage."""
+    factors the detector builds anyway); the detector finds its path, so every stage runs on it."""
     from kinect_nav.detect.candidates import height_factor
 
     intr, mount = calibration.color, calibration.mount

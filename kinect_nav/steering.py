@@ -261,7 +261,7 @@ class OutlierGate:
     ``outlier_reset_frames`` the scene really changed) and the track's support.
 
     The gates are ``gate_heading_deg`` / ``gate_offset_m``, widened by ``rates`` (heading rad/s,
-    offset m/s: what the robot can move) times the time since the last frame (:meth:`set_dt`).
+    offset m/s: what the robot can move) times ``dt``, the time since the last frame (:meth:`limits`).
     ``support`` counts the consecutive frames that agreed with the track since it started: a
     track below ``support_frames`` is one frame's say, and a frame disagreeing with it is not
     evidence against that frame (the track restarts on it instead)."""
@@ -270,22 +270,21 @@ class OutlierGate:
                  support_frames: int = 0, rates: tuple = (0.0, 0.0)):
         self.base = np.array([math.radians(gate_heading_deg), gate_offset_m])
         self.rates = np.array(rates, dtype=np.float64)
-        self.gate = self.base.copy()
         self.reset_frames = reset_frames
         self.support_frames = support_frames
         self.outliers = 0
         self.support = 0
 
-    def set_dt(self, dt: float) -> None:
-        """The gates for a frame ``dt`` seconds after the last one."""
-        self.gate = self.base + self.rates * dt
+    def limits(self, dt: float = 0.0) -> np.ndarray:
+        """The gates (heading rad, offset m) for a frame ``dt`` seconds after the last one."""
+        return self.base + self.rates * dt
 
-    def jump(self, r: np.ndarray) -> float:
+    def jump(self, r: np.ndarray, dt: float = 0.0) -> float:
         """The innovation in gate units (the largest of heading and offset); > 1 is an outlier."""
-        return float(np.max(np.abs(r) / self.gate))
+        return float(np.max(np.abs(r) / self.limits(dt)))
 
-    def within(self, r: np.ndarray) -> bool:
-        return bool(np.all(np.abs(r) <= self.gate))
+    def within(self, r: np.ndarray, dt: float = 0.0) -> bool:
+        return bool(np.all(np.abs(r) <= self.limits(dt)))
 
     @property
     def supported(self) -> float:
@@ -343,14 +342,14 @@ class HoldPolicy:
         heading = line.heading
         return np.array([heading, line.x0 + side.sign * 0.5 * self.width / max(math.cos(heading), 0.5)])
 
-    def side_to_hold(self, est: Estimate, xp: np.ndarray, gate: OutlierGate) -> Optional[Side]:
+    def side_to_hold(self, est: Estimate, xp: np.ndarray, gate: OutlierGate, dt: float) -> Optional[Side]:
         """The edge to hold on: the only one seen, or, of an implausible pair, the one the track
         predicts (within half the gates) while the other is outside them; None otherwise."""
         if (est.left is None) != (est.right is None):
             return Side.LEFT if est.left is not None else Side.RIGHT
         if est.left is None or not est.reason.pair_failure:
             return None
-        jumps = {side: gate.jump(self.centre_from(side, est.line(side)) - xp) for side in SIDES}
+        jumps = {side: gate.jump(self.centre_from(side, est.line(side)) - xp, dt) for side in SIDES}
         good = min(jumps, key=jumps.get)
         if jumps[good] <= 0.5 and jumps[good.other] > 1.0:
             return good
@@ -470,8 +469,7 @@ class Steering:
         else:
             xp = f.predict(dt)
             r = z - xp
-            gate.set_dt(dt)
-            jump = gate.jump(r)
+            jump = gate.jump(r, dt)
             support = gate.supported
             if jump > 1.0 and support < 1.0:
                 # no frame has confirmed the track yet: it says nothing against this frame
@@ -503,14 +501,13 @@ class Steering:
                 and not est.reason.ends_corridor):
             return None
         xp = f.predict(dt)
-        self.gate.set_dt(dt)
-        side = hold.side_to_hold(est, xp, self.gate)
+        side = hold.side_to_hold(est, xp, self.gate, dt)
         if side is None:
             return None
         line = est.line(side)
         z = hold.centre_from(side, line)
         r = z - xp
-        if not self.gate.within(r):
+        if not self.gate.within(r, dt):
             return None
         f.nudge(xp, r, timestamp)
         return Estimate(True, float(f.x[0]), float(f.x[1]), hold.confidence(line), hold.width, held=True,

@@ -262,9 +262,7 @@ def test_alpha_beta_filter_gate_and_hold_policy():
     assert f.v == pytest.approx([1.0, 0.5])                                  # bounded rates
     g = OutlierGate(10.0, 0.25, reset_frames=2, support_frames=2, rates=(math.radians(10.0), 0.5))
     assert g.jump(np.array([math.radians(5.0), 0.5])) == pytest.approx(2.0)
-    g.set_dt(0.5)
-    assert g.jump(np.array([math.radians(5.0), 0.5])) == pytest.approx(1.0)   # 15 deg, 0.5 m after 0.5 s
-    g.set_dt(0.0)
+    assert g.jump(np.array([math.radians(5.0), 0.5]), 0.5) == pytest.approx(1.0)   # 15 deg, 0.5 m after 0.5 s
     assert g.supported == 0.0
     g.agreed()
     assert g.supported == 0.5 and not g.outlier()

@@ -71,6 +71,10 @@ class FramePipeline(Protocol):
 
     def reset(self) -> None: ...
 
+    def warm_up(self) -> float:
+        """Build what the first frame would build (per-calibration tables); the seconds it took."""
+        ...
+
 
 class Link(Protocol):
     """The motor link: :class:`firmware_io.link.MotorLink`."""

@@ -311,12 +311,9 @@ class Daemon:
         self._last_index = None
 
     def _warm_up(self) -> None:
-        """The new pipeline's per-calibration tables built before its first frame (when it can)."""
-        warm = getattr(self.pipeline, "warm_up", None)
-        if warm is None:
-            return
+        """The new pipeline's per-calibration tables built before its first frame."""
         try:
-            took = warm()
+            took = self.pipeline.warm_up()
         except Exception:  # a warm-up that fails must not stop the robot's loop: the first frame builds them
             log.exception("detector warm-up failed; the first frame builds the tables")
             return

@@ -127,18 +127,21 @@ class FakePipeline:
     def reset(self):
         self.resets += 1
 
+    def warm_up(self):
+        return 0.0
+
 
 def _frame(i, bad=False):
     return Frame.bad(i, float(i), "corrupt") if bad else Frame(index=i, timestamp=float(i))
 
 
-def _run(script, fail_opens=0, overrides=()):
+def _run(script, fail_opens=0, overrides=(), pipeline_factory=FakePipeline):
     # capture.realtime false: the loop takes every frame of the script (a scripted source never waits)
     cfg = load_config(None, ["capture.reopen_initial_s=0.01", "capture.reopen_max_s=0.02",
                              "capture.path=fake", "capture.realtime=false", *overrides])
     link = FakeLink()
     cap = FakeCapture(script, fail_opens)
-    d = Daemon(cfg, capture_factory=lambda c: cap, pipeline_factory=FakePipeline, link_factory=lambda s: link)
+    d = Daemon(cfg, capture_factory=lambda c: cap, pipeline_factory=pipeline_factory, link_factory=lambda s: link)
     t = threading.Thread(target=d.run)
     t.start()
     t.join(20)
@@ -194,17 +197,10 @@ def test_daemon_warms_the_detector_up_and_judges_the_first_drives_late_too():
     before counts as late even before the camera's period is measured (the Kinect's 30 fps then)."""
     import time as _time
 
-    cfg = load_config(None, ["capture.path=fake", "capture.realtime=false"])
     old = _time.monotonic() - 1.0
-    frames = [dataclasses.replace(_frame(i), arrival=old) for i in range(3)]
-    link = FakeLink()
-    cap = FakeCapture(frames)
     WarmPipeline.warmed = 0
-    d = Daemon(cfg, capture_factory=lambda c: cap, pipeline_factory=WarmPipeline, link_factory=lambda s: link)
-    t = threading.Thread(target=d.run)
-    t.start()
-    t.join(20)
-    assert not t.is_alive()
+    d, link, _ = _run([dataclasses.replace(_frame(i), arrival=old) for i in range(3)],
+                      pipeline_factory=WarmPipeline)
     assert WarmPipeline.warmed == 1
     assert [s[0] for s in link.sent].count("DRIVE") == 3
     assert d.stats.late_drives == 3

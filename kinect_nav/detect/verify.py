@@ -709,7 +709,7 @@ def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tup
             continue
         if not _steers_differently(best, p):
             continue
-        m = s1 * (1.0 - (s2 / s1) ** 4) if _nested(best, p) else s1 - s2
+        m = rival_margin(s1, s2, _nested(best, p))
         if m < margin:
             margin, rival = m, p
     terms = dict(best[2].terms)
@@ -726,6 +726,21 @@ def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tup
     if rival is not None or len(group) > 1:
         best = (left, right, PairScore(margin, terms))
     return best
+
+
+#: a nested rival (sharing an edge with the best pair) at a share q of its score leaves the best
+#: pair 1 - q ** NESTED_RIVAL_POWER of it: a corridor whose other edge is on one of two parallel
+#: floor lines of similar evidence has an uncertain width (at q = 0.6, 64 % is left)
+NESTED_RIVAL_POWER = 2
+
+
+def rival_margin(s1: float, s2: float, nested: bool) -> float:
+    """What is left of the best pair's score ``s1`` beside a rival scoring ``s2`` that steers
+    differently: the difference for another corridor, ``s1 (1 - (s2/s1) ** NESTED_RIVAL_POWER)``
+    for a rival nested in it (whose own other edge the inner-line rule has already weighed)."""
+    if nested:
+        return s1 * (1.0 - (s2 / s1) ** NESTED_RIVAL_POWER)
+    return s1 - s2
 
 
 #: pairs whose edges are each this close on the floor describe one corridor (m)

@@ -11,7 +11,7 @@ from kinect_nav.detect import Detector
 from kinect_nav.detect.bridge import ImageLine
 from kinect_nav.detect.simple_scene import SimpleScene, render
 from kinect_nav.detect.verify import (FloorEdge, FloorMaps, appearance_relation, choose_pair, effective_mount,
-                                      floor_edge, mount_drift, score_pair)
+                                      floor_edge, mount_drift, rival_margin, score_pair)
 from kinect_nav.evaluate import edge_match_counts
 from kinect_nav.geometry import Mount, pixels_to_floor, world_to_pixel
 from kinect_nav.recordings import default_calibration
@@ -263,3 +263,14 @@ def test_a_lighter_cover_reaching_past_the_beyond_strip_still_ends_the_path():
     same = score_pair(_edge(0.4), _edge(-0.4), _maps(SimpleScene(width_m=0.8, foil_m=0.5, floor_rgb=floor,
                                                                  noise=0.0, foil_rgb=floor))[0], [], **kw)
     assert same is not None and max(same.terms["outside"]) < 0.5, same.terms
+
+
+def test_a_nested_rival_takes_the_margin_as_it_comes_close():
+    """Another corridor takes its whole score from the best pair's; a rival sharing an edge (the
+    other edge on a second parallel floor line) takes little while it is weak, and most once it
+    scores near the best: the corridor's width is then uncertain, and the frame is not steered by."""
+    assert rival_margin(0.9, 0.6, nested=False) == pytest.approx(0.3)
+    weak, close = rival_margin(1.0, 0.2, nested=True), rival_margin(1.0, 0.6, nested=True)
+    assert weak >= 0.95
+    assert close <= 0.65
+    assert rival_margin(1.0, 0.9, nested=True) < 0.2

@@ -581,12 +581,11 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         rel = _edge_relation(st_in, _stats(colo), cin.shape[1] >= 4 and colo.shape[1] >= 4)
         ev = {"different": 1.0, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
         # farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
-        # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow); "own
-        # floor" by the edge's own test (_edge_relation), so a lighter cover out there stays a cover
+        # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow)
         insb, dvb, hb, colb = far
         if ev > 0.0 and stands < 0.1 and insb.sum() >= 6 and not np.any((dvb & (hb > np.float32(0.03)))[insb]):
             colb = colb[insb]
-            if _edge_relation(st_in, _stats(colb), cin.shape[1] >= 4 and colb.shape[1] >= 4) == "same":
+            if _relation(st_in, _stats(colb), cin.shape[1] >= 4 and colb.shape[1] >= 4) == "same":
                 ev *= 0.2
         outside.append(max(ev, min(1.0, stands / 0.4)))
     return in_floor, overhead, uniform, outside

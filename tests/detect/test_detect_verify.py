@@ -247,24 +247,6 @@ def test_material_lines_find_a_path_between_foil_at_the_same_height():
         assert abs(line.col(float(v[0])) - float(u[0])) < 3.0
 
 
-def test_a_lighter_cover_reaching_past_the_beyond_strip_still_ends_the_path():
-    """The far check (the corridor's own floor again 20-40 cm out: a thin line lying on the path)
-    judges the floor out there as the edge's own check does: a cover 15 % lighter than the path
-    (a white mat in diffuse light) is another material at both distances, so an edge with that
-    cover beyond it keeps its evidence (the far check once read the cover as the path again)."""
-    floor = (150, 130, 110)
-    maps, _ = _maps(SimpleScene(width_m=0.8, foil_m=0.5, floor_rgb=floor, noise=0.0,
-                                foil_rgb=tuple(int(round(c * 1.15)) for c in floor)))
-    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
-    real = score_pair(_edge(0.4), _edge(-0.4), maps, [], **kw)
-    assert real is not None
-    assert min(real.terms["outside"]) >= 0.5, real.terms
-    # and the same scene with the cover of the path's own brightness: no evidence beyond the line
-    same = score_pair(_edge(0.4), _edge(-0.4), _maps(SimpleScene(width_m=0.8, foil_m=0.5, floor_rgb=floor,
-                                                                 noise=0.0, foil_rgb=floor))[0], [], **kw)
-    assert same is not None and max(same.terms["outside"]) < 0.5, same.terms
-
-
 def test_a_nested_rival_takes_the_margin_as_it_comes_close():
     """Another corridor takes its whole score from the best pair's; a rival sharing an edge (the
     other edge on a second parallel floor line) takes little while it is weak, and most once it

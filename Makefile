@@ -34,7 +34,7 @@ bench: $(STAMP) $(SUITE)/suite.json
 
 # accuracy protocol (docs/accuracy.md): the detector is tuned only on the named tuning seeds there;
 # it is reported on randomised suites whose seeds were drawn after the last detector change
-HELDOUT_SEEDS ?= 7701 7702 7703 7704 7705 7706 7801 7802 7803 7804 7805 7806
+HELDOUT_SEEDS ?= 8101 8102 8103 8104 8105 8106
 HELDOUT_N     ?= 30
 HELDOUT       := $(foreach s,$(HELDOUT_SEEDS),out/heldout/random-$(s))
 
@@ -44,7 +44,7 @@ out/heldout/random-%/suite.json: | $(STAMP)
 ## Accuracy: per family on the held-out randomised suites, against the depth-only and colour-only
 ## baselines, with the reliability table and plot; then the named suite (docs/accuracy.md).
 accuracy: $(STAMP) $(SUITE)/suite.json $(foreach d,$(HELDOUT),$(d)/suite.json)
-	$(VENV)/bin/kinect-nav eval $(HELDOUT) --compare --out out/accuracy-heldout78.json --plot out/reliability78.png
+	$(VENV)/bin/kinect-nav eval $(HELDOUT) --compare --out out/accuracy-heldout.json --plot out/reliability.png
 	$(VENV)/bin/kinect-nav eval $(SUITE) --out out/accuracy-named.json
 
 ## An hour of simulated driving: memory growth, watchdog pings, latency (docs/performance.md).

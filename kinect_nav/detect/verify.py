@@ -296,9 +296,9 @@ def _edge_relation(a: np.ndarray, b: np.ndarray, texture: bool) -> str:
     return rel
 
 
-def appearance_relation(inner: np.ndarray, outer: np.ndarray) -> str:
+def appearance_relation(inner: np.ndarray, outer: np.ndarray, edge: bool = False) -> str:
     """How the floor beyond a line (``outer`` samples, N x 3, or 4 with the texture) compares with
-    the floor before it.
+    the floor before it (``edge``: the line may be the corridor's edge, :func:`_edge_relation`).
 
     'same': one chromaticity and brightness within 20 %; 'shadow': the shadow model,
     the outer side *darker* by a cast shadow's drop (25-80 % of the brightness, the
@@ -307,7 +307,8 @@ def appearance_relation(inner: np.ndarray, outer: np.ndarray) -> str:
     (white foil beside grey concrete), darker than any shadow (black foil), or a texture
     contrast TEXTURE_RATIO times the other's.  Read on medians, so a few saturated or
     textured samples do not decide."""
-    return _relation(_stats(inner), _stats(outer), inner.shape[1] >= 4 and outer.shape[1] >= 4)
+    relation = _edge_relation if edge else _relation
+    return relation(_stats(inner), _stats(outer), inner.shape[1] >= 4 and outer.shape[1] >= 4)
 
 
 def same_material(samples: np.ndarray, ref: np.ndarray, with_colour: bool = False):
@@ -527,10 +528,8 @@ def _is_boundary(far, near) -> bool:
     """An inner line is a material boundary, not a shadow's: the floor differs across it."""
     a_in, c_in = far[0], far[3]
     a_out, c_out = near[0], near[3]
-    if not (a_in.sum() >= 4 and a_out.sum() >= 4):
-        return False
-    return _edge_relation(_stats(c_in[a_in]), _stats(c_out[a_out]),
-                          c_in.shape[1] >= 4 and c_out.shape[1] >= 4) == "different"
+    return bool(a_in.sum() >= 4 and a_out.sum() >= 4 and
+                appearance_relation(c_in[a_in], c_out[a_out], edge=True) == "different")
 
 
 def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: float, block_height_m: float,
@@ -565,7 +564,9 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
     per_col = same.reshape(-1, _FRAC.size).sum(axis=0) / np.maximum(inside.reshape(-1, _FRAC.size).sum(axis=0), 1)
     seen = inside.reshape(-1, _FRAC.size).sum(axis=0) >= 2
     uniform = float(per_col[seen].min()) if seen.any() else 0.0
-    # outside, each side: height, appearance or overhead structure differ from the corridor
+    # outside, each side: height, appearance or overhead structure differ from the corridor (every
+    # set is read in one _read, so all have the texture column or none has)
+    texture = cin.shape[1] >= 4
     outside = []
     for ins, dvo, ho, colo, (so, oo), far in ((ins_l, dv_l, h_l, col_l, over_l, far_l),
                                               (ins_r, dv_r, h_r, col_r, over_r, far_r)):
@@ -578,14 +579,14 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         if so.sum() >= 4:
             stands = max(stands, float(oo.sum()) / float(so.sum()))
         colo = colo[ins]
-        rel = _edge_relation(st_in, _stats(colo), cin.shape[1] >= 4 and colo.shape[1] >= 4)
+        rel = _edge_relation(st_in, _stats(colo), texture)
         ev = {"different": 1.0, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
         # farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
         # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow)
         insb, dvb, hb, colb = far
         if ev > 0.0 and stands < 0.1 and insb.sum() >= 6 and not np.any((dvb & (hb > np.float32(0.03)))[insb]):
             colb = colb[insb]
-            if _relation(st_in, _stats(colb), cin.shape[1] >= 4 and colb.shape[1] >= 4) == "same":
+            if _relation(st_in, _stats(colb), texture) == "same":
                 ev *= 0.2
         outside.append(max(ev, min(1.0, stands / 0.4)))
     return in_floor, overhead, uniform, outside

@@ -265,9 +265,15 @@ def _relation(a: np.ndarray, b: np.ndarray, texture: bool) -> str:
     la, lb = float(a[0]), float(b[0])
     dc = float(np.abs(a[1:4] - b[1:4]).sum())
     q = lb / max(la, 1e-6)
+    clip_a, clip_b = _saturated(a[4:7]), _saturated(b[4:7])
+    # where the sun clipped one side and not the other, its chromaticity and texture are lost and its
+    # brightness is only a lower bound: the same floor in sun beside its own shade, or another
+    # material, cannot be told apart
+    if clip_a != clip_b:
+        return "unclear"
     # how many times more textured one set is than the other (not where the sun clipped either:
     # no texture left to compare); another surface: a shadow keeps the texture's contrast
-    if texture and not (_saturated(a[4:7]) or _saturated(b[4:7])):
+    if texture and not (clip_a or clip_b):
         ta, tb = float(a[7]) + 0.01, float(b[7]) + 0.01
         if max(ta, tb) / min(ta, tb) > TEXTURE_RATIO:
             return "different"
@@ -305,8 +311,10 @@ def appearance_relation(inner: np.ndarray, outer: np.ndarray, edge: bool = False
     chromaticity kept: a row's shadow falls on the corridor beside it); 'different'
     otherwise: another chromaticity, an outer side brighter by more than 20 %
     (white foil beside grey concrete), darker than any shadow (black foil), or a texture
-    contrast TEXTURE_RATIO times the other's.  Read on medians, so a few saturated or
-    textured samples do not decide."""
+    contrast TEXTURE_RATIO times the other's; 'unclear' where the sun clipped one side's median
+    and not the other's (its chromaticity and texture are gone: the floor's own sunlit half beside
+    its shade, or another material), worth UNCLEAR_EVIDENCE as an edge, as a side out of view is.
+    Read on medians, so a few saturated or textured samples do not decide."""
     relation = _edge_relation if edge else _relation
     return relation(_stats(inner), _stats(outer), inner.shape[1] >= 4 and outer.shape[1] >= 4)
 
@@ -341,6 +349,10 @@ def same_material(samples: np.ndarray, ref: np.ndarray, with_colour: bool = Fals
 #: what a shadow-like step (darker, same chromaticity and texture) beyond an edge is worth as evidence
 #: that the floor ends there: a cast shadow along the corridor is not an edge, a darker material may be
 SHADOW_EVIDENCE = 0.1
+
+#: what a step beyond an edge is worth where the sun clipped one side and not the other (see
+#: :func:`_relation`): no evidence either way, as for a side out of view
+UNCLEAR_EVIDENCE = 0.5
 
 #: a colour channel at or above this (of 255) is clipped: its texture and chromaticity are lost
 SATURATED = 245
@@ -580,7 +592,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
             stands = max(stands, float(oo.sum()) / float(so.sum()))
         colo = colo[ins]
         rel = _edge_relation(st_in, _stats(colo), texture)
-        ev = {"different": 1.0, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
+        ev = {"different": 1.0, "unclear": UNCLEAR_EVIDENCE, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
         # farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
         # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow)
         insb, dvb, hb, colb = far

@@ -79,6 +79,19 @@ def test_appearance_keeps_brightness_and_models_shadows():
     assert appearance_relation(grey, green) == "different"
 
 
+def test_where_the_sun_clipped_one_side_only_the_relation_is_unclear():
+    """A soil path half in noon sun: the clipped half has lost its chromaticity and texture, so beside
+    the shaded half it is neither 'same' nor 'different'; where both sides are clipped, or neither,
+    the relation is read as before."""
+    soil = np.tile(np.array([[190, 160, 130]], np.uint8), (20, 1))
+    clipped = np.full((20, 3), 252, np.uint8)
+    assert appearance_relation(soil, clipped) == "unclear"
+    assert appearance_relation(soil, clipped, edge=True) == "unclear"
+    assert appearance_relation(clipped, soil) == "unclear"
+    assert appearance_relation(clipped, clipped - 2) == "same"
+    assert appearance_relation(soil, np.full((20, 3), 230, np.uint8)) == "different"   # white, not clipped
+
+
 def _maps(scene=SimpleScene(), mount=Mount()):
     rgb, depth, _ = render(scene, CAL.color, mount)
     height = np.zeros(depth.shape, np.float32)

@@ -377,6 +377,7 @@ class Daemon:
             self.pipeline = self.pipeline_factory(new, self._calibration)
             self._warm_up()
         log.warning("configuration reloaded (%s)", ", ".join(changed) if changed else "no change")
+        _warn_thresholds(new)
         self.notifier.ready(status=self.reporter.readiness())
 
     # ------------------------------------------------------------------ shutdown

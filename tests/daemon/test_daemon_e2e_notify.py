@@ -65,6 +65,11 @@ def test_daemon_e2e_notify_ready_watchdog_status_and_reload(tmp_path, drive):
         wait_for(lambda: rx.has("RELOADING", "1", after=n), 30, "RELOADING=1")
         wait_for(lambda: rx.poll() and "configuration reloaded (daemon)" in d.stderr(), 30, "the reload")
         wait_for(lambda: rx.has("READY", "1", after=n), 30, "READY=1 after the reload")
+        assert "differs from daemon.min_confidence" not in d.stderr()
+        # a reload that parts the daemon's threshold from replay's says so, as a start does
+        cfg.write_text(BENCH.read_text() + "  min_confidence: 0.6\n")
+        d.proc.send_signal(signal.SIGHUP)
+        wait_for(lambda: "differs from daemon.min_confidence" in d.stderr(), 30, "the threshold warning")
         assert d.proc.poll() is None
     finally:
         rc = d.terminate()

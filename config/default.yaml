@@ -252,6 +252,10 @@ steering:
   gate_heading_deg: 15.0
   # a jump larger than this in offset is an outlier [m; range 0.001..10.0]
   gate_offset_m: 0.25
+  # a change in heading up to this from the track is the same view moving on (smoothed into the track); beyond it, and within the outlier gate, the view changed and the track restarts on the frame [deg; range 0.1..180.0]
+  continuity_heading_deg: 4.0
+  # a change in offset up to this from the track is the same view moving on [m; range 0.001..10.0]
+  continuity_offset_m: 0.1
   # left and right edges differing more than this in direction are not a corridor [deg; range 0.5..90.0]
   max_direction_diff_deg: 12.0
   # largest share of the area between the two edges whose depth stands above the floor (an obstacle, a wall, a row head: no corridor) [range 0.0..1.0]

@@ -277,6 +277,12 @@ class SteeringConfig:
                                   min=0.1, max=180.0)
     gate_offset_m: float = opt(0.25, "a jump larger than this in offset is an outlier", unit="m",
                                min=0.001, max=10.0)
+    continuity_heading_deg: float = opt(4.0, "a change in heading up to this from the track is the same view "
+                                              "moving on (smoothed into the track); beyond it, and within the "
+                                              "outlier gate, the view changed and the track restarts on the frame",
+                                        unit="deg", min=0.1, max=180.0)
+    continuity_offset_m: float = opt(0.10, "a change in offset up to this from the track is the same view moving on",
+                                     unit="m", min=0.001, max=10.0)
     max_direction_diff_deg: float = opt(12.0, "left and right edges differing more than this in direction "
                                               "are not a corridor", unit="deg", min=0.5, max=90.0)
     max_corridor_blocked: float = opt(0.15, "largest share of the area between the two edges whose depth stands "

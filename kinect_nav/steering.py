@@ -28,7 +28,13 @@ Temporal filter (:class:`Steering` composes three parts):
   the last frame) from the prediction is an outlier: the frame reports its own
   measurement at half confidence and the filter coasts; after
   ``outlier_reset_frames`` consecutive outliers the filter restarts on the new
-  value (the scene really changed).  Disagreeing with the track counts against a
+  value (the scene really changed).  Within the gates, a measurement further from
+  the prediction than the same view moves between two frames
+  (``steering.continuity_heading_deg`` / ``continuity_offset_m``, widened by the
+  same rates) is another view (a recording of separate poses, a new row): the
+  frame reports its own measurement, marked down by its jump, and the track
+  restarts on it; only a change within those limits is smoothed into the track,
+  so the filter never drags a new view toward an old one.  Disagreeing with the track counts against a
   frame only once ``track_support_frames`` consecutive frames have agreed with
   it: a track that only one frame stands for says nothing about the next frame
   (the filter restarts on that frame, at its own confidence), so frames that
@@ -267,8 +273,11 @@ class OutlierGate:
     evidence against that frame (the track restarts on it instead)."""
 
     def __init__(self, gate_heading_deg: float, gate_offset_m: float, reset_frames: int,
-                 support_frames: int = 0, rates: tuple = (0.0, 0.0)):
+                 support_frames: int = 0, rates: tuple = (0.0, 0.0), continuity: Optional[tuple] = None):
         self.base = np.array([math.radians(gate_heading_deg), gate_offset_m])
+        # the same view moving on: (heading deg, offset m), at most the gates themselves
+        self.continuity = self.base.copy() if continuity is None else \
+            np.minimum(np.array([math.radians(continuity[0]), continuity[1]]), self.base)
         self.rates = np.array(rates, dtype=np.float64)
         self.reset_frames = reset_frames
         self.support_frames = support_frames
@@ -285,6 +294,13 @@ class OutlierGate:
 
     def within(self, r: np.ndarray, dt: float = 0.0) -> bool:
         return bool(np.all(np.abs(r) <= self.limits(dt)))
+
+    def continuous(self, r: np.ndarray, dt: float = 0.0) -> bool:
+        """The innovation is what the same view moving on gives in ``dt`` (the continuity limits,
+        widened by the rates as the gates are): beyond it the camera sees another view (a jump of
+        the recording, a new row) or the measurement is wrong, and a track of the old view is
+        no evidence for the next frame."""
+        return bool(np.all(np.abs(r) <= self.continuity + self.rates * dt))
 
     @property
     def supported(self) -> float:
@@ -372,7 +388,8 @@ class Steering:
         self.filter = AlphaBetaFilter(cfg.filter_alpha, cfg.filter_beta)
         self.gate = OutlierGate(cfg.gate_heading_deg, cfg.gate_offset_m, cfg.outlier_reset_frames,
                                 cfg.track_support_frames,
-                                (math.radians(cfg.gate_heading_rate_deg_s), cfg.gate_offset_rate_m_s))
+                                (math.radians(cfg.gate_heading_rate_deg_s), cfg.gate_offset_rate_m_s),
+                                (cfg.continuity_heading_deg, cfg.continuity_offset_m))
         self.hold = HoldPolicy(cfg.hold_frames, cfg.min_edge_length_m)
 
     def reset(self) -> None:
@@ -485,12 +502,18 @@ class Steering:
                     f.coast(xp, timestamp)
                     est.outlier = True
                     return est
-            else:
+            elif gate.continuous(r, dt):
                 gate.agreed()
                 f.correct(xp, r, dt, timestamp)
                 self.hold.good()
                 est.heading_rad, est.offset_m = float(f.x[0]), float(f.x[1])
                 est.confidence *= 1.0 - 0.5 * support * jump ** 2
+            else:
+                # within the gates but more than the view moves between frames: the frame's own
+                # measurement (smoothing it into the old track would lag), at a confidence that
+                # says how far it jumped, and a new track from it
+                est.confidence *= 1.0 - 0.5 * support * jump ** 2
+                self._restart(z, timestamp)
         self.hold.note_width(est.width_m)
         return est
 

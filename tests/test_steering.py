@@ -128,6 +128,35 @@ def test_the_gates_widen_with_the_time_since_the_last_frame():
         assert e.outlier is outlier, gap
 
 
+def test_a_change_beyond_what_the_view_moves_is_followed_not_smoothed():
+    """Within the outlier gates but beyond the continuity limits (what the same view moves between
+    two frames): the frame's own measurement, marked down by its jump, and a new track from it. With
+    the limits as wide as the gates, the same frame is smoothed into the old track (it lags)."""
+    a = (_line_through(0.45, 0), _line_through(-0.45, 0))
+    b = (_line_through(0.60, 0), _line_through(-0.30, 0))           # 0.15 m left: beyond 0.10 m
+    alone = Steering(load_config(None).steering, CAL).update(_det(*b))
+    out = {}
+    for limit in (0.10, 0.25):
+        cfg = load_config(None, [f"steering.continuity_offset_m={limit}"]).steering
+        st = Steering(cfg, CAL)
+        for i in range(5):
+            st.update(_det(*a), timestamp=i / 30)
+        e = st.update(_det(*b), timestamp=5 / 30)
+        assert e.detected and not e.outlier and e.confidence < alone.confidence
+        out[limit] = (e, st.track[1])
+    followed, smoothed = out[0.10][0], out[0.25][0]
+    assert followed.offset_m == pytest.approx(alone.offset_m) and out[0.10][1] == pytest.approx(alone.offset_m)
+    assert smoothed.offset_m < alone.offset_m - 0.03                # 70 % of the way (filter_alpha 0.7)
+    # the next frame of the new view agrees with the new track
+    cfg = load_config(None).steering
+    st = Steering(cfg, CAL)
+    for i in range(5):
+        st.update(_det(*a), timestamp=i / 30)
+    st.update(_det(*b), timestamp=5 / 30)
+    e = st.update(_det(*b), timestamp=6 / 30)
+    assert e.confidence == pytest.approx(alone.confidence) and e.offset_m == pytest.approx(alone.offset_m, abs=1e-6)
+
+
 def test_filter_smooths_noise():
     cfg = load_config(None).steering
     rng = np.random.default_rng(0)

@@ -245,3 +245,133 @@ def _on_canny(line: ImageLine, canny: np.ndarray, r0: int, tolerance: float) -> 
     if np.any(np.abs(fit.col(probe) - roi.col(probe)) > tolerance):
         return None
     return ImageLine(fit.a, fit.b - fit.a * r0, fit.n, fit.n_inliers, line.row_min, line.row_max, fit.rms)
+
+
+#: overhead structure: what stands this high above the floor (a bench's top, a gutter, a trolley
+#: rail on posts), not a face rising from it
+OVERHEAD_BAND_M = (0.4, 1.3)
+
+#: the directions (slopes dX/dY on the floor, from straight ahead) an overhead front is looked for in
+_OVERHEAD_SLOPES = np.tan(np.radians(np.arange(-30.0, 30.5, 2.5)))
+
+
+def overhead_points(depth: np.ndarray, intr, mount, plane, stride: int = 8, y_range: tuple = (0.6, 6.0)):
+    """(X, Y, Z above the floor) of every ``stride``-th pixel's point OVERHEAD_BAND_M above this
+    frame's floor, ``y_range`` ahead (the whole image: a bench top near the camera's height is at
+    the horizon)."""
+    from kinect_nav.detect.candidates import world_factors
+
+    F = world_factors(intr, mount)[:, ::stride, ::stride]
+    d = depth[::stride, ::stride]
+    ok = d > 0
+    d = d[ok].astype(np.float64)
+    X, Y, Zw = F[0][ok] * d, F[1][ok] * d, F[2][ok] * d
+    a, b, c = plane
+    Z = Zw - (a * X + b * Y + c)
+    lo, hi = OVERHEAD_BAND_M
+    keep = (Z > lo) & (Z < hi) & (Y >= y_range[0]) & (Y <= y_range[1])
+    return X[keep], Y[keep], Z[keep]
+
+
+def _floor_seen_beyond(depth, intr, mount, plane, x0, slope, sign, y0, y1, beyond=(0.08, 0.16, 0.24)) -> float:
+    """The share of floor points ``beyond`` metres outward of the floor line X = x0 + slope Y
+    (between Y = y0 and y1) that the depth image sees as floor (its depth there is theirs)."""
+    from kinect_nav.geometry import world_to_pixel
+
+    ys = np.linspace(y0, y1, 12)
+    a, b, c = plane
+    X = np.concatenate([x0 + slope * ys + sign * d for d in beyond])
+    Y = np.tile(ys, len(beyond))
+    u, v, zc = world_to_pixel(np.stack([X, Y, a * X + b * Y + c], axis=1), intr, mount)
+    h, w = depth.shape
+    ok = (zc > 0) & np.isfinite(u) & np.isfinite(v)
+    r = np.rint(np.where(ok, v, -1)).astype(np.intp)
+    cc = np.rint(np.where(ok, u, -1)).astype(np.intp)
+    ok &= (r >= 0) & (r < h) & (cc >= 0) & (cc < w)
+    if int(ok.sum()) < 6:
+        return 0.0
+    D = depth[r[ok], cc[ok]].astype(np.float64)
+    z = zc[ok]
+    seen = (D > 0) & (np.abs(D - z) <= 0.05 + 0.03 * z)
+    return float(np.mean(seen))
+
+
+def overhead_lines(pts, intr, mount, plane, *, depth=None, level_m: float = 0.04, band_m: float = 0.04,
+                   min_points: int = 20, min_span_m: float = 1.2, min_reach_m: float = 0.15,
+                   min_floor_seen: float = 0.8) -> list[tuple]:
+    """The floor lines under the inner front of flat overhead structure, one per side at most
+    (full-image coordinates), from :func:`overhead_points`.
+
+    A bench's top stands over the floor, which runs on beneath it in the corridor's own material:
+    nothing on the floor marks the bench's front, so no other source proposes it.  On each side
+    the points at the structure's most common height there (within ``level_m``: a bench top is
+    flat, leaves over it are not at one height) are measured, for every direction of
+    _OVERHEAD_SLOPES at once, across the line through the sensor in that direction; their innermost (a low percentile, at
+    least ``min_reach_m`` out) is the front, and the direction gathering the most points within
+    ``band_m`` of it over ``min_span_m`` of Y is the structure's.  Refitted on the points along it
+    (none may stand inward of it), with the floor seen running on beneath it, its floor line is the
+    proposal: (image line, (x0, slope, side sign)) of each; the verification decides."""
+    from kinect_nav.geometry import world_to_pixel
+
+    X, Y, Z = pts
+    if X.size < min_points:
+        return []
+    lo = OVERHEAD_BAND_M[0]
+    out = []
+    zbin = ((Z - lo) / 0.02).astype(np.intp)
+    for sign in (1.0, -1.0):
+        # the structure's level on this side: the most common height (2 cm bins)
+        m = sign * X > 0.0
+        if int(m.sum()) < min_points:
+            continue
+        level = lo + 0.02 * (int(np.argmax(np.bincount(zbin[m]))) + 0.5)
+        on_level = np.abs(Z - level) <= level_m
+        if int(on_level.sum()) < min_points:
+            continue
+        xl, yl = X[on_level], Y[on_level]
+        # across every direction at once: each row the points on this side of the line through the
+        # sensor, sorted by their reach (the others at +inf)
+        reach = sign * (xl[None, :] - _OVERHEAD_SLOPES[:, None] * yl[None, :])
+        cnt_side = (reach > 0.0).sum(axis=1)
+        srt = np.sort(np.where(reach > 0.0, reach, np.inf), axis=1)
+        k3 = np.minimum((0.03 * cnt_side).astype(np.intp), xl.size - 1)
+        edge = srt[np.arange(srt.shape[0]), k3]
+        near = np.abs(reach - edge[:, None]) <= band_m
+        cnt = near.sum(axis=1)
+        span = np.where(near, yl[None, :], -np.inf).max(axis=1) - np.where(near, yl[None, :], np.inf).min(axis=1)
+        ok = (cnt_side >= min_points) & np.isfinite(edge) & (edge >= min_reach_m) & (cnt >= min_points) & \
+            (span >= min_span_m)
+        if not ok.any():
+            continue
+        k = int(np.argmax(np.where(ok, cnt, -1)))
+        mine = reach[k] > 0.0            # this side of that direction's line
+        near = near[k][mine]
+        xl, yl = xl[mine], yl[mine]
+        xs, ys = xl[near], yl[near]
+        r = np.zeros(xl.size)
+        for _ in range(3):   # the front's own line: refit on the innermost points along it
+            A = np.stack([np.ones(xs.size), ys], axis=1)
+            (x0, slope), *_ = np.linalg.lstsq(A, xs, rcond=None)
+            r = sign * (xl - (x0 + slope * yl))        # outward of the line: +
+            near = np.abs(r) <= band_m
+            if int(near.sum()) < min_points:
+                break
+            xs, ys = xl[near], yl[near]
+        if int(near.sum()) < min_points or float(np.mean(r < -band_m)) > 0.05 or \
+                float(ys.max() - ys.min()) < min_span_m:
+            continue      # points of the structure stand inward of its front: not one straight front
+        y0, y1 = float(ys.min()), float(ys.max())
+        a, b, c = plane
+        # the floor runs on under the structure (a bench): floor points just beyond the front
+        # are seen as floor where the depth image shows them (over bags, stems or a bed they are not)
+        if depth is not None and _floor_seen_beyond(depth, intr, mount, plane, x0, slope, sign, y0, y1) < min_floor_seen:
+            continue
+        P = np.array([[x0 + slope * y, y, a * (x0 + slope * y) + b * y + c] for y in (y0, y1)])
+        u, v, zc = world_to_pixel(P, intr, mount)
+        if not (np.all(zc > 0) and np.all(np.isfinite(u)) and np.all(np.isfinite(v))):
+            continue
+        line = _line_from_segment(float(u[0]), float(v[0]), float(u[1]), float(v[1]))
+        if line is not None:
+            out.append((ImageLine(line.a, line.b, int(xs.size), int(xs.size), line.row_min, line.row_max, 0.0),
+                        (float(x0), float(slope), sign)))
+    return out

@@ -57,6 +57,7 @@ class FloorMaps:
     mount: Mount              # the mount the floor is measured with (calibrated or this frame's)
     texture: Optional[np.ndarray] = None   # float32 local contrast (std / mean of the grey level)
     depth: Optional[np.ndarray] = None     # full-image float32 z-depth (m; 0 = none): what stands over it
+    overhead: Optional[list] = None        # fronts (x0, slope, side sign) of structure over this floor (a bench)
     #: what this frame's maps already said (floor edges by proposal, pair terms by pair): the stage
     #: decides twice, the second time with the floor segments added, and reads each line and pair once
     cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
@@ -544,8 +545,22 @@ def _is_boundary(far, near) -> bool:
                 appearance_relation(c_in[a_in], c_out[a_out], edge=True) == "different")
 
 
+#: an edge within this of a front of flat structure over the floor (a bench's top, from depth:
+#: proposals.overhead_lines) at both ends of a pair's span lies under that front (m)
+FRONT_MATCH_M = 0.06
+
+
+def _under_front(edge: FloorEdge, sign: float, y_lo: float, y_hi: float, fronts) -> bool:
+    """Whether ``edge`` (side ``sign``: +1 left, -1 right) runs under one of that side's ``fronts``
+    ((x0, slope, sign) floor lines)."""
+    for x0, slope, s in fronts:
+        if s == sign and all(abs(edge.x(y) - (x0 + slope * y)) <= FRONT_MATCH_M for y in (y_lo, y_hi)):
+            return True
+    return False
+
+
 def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: float, block_height_m: float,
-                reads) -> Optional[tuple]:
+                reads, fronts=None) -> Optional[tuple]:
     """(in_floor, overhead, uniform, outside) of a pair from its reads (see :func:`score_pair`),
     or None where too little of the inside is in view."""
     (inside, dv, h, col), (ins_l, dv_l, h_l, col_l), (ins_r, dv_r, h_r, col_r), far_l, far_r = reads[0]
@@ -580,8 +595,8 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
     # set is read in one _read, so all have the texture column or none has)
     texture = cin.shape[1] >= 4
     outside = []
-    for ins, dvo, ho, colo, (so, oo), far in ((ins_l, dv_l, h_l, col_l, over_l, far_l),
-                                              (ins_r, dv_r, h_r, col_r, over_r, far_r)):
+    for edge, sign, ins, dvo, ho, colo, (so, oo), far in ((left, 1.0, ins_l, dv_l, h_l, col_l, over_l, far_l),
+                                                          (right, -1.0, ins_r, dv_r, h_r, col_r, over_r, far_r)):
         if ins.sum() < 6:
             outside.append(0.5)       # out of view: no evidence either way
             continue
@@ -590,6 +605,8 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         stands = float(np.mean((dvo & (ho > np.float32(0.03)))[ins]))
         if so.sum() >= 4:
             stands = max(stands, float(oo.sum()) / float(so.sum()))
+        if fronts and _under_front(edge, sign, geo.y_lo, geo.y_hi, fronts):
+            stands = 1.0      # a bench's top stands over the floor beyond it
         colo = colo[ins]
         rel = _edge_relation(st_in, _stats(colo), texture)
         ev = {"different": 1.0, "unclear": UNCLEAR_EVIDENCE, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
@@ -644,7 +661,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         got_floor, got_over = _read(maps, floor_sets, over_sets, floor_z)
         if hit is None:
             hit = (left, right, _pair_terms(left, right, geo, floor_z, block_height_m,
-                                            (got_floor[:5], got_over)))
+                                            (got_floor[:5], got_over), fronts=maps.overhead))
             pairs[key] = hit
             got_floor = got_floor[5:]
         for n, (o, _, _, _) in enumerate(new):

@@ -22,7 +22,7 @@ import numpy as np
 
 from kinect_nav.config import DetectConfig
 from kinect_nav.detect.bridge import fit_line
-from kinect_nav.detect.proposals import boundary_lines, floor_segments, material_lines
+from kinect_nav.detect.proposals import boundary_lines, floor_segments, material_lines, overhead_lines, overhead_points
 from kinect_nav.detect.edges import canny_on_line
 from kinect_nav.detect.state import EMPTY, FrameState
 from kinect_nav.detect.verify import (FloorMaps, choose_pair, effective_mount, floor_edges, local_texture,
@@ -89,7 +89,11 @@ class Verify:
             use = effective_mount(st.plane, mount)
         st.mount_drift, st.mount_used = drift, use
         texture = local_texture(st.color_s)
-        maps = FloorMaps(st.height, st.valid, st.color_q, st.canny, r0, s, intr, use, texture, st.depth)
+        # the fronts of flat structure standing over the floor (a bench's top), on the calibrated floor
+        st.overhead_fronts = overhead_lines(overhead_points(st.depth, g.intr, g.mount, st.plane), g.intr, g.mount,
+                                            st.plane, depth=st.depth)
+        fronts = [f for _, f in st.overhead_fronts] if use is mount else None
+        maps = FloorMaps(st.height, st.valid, st.color_q, st.canny, r0, s, intr, use, texture, st.depth, fronts)
         if use is mount:
             h_a, h_b = g.horizon_line
         else:
@@ -188,6 +192,7 @@ class Verify:
                 if fl is not None and fl.n_inliers >= 0.4 * fr_.size:
                     props.append((fl, "foot", None))
         props += [(line, "height_step", None) for line in boundary_lines(st.cand, g.s, g.r0)]
+        props += [(line, "overhead", None) for line, _ in st.overhead_fronts]
         return props
 
     def _materials(self, st: FrameState, texture):

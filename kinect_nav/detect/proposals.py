@@ -255,17 +255,27 @@ OVERHEAD_BAND_M = (0.4, 1.3)
 _OVERHEAD_SLOPES = np.tan(np.radians(np.arange(-30.0, 30.5, 2.5)))
 
 
+#: the per-pixel world factors of every ``stride``-th pixel, per (intrinsics, mount, stride)
+_SPARSE_FACTORS: dict = {}
+
+
 def overhead_points(depth: np.ndarray, intr, mount, plane, stride: int = 8, y_range: tuple = (0.6, 6.0)):
     """(X, Y, Z above the floor) of every ``stride``-th pixel's point OVERHEAD_BAND_M above this
     frame's floor, ``y_range`` ahead (the whole image: a bench top near the camera's height is at
     the horizon)."""
-    from kinect_nav.detect.candidates import world_factors
+    key = (intr, mount, stride)
+    F = _SPARSE_FACTORS.get(key)
+    if F is None:
+        from kinect_nav.detect.candidates import world_factors
 
-    F = world_factors(intr, mount)[:, ::stride, ::stride]
-    d = depth[::stride, ::stride]
-    ok = d > 0
-    d = d[ok].astype(np.float64)
-    X, Y, Zw = F[0][ok] * d, F[1][ok] * d, F[2][ok] * d
+        if len(_SPARSE_FACTORS) >= 8:
+            _SPARSE_FACTORS.clear()
+        F = _SPARSE_FACTORS[key] = np.ascontiguousarray(world_factors(intr, mount)[:, ::stride, ::stride]
+                                                        ).reshape(3, -1)
+    d = depth[::stride, ::stride].ravel()
+    ok = np.flatnonzero(d > 0)
+    d = d.take(ok).astype(np.float64)
+    X, Y, Zw = F[0].take(ok) * d, F[1].take(ok) * d, F[2].take(ok) * d
     a, b, c = plane
     Z = Zw - (a * X + b * Y + c)
     lo, hi = OVERHEAD_BAND_M

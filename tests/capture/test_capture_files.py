@@ -82,10 +82,14 @@ def test_realtime_paces_frames_by_their_timestamps(tmp_path):
     assert st.delivered + st.dropped == len(times)
     assert st.delivered >= len(times) // 2
     t0, a0 = times[got[0].index], got[0].arrival
+    # never released before its recorded time.  The schedule starts when the producer does, and the
+    # first frame is stamped once it is decoded, which on a loaded machine is a few ms late: so a
+    # later frame may arrive up to that much less than its recorded gap after the first.  A source
+    # that did not pace would deliver all of them within a few ms (the frames are 60 ms apart).
+    slack = 0.02
     for f in got[1:]:
-        # never released before its recorded time
-        assert f.arrival - a0 >= (times[f.index] - t0) - 0.002
-    assert got[-1].arrival - a0 >= 0.06 * (got[-1].index - got[0].index) - 0.002
+        assert f.arrival - a0 >= (times[f.index] - t0) - slack
+    assert got[-1].arrival - a0 >= 0.06 * (got[-1].index - got[0].index) - slack
 
 
 def test_realtime_slow_consumer_sees_drops_like_a_camera(tmp_path):

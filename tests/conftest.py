@@ -1,4 +1,4 @@
-"""Shared fixtures: paths to the real Kinect frames (skipped when absent)."""
+"""Shared fixtures: paths to the real Kinect frames (skipped when absent); randomised synth recordings."""
 
 from __future__ import annotations
 
@@ -16,3 +16,22 @@ def real_data() -> Path:
     if not (REAL_DATA / "NYU_depth.pgm").is_file():
         pytest.skip(f"real Kinect frames not found at {REAL_DATA} (set KINECT_NAV_REAL_DATA)")
     return REAL_DATA
+
+
+@pytest.fixture(scope="session")
+def random_recording(tmp_path_factory):
+    """A factory: ``random_recording(seed, index, family, frames)`` writes recording ``index`` of
+    ``kinect-nav synth --random ... --seed seed`` (which must be of ``family``) with ``frames``
+    frames and returns its directory."""
+    from kinect_nav.synth.randomized import random_draw
+    from kinect_nav.synth.suite import generate_scenario
+
+    def make(seed: int, index: int, family: str, frames: int = 1) -> Path:
+        sc, draw = random_draw(seed, index)
+        assert draw["family"] == family
+        out = tmp_path_factory.mktemp(f"rand{seed}_{index}") / sc.name
+        generate_scenario(out, sc, frames=frames, seed=seed, spec=("random", seed, index))
+        return out
+
+    return make
+

@@ -13,18 +13,12 @@ import pytest
 from kinect_nav.config import load_config
 from kinect_nav.pipeline import Pipeline
 from kinect_nav.recordings import open_recording
-from kinect_nav.synth.randomized import random_draw
-from kinect_nav.synth.suite import generate_scenario
 
 
 @pytest.fixture(scope="module")
-def bench_recording(tmp_path_factory):
+def bench_recording(random_recording):
     # random seed 6, index 64: a benches recording of the tuning data (docs/accuracy.md)
-    sc, draw = random_draw(6, 64)
-    assert draw["family"] == "benches"
-    out = tmp_path_factory.mktemp("bench") / sc.name
-    generate_scenario(out, sc, frames=1, seed=6, spec=("random", 6, 64))
-    return out
+    return random_recording(6, 64, "benches")
 
 
 def test_bench_front_without_canny_pixels_is_steered_by(bench_recording):

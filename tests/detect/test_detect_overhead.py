@@ -12,8 +12,6 @@ from kinect_nav.detect import proposals as P
 from kinect_nav.detect.verify import FloorEdge, _under_front
 from kinect_nav.geometry import Mount
 from kinect_nav.recordings import default_calibration, open_recording
-from kinect_nav.synth.randomized import random_draw
-from kinect_nav.synth.suite import generate_scenario
 
 CAL = default_calibration("tum")
 MOUNT = Mount(height_m=0.7, tilt_down_deg=5.0, roll_deg=0.0)
@@ -72,13 +70,9 @@ def test_an_edge_under_a_front_is_one_that_runs_within_the_match_of_it():
 
 
 @pytest.fixture(scope="module")
-def bench_row(tmp_path_factory):
+def bench_row(random_recording):
     # random seed 8101, index 0: a benches recording of the tuning data (docs/accuracy.md, round 7)
-    sc, draw = random_draw(8101, 0)
-    assert draw["family"] == "benches"
-    out = tmp_path_factory.mktemp("bench") / sc.name
-    generate_scenario(out, sc, frames=2, seed=8101, spec=("random", 8101, 0))
-    return out
+    return random_recording(8101, 0, "benches", frames=2)
 
 
 def test_a_bench_row_is_steered_by_the_floor_line_under_its_front(bench_row):

@@ -502,18 +502,18 @@ class Steering:
                     f.coast(xp, timestamp)
                     est.outlier = True
                     return est
-            elif gate.continuous(r, dt):
-                gate.agreed()
-                f.correct(xp, r, dt, timestamp)
-                self.hold.good()
-                est.heading_rad, est.offset_m = float(f.x[0]), float(f.x[1])
-                est.confidence *= 1.0 - 0.5 * support * jump ** 2
             else:
-                # within the gates but more than the view moves between frames: the frame's own
-                # measurement (smoothing it into the old track would lag), at a confidence that
-                # says how far it jumped, and a new track from it
                 est.confidence *= 1.0 - 0.5 * support * jump ** 2
-                self._restart(z, timestamp)
+                if gate.continuous(r, dt):
+                    gate.agreed()
+                    f.correct(xp, r, dt, timestamp)
+                    self.hold.good()
+                    est.heading_rad, est.offset_m = float(f.x[0]), float(f.x[1])
+                else:
+                    # within the gates but more than the view moves between frames: the frame's own
+                    # measurement (smoothing it into the old track would lag), marked down by its
+                    # jump as above, and a new track from it
+                    self._restart(z, timestamp)
         self.hold.note_width(est.width_m)
         return est
 

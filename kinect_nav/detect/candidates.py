@@ -60,6 +60,13 @@ def world_factors(intr: Intrinsics, mount: Mount) -> np.ndarray:
         depth_to_world(np.ones((intr.height, intr.width), np.float32), intr, mount), -1, 0), dtype=np.float32))
 
 
+def sparse_world_factors(intr: Intrinsics, mount: Mount, stride: int) -> np.ndarray:
+    """:func:`world_factors` of every ``stride``-th pixel of every ``stride``-th row, flat (3, N),
+    contiguous (cached)."""
+    return _cached(_WORLD_CACHE, (intr, mount, stride), lambda: np.ascontiguousarray(
+        world_factors(intr, mount)[:, ::stride, ::stride]).reshape(3, -1))
+
+
 def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsics, mount: Mount,
                     max_points: int = 1500, max_tilt: float = 0.15, max_shift_m: float = 0.15):
     """Robust least-squares floor Z = a X + b Y + c through the candidate points.

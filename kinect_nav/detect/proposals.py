@@ -22,9 +22,11 @@ import numpy as np
 
 from kinect_nav.detect.arrays import nonzero2
 from kinect_nav.detect.bridge import ImageLine, fit_line
+from kinect_nav.detect.candidates import sparse_world_factors
 from kinect_nav.detect.edges import canny_on_line, side_boundaries
 from kinect_nav.detect.regions import component_overlapping, largest_component
 from kinect_nav.detect.verify import TEXTURE_WINDOW, same_material
+from kinect_nav.geometry import world_to_pixel
 
 
 def _line_from_segment(x1, y1, x2, y2) -> ImageLine | None:
@@ -255,23 +257,11 @@ OVERHEAD_BAND_M = (0.4, 1.3)
 _OVERHEAD_SLOPES = np.tan(np.radians(np.arange(-30.0, 30.5, 2.5)))
 
 
-#: the per-pixel world factors of every ``stride``-th pixel, per (intrinsics, mount, stride)
-_SPARSE_FACTORS: dict = {}
-
-
 def overhead_points(depth: np.ndarray, intr, mount, plane, stride: int = 8, y_range: tuple = (0.6, 6.0)):
     """(X, Y, Z above the floor) of every ``stride``-th pixel's point OVERHEAD_BAND_M above this
     frame's floor, ``y_range`` ahead (the whole image: a bench top near the camera's height is at
     the horizon)."""
-    key = (intr, mount, stride)
-    F = _SPARSE_FACTORS.get(key)
-    if F is None:
-        from kinect_nav.detect.candidates import world_factors
-
-        if len(_SPARSE_FACTORS) >= 8:
-            _SPARSE_FACTORS.clear()
-        F = _SPARSE_FACTORS[key] = np.ascontiguousarray(world_factors(intr, mount)[:, ::stride, ::stride]
-                                                        ).reshape(3, -1)
+    F = sparse_world_factors(intr, mount, stride)
     d = depth[::stride, ::stride].ravel()
     ok = np.flatnonzero(d > 0)
     d = d.take(ok).astype(np.float64)
@@ -286,8 +276,6 @@ def overhead_points(depth: np.ndarray, intr, mount, plane, stride: int = 8, y_ra
 def _floor_seen_beyond(depth, intr, mount, plane, x0, slope, sign, y0, y1, beyond=(0.08, 0.16, 0.24)) -> float:
     """The share of floor points ``beyond`` metres outward of the floor line X = x0 + slope Y
     (between Y = y0 and y1) that the depth image sees as floor (its depth there is theirs)."""
-    from kinect_nav.geometry import world_to_pixel
-
     ys = np.linspace(y0, y1, 12)
     a, b, c = plane
     X = np.concatenate([x0 + slope * ys + sign * d for d in beyond])
@@ -316,13 +304,11 @@ def overhead_lines(pts, intr, mount, plane, *, depth=None, level_m: float = 0.04
     nothing on the floor marks the bench's front, so no other source proposes it.  On each side
     the points at the structure's most common height there (within ``level_m``: a bench top is
     flat, leaves over it are not at one height) are measured, for every direction of
-    _OVERHEAD_SLOPES at once, across the line through the sensor in that direction; their innermost (a low percentile, at
-    least ``min_reach_m`` out) is the front, and the direction gathering the most points within
+    _OVERHEAD_SLOPES at once, across the line through the sensor in that direction; their
+    innermost (a low percentile, at least ``min_reach_m`` out) is the front, and the direction gathering the most points within
     ``band_m`` of it over ``min_span_m`` of Y is the structure's.  Refitted on the points along it
     (none may stand inward of it), with the floor seen running on beneath it, its floor line is the
     proposal: (image line, (x0, slope, side sign)) of each; the verification decides."""
-    from kinect_nav.geometry import world_to_pixel
-
     X, Y, Z = pts
     if X.size < min_points:
         return []
@@ -358,7 +344,6 @@ def overhead_lines(pts, intr, mount, plane, *, depth=None, level_m: float = 0.04
         near = near[k][mine]
         xl, yl = xl[mine], yl[mine]
         xs, ys = xl[near], yl[near]
-        r = np.zeros(xl.size)
         for _ in range(3):   # the front's own line: refit on the innermost points along it
             A = np.stack([np.ones(xs.size), ys], axis=1)
             (x0, slope), *_ = np.linalg.lstsq(A, xs, rcond=None)

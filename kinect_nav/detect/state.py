@@ -127,7 +127,6 @@ class FrameState:
     mount_drift: Optional[tuple] = None
     mount_used: Optional[Mount] = None
     pair_terms: Optional[dict] = None
-    overhead_fronts: list = field(default_factory=list)   # fronts of structure over the floor (a bench)
     _t: float = field(default_factory=time.perf_counter)
     _cache: dict = field(default_factory=dict)
 

@@ -57,7 +57,7 @@ class FloorMaps:
     mount: Mount              # the mount the floor is measured with (calibrated or this frame's)
     texture: Optional[np.ndarray] = None   # float32 local contrast (std / mean of the grey level)
     depth: Optional[np.ndarray] = None     # full-image float32 z-depth (m; 0 = none): what stands over it
-    overhead: Optional[list] = None        # fronts (x0, slope, side sign) of structure over this floor (a bench)
+    fronts: Optional[list] = None          # (x0, slope, side sign) of structure fronts over this floor (a bench)
     #: what this frame's maps already said (floor edges by proposal, pair terms by pair): the stage
     #: decides twice, the second time with the floor segments added, and reads each line and pair once
     cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
@@ -661,7 +661,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         got_floor, got_over = _read(maps, floor_sets, over_sets, floor_z)
         if hit is None:
             hit = (left, right, _pair_terms(left, right, geo, floor_z, block_height_m,
-                                            (got_floor[:5], got_over), fronts=maps.overhead))
+                                            (got_floor[:5], got_over), fronts=maps.fronts))
             pairs[key] = hit
             got_floor = got_floor[5:]
         for n, (o, _, _, _) in enumerate(new):

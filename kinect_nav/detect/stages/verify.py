@@ -90,10 +90,10 @@ class Verify:
         st.mount_drift, st.mount_used = drift, use
         texture = local_texture(st.color_s)
         # the fronts of flat structure standing over the floor (a bench's top), on the calibrated floor
-        st.overhead_fronts = overhead_lines(overhead_points(st.depth, g.intr, g.mount, st.plane), g.intr, g.mount,
-                                            st.plane, depth=st.depth)
-        fronts = [f for _, f in st.overhead_fronts] if use is mount else None
-        maps = FloorMaps(st.height, st.valid, st.color_q, st.canny, r0, s, intr, use, texture, st.depth, fronts)
+        overhead = overhead_lines(overhead_points(st.depth, g.intr, g.mount, st.plane), g.intr, g.mount, st.plane,
+                                  depth=st.depth)
+        maps = FloorMaps(st.height, st.valid, st.color_q, st.canny, r0, s, intr, use, texture, st.depth,
+                         [f for _, f in overhead] if use is mount else None)
         if use is mount:
             h_a, h_b = g.horizon_line
         else:
@@ -110,7 +110,7 @@ class Verify:
 
         # the cheap proposals first (the paper's edges, the foot lines, the height steps); the floor
         # segments (a Hough transform) are added unless those already give a clear corridor
-        props = self._proposals(st)
+        props = self._proposals(st, [line for line, _ in overhead])
         edges, best = decide(props)
         if cfg.floor_segments and (best is None or best[2].score < CLEAR_SCORE or "rival" in best[2].terms
                                    or "ambiguous" in best[2].terms):
@@ -180,8 +180,9 @@ class Verify:
                 return e
         return pair[k]
 
-    def _proposals(self, st: FrameState):
-        """(image line, source, pixels or None) of the cheap proposals, full-image coordinates."""
+    def _proposals(self, st: FrameState, under_fronts: list):
+        """(image line, source, pixels or None) of the cheap proposals, full-image coordinates
+        (``under_fronts``: the image lines of the floor under the fronts of structure over it)."""
         cfg, g = self.cfg, st.geom
         props = [(w.line, "paper", (w.rows, w.cols)) for w in st.sides if w.line is not None]
         for work in st.sides:
@@ -192,7 +193,7 @@ class Verify:
                 if fl is not None and fl.n_inliers >= 0.4 * fr_.size:
                     props.append((fl, "foot", None))
         props += [(line, "height_step", None) for line in boundary_lines(st.cand, g.s, g.r0)]
-        props += [(line, "overhead", None) for line, _ in st.overhead_fronts]
+        props += [(line, "overhead", None) for line in under_fronts]
         return props
 
     def _materials(self, st: FrameState, texture):

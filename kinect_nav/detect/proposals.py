@@ -1,9 +1,10 @@
 """Proposal sources beyond the paper's region boundaries: edge lines for the verification.
 
-* :func:`floor_segments`: long straight Canny segments on the floor (a probabilistic
-  Hough transform over the Canny pixels that do not stand above the floor), each
-  refitted on all the Canny pixels along it: a change of material at floor height
-  (a path's edge on foil) has no height step, but it is a long straight line;
+* :func:`floor_segments`: long straight Canny lines on the floor (a Hough transform in
+  which each Canny pixel that does not stand above the floor votes for the lines along
+  its own edge direction, :func:`oriented_lines`), each refitted on all the Canny pixels
+  along it: a change of material at floor height (a path's edge on foil) has no height
+  step, but it is a long straight line;
 * :func:`boundary_lines`: the side boundaries of the floor-height region (height
   steps in depth), one robust line per side;
 * :func:`material_lines`: the side boundaries of the floor of the corridor's own
@@ -92,30 +93,104 @@ class _FloorPixels:
         return idx // mask.shape[1], cols.reshape(-1).take(idx)
 
 
-def floor_segments(canny: np.ndarray, above_floor: np.ndarray, s: int, r0: int, *, max_lines: int = 6,
-                   min_length: int = 40, tolerance: float = 2.0) -> list[ImageLine]:
-    """Long Canny lines on the floor (full-image coordinates).
+#: direction bins of the floor segments' Hough transform: each Canny cell votes only for the lines
+#: within a bin of its own edge direction (read from the grey gradient), in the two nearest bins
+ORIENTATION_BINS = 8
 
-    ``canny``: the ROI's Canny map (full resolution); ``above_floor``: reduced-grid
-    mask of pixels whose depth stands above the floor (their Canny pixels are
-    structure: stems, leaves, faces).  Each Hough segment is refitted on the Canny
-    pixels within ``tolerance`` of it over the whole ROI, twice (the second round on the
-    refitted line's own band: the segment is a good start, so no random sampling), so a
-    line broken by a leaf or a shadow is one line; near-duplicates are merged (the longer
-    support wins).  The first round's pixels of every candidate segment are read at once."""
+#: the votes (reduced cells along the line, in its direction) a floor segment needs
+SEGMENT_VOTES = 25
+
+
+def oriented_lines(voters: np.ndarray, grey_s: np.ndarray, keep: int, votes: int = SEGMENT_VOTES) -> list:
+    """The strongest straight lines of the reduced grid's voting cells, (a, b) with col = a * row + b
+    (reduced-grid coordinates), strongest first, at most ``keep``, none within 2 cells of a stronger
+    one at a quarter and three quarters of the rows.
+
+    Each cell votes only for the lines running along its own edge: the grey gradient's direction
+    there puts it in the two nearest of ORIENTATION_BINS direction bins, and each bin is one
+    standard Hough transform over the angles within a bin of its centre.  A textured floor (gravel,
+    stone grain, sun flecks) has Canny cells of every direction: all of them voting together for
+    every direction, random lines across the texture outvote the straight edge beside it, and a
+    probabilistic transform takes its cells into those lines first; a straight edge's cells all
+    share its direction.  Near-horizontal lines (cross lines, never a corridor's edge) are not
+    looked for."""
+    g = grey_s.astype(np.float32)
+    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
+    # the angle of the line's normal in [0, pi) (OpenCV's x cos(theta) + y sin(theta) = rho) is the
+    # gradient's, read at the voting cells only
+    flat = np.flatnonzero(voters)
+    theta = np.mod(np.arctan2(gy.ravel().take(flat), gx.ravel().take(flat)), np.float32(np.pi))
+    k = ORIENTATION_BINS
+    lo = np.floor(theta * np.float32(k / np.pi)).astype(np.int32)
+    hi = lo + 1
+    lo[lo >= k] -= k
+    hi[hi >= k] -= k
+    step = np.pi / k
+    found = []
+    img = np.zeros(voters.size, np.uint8)
+    for b in range(k):
+        centre = b * step
+        if abs(centre - np.pi / 2) < 0.99 * step:
+            continue        # normals near vertical: near-horizontal lines
+        cells = flat[(lo == b) | (hi == b)]
+        if cells.size < votes:
+            continue
+        img[:] = 0
+        img[cells] = 255
+        t0, t1 = centre - step, centre + step
+        # the angle range of the bin, split where it wraps around 0 = pi
+        ranges = [(0.0, t1), (np.pi + t0, np.pi)] if t0 < 0 else \
+            [(t0, np.pi), (0.0, t1 - np.pi)] if t1 > np.pi else [(t0, t1)]
+        for a0, a1 in ranges:
+            got = cv2.HoughLinesWithAccumulator(img.reshape(voters.shape), 1, np.pi / 180, votes,
+                                                min_theta=a0, max_theta=a1)
+            if got is not None:
+                found.append(got.reshape(-1, 3))
+    if not found:
+        return []
+    ls = np.concatenate(found).astype(np.float64)
+    ls = ls[np.argsort(-ls[:, 2], kind="stable")]
+    c, sn = np.cos(ls[:, 1]), np.sin(ls[:, 1])
+    ok = np.abs(c) >= 0.2
+    ls, c, sn = ls[ok], c[ok], sn[ok]
+    a, b0 = -sn / c, ls[:, 0] / c
+    h = float(voters.shape[0])
+    xa, xb = b0 + a * 0.25 * h, b0 + a * 0.75 * h
+    alive = np.ones(a.size, bool)
+    out = []
+    while len(out) < keep:
+        idx = np.flatnonzero(alive)
+        if idx.size == 0:
+            break
+        i0 = int(idx[0])
+        out.append((float(a[i0]), float(b0[i0])))
+        alive &= ~((np.abs(xa - xa[i0]) < 2.0) & (np.abs(xb - xb[i0]) < 2.0))
+    return out
+
+
+def floor_segments(canny: np.ndarray, above_floor: np.ndarray, grey_s: np.ndarray, s: int, r0: int, *,
+                   max_lines: int = 6, min_length: int = 40, tolerance: float = 2.0) -> list[ImageLine]:
+    """Long straight Canny lines on the floor (full-image coordinates).
+
+    ``canny``: the ROI's Canny map (full resolution); ``above_floor``: reduced-grid mask of pixels
+    whose depth stands above the floor (their Canny pixels are structure: stems, leaves, faces);
+    ``grey_s``: the ROI's grey image on the reduced grid (its gradient gives each Canny cell's
+    direction).  The strongest lines of :func:`oriented_lines` are each refitted on the Canny pixels
+    within ``tolerance`` of it over the whole ROI, twice (the second round on the refitted line's own
+    band: the Hough line is a good start, so no random sampling), so a line broken by a leaf or a
+    shadow is one line; near-duplicates are merged (the stronger wins).  The first round's pixels of
+    every candidate line are read at once."""
     hh, ww = canny.shape
     hs, ws = above_floor.shape
     # the Hough transform on the reduced grid (the Canny map pooled to it, a quarter of the pixels to
     # vote), without the cells that stand above the floor; the lines are refitted at full resolution
     pooled = cv2.resize(canny[: hs * s, : ws * s], (ws, hs), interpolation=cv2.INTER_AREA)
-    pooled = np.where((pooled > 0) & ~above_floor, np.uint8(255), np.uint8(0))
-    segs = cv2.HoughLinesP(pooled, 1, np.pi / 180, threshold=15, minLineLength=min_length // s, maxLineGap=5)
-    if segs is None:
-        return []
-    segs = np.asarray(segs).reshape(-1, 4).astype(np.float64) * s + (s - 1) / 2.0
-    length = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
-    order = np.argsort(-length)
-    cands = [_line_from_segment(*(float(x) for x in segs[k])) for k in order[: 2 * max_lines]]
+    found = oriented_lines((pooled > 0) & ~above_floor, grey_s, 2 * max_lines)
+    # reduced cell (r, c) is centred on full-resolution pixel (s r + (s - 1) / 2, s c + (s - 1) / 2)
+    half = (s - 1) / 2.0
+    cands = [ImageLine(a, s * b + half * (1.0 - a), 0, 0, 0, hh - 1, 0.0) if abs(a) <= 4.0 else None
+             for a, b in found]
     steep = [seg for seg in cands if seg is not None]
     if not steep:
         return []

@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import cv2
 import numpy as np
 
 from kinect_nav.config import DetectConfig
@@ -227,4 +228,5 @@ class Verify:
         g = st.geom
         # structure: any depth reading (nearer than the depth range too) standing above the floor
         above = (st.depth_s > 0) & (st.height > np.float32(self.cfg.verify_line_height_m))
-        return [(line, "segment", None) for line in floor_segments(st.canny, above, g.s, g.r0)]
+        grey = cv2.cvtColor(np.ascontiguousarray(st.color_s), cv2.COLOR_RGB2GRAY)
+        return [(line, "segment", None) for line in floor_segments(st.canny, above, grey, g.s, g.r0)]

@@ -48,6 +48,8 @@ TARGETS = {"mean_cm": 2.0, "p95_cm": 4.0, "stuck_s": 2.0}
 
 
 def _job(args) -> dict:
+    """One row's closed-loop run (``scenario``: None for a named row, or the (seed, index) of a
+    randomised one)."""
     outdir, name, offset, yaw, row_end, seed, overrides, scenario = args
     from kinect_nav.sim.runner import run_sim
     from kinect_nav.sim.world import world_from_config, world_from_scene
@@ -60,6 +62,8 @@ def _job(args) -> dict:
             cfg = load_config(None, sets)
             world = world_from_config(cfg.capture.sim)
         else:
+            from kinect_nav.synth.randomized import random_scenario
+            scenario = random_scenario(*scenario)
             cfg = load_config(None, sets[1:])
             world = world_from_scene(scenario.name, scenario.family, scenario.scene, scenario.mount, scenario.depth,
                                      scenario.colour, seed, cfg.capture.sim, scenario.exposure_jitter,
@@ -90,7 +94,9 @@ def _random_rows(n: int, seed: int, footprint=None) -> list:
         offset = sign * 0.08
         if footprint is not None:
             offset, yaw = clear_start_pose(offset, yaw, sc.scene.corridor_width / 2.0, footprint)
-        rows.append((sc.name, offset, yaw, i == n - 1, sc))
+        # the scenario travels to a worker process as (seed, index): it holds local functions,
+        # which do not pickle, and is drawn again there
+        rows.append((sc.name, offset, yaw, i == n - 1, (seed, index - 1)))
     return rows
 
 

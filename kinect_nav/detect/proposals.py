@@ -369,9 +369,15 @@ def _floor_seen_beyond(depth, intr, mount, plane, x0, slope, sign, y0, y1, beyon
     return float(np.mean(seen))
 
 
+#: a bench's front holds at least this share of the points standing over the floor beyond it, up to
+#: FRONT_DEPTH_M out (see :func:`overhead_lines`)
+FRONT_SHARE = 0.12
+FRONT_DEPTH_M = 0.6
+
+
 def overhead_lines(pts, intr, mount, plane, *, depth=None, level_m: float = 0.04, band_m: float = 0.04,
                    min_points: int = 20, min_span_m: float = 1.2, min_reach_m: float = 0.15,
-                   min_floor_seen: float = 0.8) -> list[tuple]:
+                   min_floor_seen: float = 0.8, min_front_share: float = FRONT_SHARE) -> list[tuple]:
     """The floor lines under the inner front of flat overhead structure, one per side at most
     (full-image coordinates), from :func:`overhead_points`.
 
@@ -382,8 +388,9 @@ def overhead_lines(pts, intr, mount, plane, *, depth=None, level_m: float = 0.04
     _OVERHEAD_SLOPES at once, across the line through the sensor in that direction; their
     innermost (a low percentile, at least ``min_reach_m`` out) is the front, and the direction gathering the most points within
     ``band_m`` of it over ``min_span_m`` of Y is the structure's.  Refitted on the points along it
-    (none may stand inward of it), with the floor seen running on beneath it, its floor line is the
-    proposal: (image line, (x0, slope, side sign)) of each; the verification decides."""
+    (none may stand inward of it), holding ``min_front_share`` of all the points over the floor just
+    beyond it (a canopy's innermost leaves do not), with the floor seen running on beneath it, its floor
+    line is the proposal: (image line, (x0, slope, side sign)) of each; the verification decides."""
     X, Y, Z = pts
     if X.size < min_points:
         return []
@@ -431,6 +438,14 @@ def overhead_lines(pts, intr, mount, plane, *, depth=None, level_m: float = 0.04
                 float(ys.max() - ys.min()) < min_span_m:
             continue      # points of the structure stand inward of its front: not one straight front
         y0, y1 = float(ys.min()), float(ys.max())
+        # a bench's front is one straight edge of a rigid top: a good share of all that stands over
+        # the floor just beyond it (any height of the band, up to FRONT_DEPTH_M out) lies on it; the
+        # innermost leaves of a canopy leaning over the floor are a small share of leaves at every
+        # height and depth
+        r_all = sign * (X - (x0 + slope * Y))
+        beyond = m & (Y >= y0) & (Y <= y1) & (r_all > -band_m) & (r_all < FRONT_DEPTH_M)
+        if xs.size < min_front_share * max(int(beyond.sum()), 1):
+            continue
         a, b, c = plane
         # the floor runs on under the structure (a bench): floor points just beyond the front
         # are seen as floor where the depth image shows them (over bags, stems or a bed they are not)

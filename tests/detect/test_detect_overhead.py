@@ -52,6 +52,25 @@ def test_leaves_at_many_heights_and_a_short_front_are_not_a_front():
     assert P.overhead_lines(tuple(c[keep] for c in short), CAL.color, MOUNT, PLANE) == []
 
 
+def _canopy(x0, sign, n=6000, seed=3):
+    """Leaves leaning over the floor: points at every height of the band and every depth up to
+    0.6 m beyond a straight innermost line X = x0 (dense enough to give a front of 20 points at
+    its most common height)."""
+    rng = np.random.default_rng(seed)
+    y = rng.uniform(0.8, 5.0, n)
+    return x0 + sign * rng.uniform(0.0, 0.6, n), y, rng.uniform(0.42, 1.28, n)
+
+
+def test_a_canopy_with_a_straight_inner_line_is_not_a_front_a_bench_beside_it_is():
+    leaves = _canopy(0.30, 1.0)
+    # the front's share of what stands beyond it decides: without it the canopy is a front
+    assert len(P.overhead_lines(leaves, CAL.color, MOUNT, PLANE, min_front_share=0.0)) == 1
+    assert P.overhead_lines(leaves, CAL.color, MOUNT, PLANE) == []
+    pts = _merge(leaves, _bench(-0.5, 0.0, -1.0, seed=4))
+    fronts = [f for _, f in P.overhead_lines(pts, CAL.color, MOUNT, PLANE)]
+    assert len(fronts) == 1 and fronts[0][2] == -1.0 and fronts[0][0] == pytest.approx(-0.5, abs=0.02)
+
+
 def test_no_front_where_the_floor_does_not_run_on_beneath_it():
     pts = _bench(0.45, 0.0, 1.0)
     assert len(P.overhead_lines(pts, CAL.color, MOUNT, PLANE)) == 1

@@ -241,33 +241,14 @@ def _appearance(rgb: np.ndarray):
 TEXTURE_WINDOW = 5
 
 
-#: the robust texture measure times this is on the scale of a window's std / mean (their medians
-#: over the tuning frames agree), so the ratio tests' floor of 0.01 keeps its meaning
-TEXTURE_SCALE = 3.0
-
-
-def local_texture(rgb: np.ndarray, k: int = TEXTURE_WINDOW, robust: bool = True) -> np.ndarray:
-    """Local contrast of the grey level, float32: over the k x k window, the median of each cell's
-    contrast to its 3 x 3 mean, over the window's mean brightness (times TEXTURE_SCALE).  A cast
-    shadow scales the brightness and keeps it; gravel beside paving, or smooth foil beside concrete,
-    changes it.  A single step inside the window (a shadow's edge, the boundary of the material
-    itself) raises the contrast along one line of cells only, which the median passes over; a
-    window's std counted it as texture, so the smooth floor beside a cast shadow's edge read as
-    another, textured material.
-
-    ``robust=False``: the window's std / mean, which does count a step: the material region
-    (:func:`~kinect_nav.detect.proposals.material_lines`) grows cell by cell and stops where a
-    window straddles a boundary, also where the cells of a narrow strip of another material mix
-    with the floor's own in the distance."""
+def local_texture(rgb: np.ndarray, k: int = TEXTURE_WINDOW) -> np.ndarray:
+    """Local contrast of the grey level (std / mean over k x k), float32: a cast shadow scales the
+    brightness and keeps it; gravel beside paving, or smooth foil beside concrete, changes it."""
     g = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY).astype(np.float32)
     mu = cv2.blur(g, (k, k))
-    if not robust:
-        mu2 = cv2.blur(g * g, (k, k))
-        return np.sqrt(np.maximum(mu2 - mu * mu, 0.0)) / (mu + 8.0)
-    d = np.abs(g - cv2.blur(g, (3, 3)))
-    # the median of the window by OpenCV's 8-bit median filter, in quarter grey levels
-    med = cv2.medianBlur(np.clip(d * 4.0, 0, 255).astype(np.uint8), k).astype(np.float32) * np.float32(0.25)
-    return np.float32(TEXTURE_SCALE) * med / (mu + 8.0)
+    mu2 = cv2.blur(g * g, (k, k))
+    sd = np.sqrt(np.maximum(mu2 - mu * mu, 0.0))
+    return sd / (mu + 8.0)
 
 
 def _stats(samples: np.ndarray) -> np.ndarray:

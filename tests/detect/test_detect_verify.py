@@ -248,7 +248,7 @@ def test_material_lines_find_a_path_between_foil_at_the_same_height():
     mount = Mount()
     rgb, depth, _ = render(scene, CAL.color, mount)
     height = world_heights(depth, CAL.color, mount) + np.float32(mount.height_m)
-    app = np.concatenate([rgb.astype(np.float32), local_texture(rgb, robust=False)[..., None]], axis=2)
+    app = np.concatenate([rgb.astype(np.float32), local_texture(rgb)[..., None]], axis=2)
     standing = (depth > 0) & (height > 0.05)
     h, w = depth.shape
     seed = (slice(h - 20, h), slice(w // 2 - 10, w // 2 + 11))
@@ -269,21 +269,3 @@ def test_a_nested_rival_takes_the_margin_as_it_comes_close():
     assert weak >= 0.95
     assert close <= 0.65
     assert rival_margin(1.0, 0.9, nested=True) < 0.2
-
-
-def test_the_texture_of_a_smooth_floor_is_not_raised_by_a_shadow_edge_a_textured_one_is_high():
-    from kinect_nav.detect.verify import local_texture
-    rng = np.random.default_rng(5)
-    h, w = 60, 80
-    smooth = np.full((h, w), 150.0)
-    smooth[:, 40:] *= 0.55                              # a cast shadow's straight edge at column 40
-    smooth += rng.normal(0.0, 1.0, (h, w))              # the grain of smooth concrete
-    gravel = 120.0 + rng.uniform(-60.0, 60.0, (h, w))   # stones of every shade, cell to cell
-    rgb = lambda g: np.repeat(np.clip(g, 0, 255).astype(np.uint8)[..., None], 3, axis=2)  # noqa: E731
-    t_smooth, t_gravel = local_texture(rgb(smooth)), local_texture(rgb(gravel))
-    far = float(np.median(t_smooth[10:50, 5:30]))
-    at_edge = float(np.median(t_smooth[10:50, 38:42]))
-    # beside the shadow's edge the floor reads as the same smooth floor (a window's std / mean read
-    # 0.26 there, 40 times the floor's own): within the ratio tests' TEXTURE_RATIO
-    assert at_edge < 1.8 * far + 0.01
-    assert float(np.median(t_gravel[10:50, 10:70])) > 5.0 * (far + 0.01)

@@ -120,7 +120,7 @@ class Verify:
         # the boundaries of the robot's own floor material where the lines found so far leave the
         # corridor unconfirmed (their cells place an edge less exactly than the lines above)
         if cfg.material_lines and (best is None or best[2].score < WEAK_SCORE):
-            more = self._materials(st)
+            more = self._materials(st, texture)
             if more:
                 edges, best = decide(props + more)
         st.put_debug(proposals=[(fe.source, fe.line, tuple(round(x, 2) for x in fe.on_floor)) for fe in edges])
@@ -197,15 +197,12 @@ class Verify:
         props += [(line, "overhead", None) for line in under_fronts]
         return props
 
-    def _materials(self, st: FrameState):
+    def _materials(self, st: FrameState, texture):
         """The side boundaries of the robot's own floor material as proposals (full-image coordinates)."""
         g, cfg = st.geom, self.cfg
         seed = self._seed(g)
         if seed is None:
             return []
-        # the region grows over the window's std / mean, which stops it where a window straddles a
-        # boundary (local_texture)
-        texture = local_texture(st.color_s, robust=False)
         app = np.concatenate([st.color_q.astype(np.float32), texture[..., None]], axis=2)
         standing = st.valid & (st.height > np.float32(cfg.block_min_height_m))
         return [(line, "material", None) for line in material_lines(app, standing, seed, g.s, g.r0,

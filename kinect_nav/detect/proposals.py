@@ -26,7 +26,7 @@ from kinect_nav.detect.bridge import ImageLine, fit_line
 from kinect_nav.detect.candidates import sparse_world_factors
 from kinect_nav.detect.edges import canny_on_line, side_boundaries
 from kinect_nav.detect.regions import component_overlapping, largest_component
-from kinect_nav.detect.verify import TEXTURE_WINDOW, same_material
+from kinect_nav.detect.verify import TEXTURE_WINDOW, depth_agrees, same_material
 from kinect_nav.geometry import world_to_pixel
 
 
@@ -356,17 +356,10 @@ def _floor_seen_beyond(depth, intr, mount, plane, x0, slope, sign, y0, y1, beyon
     X = np.concatenate([x0 + slope * ys + sign * d for d in beyond])
     Y = np.tile(ys, len(beyond))
     u, v, zc = world_to_pixel(np.stack([X, Y, a * X + b * Y + c], axis=1), intr, mount)
-    h, w = depth.shape
-    ok = (zc > 0) & np.isfinite(u) & np.isfinite(v)
-    r = np.rint(np.where(ok, v, -1)).astype(np.intp)
-    cc = np.rint(np.where(ok, u, -1)).astype(np.intp)
-    ok &= (r >= 0) & (r < h) & (cc >= 0) & (cc < w)
-    if int(ok.sum()) < 6:
+    in_view, _, agrees = depth_agrees(depth, u, v, zc, 0.05)
+    if int(in_view.sum()) < 6:
         return 0.0
-    D = depth[r[ok], cc[ok]].astype(np.float64)
-    z = zc[ok]
-    seen = (D > 0) & (np.abs(D - z) <= 0.05 + 0.03 * z)
-    return float(np.mean(seen))
+    return float(np.mean(agrees[in_view]))
 
 
 #: a bench's front holds at least this share of the points standing over the floor beyond it, up to

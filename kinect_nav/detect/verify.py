@@ -411,6 +411,21 @@ OVERHEAD_M = (0.45, 0.8)
 _FRAC = np.linspace(0.08, 0.92, 9)
 
 
+def depth_agrees(depth: np.ndarray, u: np.ndarray, v: np.ndarray, zc: np.ndarray, tol_m: float):
+    """Whether the full-resolution ``depth`` image sees points at their own depth: for points at
+    pixels (u, v) with camera depth ``zc`` (from :func:`~kinect_nav.geometry.world_to_pixel`),
+    (in view: in the image and in front of the camera; seen: in view with a reading there; agrees:
+    seen, the reading within ``tol_m`` + 3 % of the point's depth)."""
+    hh, ww = depth.shape
+    fin = np.isfinite(u) & np.isfinite(v)
+    r = np.rint(np.where(fin, v, -1.0)).astype(np.intp)
+    c = np.rint(np.where(fin, u, -1.0)).astype(np.intp)
+    in_view = fin & (r >= 0) & (r < hh) & (c >= 0) & (c < ww) & (zc > 0)
+    d = gather(depth, np.minimum(np.maximum(r, 0), hh - 1) * ww + np.minimum(np.maximum(c, 0), ww - 1))
+    seen = in_view & (d > 0)
+    return in_view, seen, seen & (np.abs(d - zc) <= tol_m + 0.03 * zc)
+
+
 def _read(maps: FloorMaps, floor_sets, over_sets, floor_z: float):
     """Everything a pair reads from the maps, in one projection of all its points.
 
@@ -448,13 +463,7 @@ def _read(maps: FloorMaps, floor_sets, over_sets, floor_z: float):
     if maps.depth is None:
         seen = occ = np.zeros(zo.size, bool)
     else:
-        hh, ww = maps.depth.shape
-        r = np.rint(v[n_floor:]).astype(np.intp)
-        c = np.rint(u[n_floor:]).astype(np.intp)
-        ok = (r >= 0) & (r < hh) & (c >= 0) & (c < ww)
-        d = gather(maps.depth, np.minimum(np.maximum(r, 0), hh - 1) * ww + np.minimum(np.maximum(c, 0), ww - 1))
-        seen = ok & (zo > 0) & (d > 0)
-        occ = seen & (np.abs(d - zo) <= 0.06 + 0.03 * zo)
+        _, seen, occ = depth_agrees(maps.depth, u[n_floor:], v[n_floor:], zo, 0.06)
     over_out, k = [], 0
     for x, _ in over_sets:
         sl = slice(k, k + x.size * n_over)

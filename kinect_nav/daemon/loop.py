@@ -180,7 +180,10 @@ class Daemon:
         try:
             # a recording that cannot be read or a configuration mistake ends the start here
             # (after STOP(shutdown) in the finally)
-            self.camera.open_first()
+            if self.camera.open_first():
+                # the detector is built and warmed up for the camera's calibration before the
+                # capture thread reads a frame: a frame read during the warm-up would be sent late
+                self._step(self.camera.handoff.get(0.0))
             self.camera.start()
             self.notifier.ready(status=self.reporter.readiness())
             log.info("ready: %s", self.reporter.readiness())

@@ -206,6 +206,45 @@ def test_daemon_warms_the_detector_up_and_judges_the_first_drives_late_too():
     assert d.stats.late_drives == 3
 
 
+class SlowWarmPipeline(FakePipeline):
+    warmed_at = None
+
+    def warm_up(self):
+        import time as _time
+
+        _time.sleep(0.15)
+        SlowWarmPipeline.warmed_at = _time.monotonic()
+        return 0.15
+
+
+class TimedCapture(FakeCapture):
+    first_read = None
+
+    def read(self, timeout_s):
+        import time as _time
+
+        if TimedCapture.first_read is None:
+            TimedCapture.first_read = _time.monotonic()
+        return super().read(timeout_s)
+
+
+def test_daemon_warms_the_detector_up_before_the_first_frame_is_read():
+    """A warm-up runs before the capture thread reads its first frame: a frame read while the
+    detector warms up would wait for it and be sent late (the soak's one late DRIVE, at the start)."""
+    cfg = load_config(None, ["capture.path=fake", "capture.realtime=false"])
+    link = FakeLink()
+    TimedCapture.first_read = SlowWarmPipeline.warmed_at = None
+    cap = TimedCapture([_frame(0), _frame(1)])
+    d = Daemon(cfg, capture_factory=lambda c: cap, pipeline_factory=SlowWarmPipeline, link_factory=lambda s: link)
+    t = threading.Thread(target=d.run)
+    t.start()
+    t.join(20)
+    assert not t.is_alive()
+    assert SlowWarmPipeline.warmed_at is not None and TimedCapture.first_read is not None
+    assert TimedCapture.first_read >= SlowWarmPipeline.warmed_at
+    assert [s[0] for s in link.sent].count("DRIVE") == 2
+
+
 def test_daemon_says_when_replay_and_the_robot_use_different_thresholds(caplog):
     import logging
 

@@ -256,6 +256,10 @@ steering:
   continuity_heading_deg: 4.0
   # a change in offset up to this from the track is the same view moving on [m; range 0.001..10.0]
   continuity_offset_m: 0.1
+  # a frame whose corridor width differs by this much from the width the track's frames measured has its confidence halved (less: lowered with the square of the difference); 0 turns it off [m; range 0.0..10.0]
+  width_jump_m: 0.2
+  # the confidence from which a frame's corridor width is remembered for width_jump_m (the default threshold; not min_confidence, so that a frame's confidence does not depend on the threshold that reads it) [range 0.0..1.0]
+  width_memory_confidence: 0.5
   # left and right edges differing more than this in direction are not a corridor [deg; range 0.5..90.0]
   max_direction_diff_deg: 12.0
   # largest share of the area between the two edges whose depth stands above the floor (an obstacle, a wall, a row head: no corridor) [range 0.0..1.0]

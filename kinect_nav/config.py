@@ -283,6 +283,13 @@ class SteeringConfig:
                                         unit="deg", min=0.1, max=180.0)
     continuity_offset_m: float = opt(0.10, "a change in offset up to this from the track is the same view moving on",
                                      unit="m", min=0.001, max=10.0)
+    width_jump_m: float = opt(0.2, "a frame whose corridor width differs by this much from the width the "
+                                   "track's frames measured has its confidence halved (less: lowered with "
+                                   "the square of the difference); 0 turns it off", unit="m", min=0.0, max=10.0)
+    width_memory_confidence: float = opt(0.5, "the confidence from which a frame's corridor width is remembered "
+                                              "for width_jump_m (the default threshold; not min_confidence, so "
+                                              "that a frame's confidence does not depend on the threshold that "
+                                              "reads it)", min=0.0, max=1.0)
     max_direction_diff_deg: float = opt(12.0, "left and right edges differing more than this in direction "
                                               "are not a corridor", unit="deg", min=0.5, max=90.0)
     max_corridor_blocked: float = opt(0.15, "largest share of the area between the two edges whose depth stands "

@@ -325,6 +325,52 @@ class OutlierGate:
         self.support = 0
 
 
+class WidthTrack:
+    """The corridor's width as the frames steered by measured it, and what a frame's own width says
+    against it.
+
+    A row's corridor keeps its width from one frame to the next, whatever the pose, so a frame that
+    measures another width has one of its edges on another line (a seam, a hose, a shadow, the far
+    side of the foil) and its offset wrong by half the difference, its heading still right.  Its
+    confidence falls as ``1 - 0.5 (dw / jump_m) ** 2`` up to ``jump_m`` and is halved beyond it.
+    Only frames steered by (at ``width_memory_confidence``, not outliers) are remembered (0.7 old,
+    0.3 new).  The memory ends with the track (the hold expired, a reset), and ``reset_frames``
+    frames in a row that only their width kept from being steered by, and that agree with each
+    other within ``jump_m``, replace it (the corridor did change: a wider bay), as the outlier gate
+    restarts the filter.  ``jump_m`` 0 turns it off."""
+
+    def __init__(self, jump_m: float, reset_frames: int = 3):
+        self.jump_m = jump_m
+        self.reset_frames = max(1, reset_frames)
+        self.reset()
+
+    def reset(self) -> None:
+        self.width: Optional[float] = None
+        self._against: list[float] = []
+
+    def factor(self, width: Optional[float]) -> float:
+        """What this frame's width leaves of its confidence (1.0 without a remembered width)."""
+        if self.width is None or width is None or self.jump_m <= 0:
+            return 1.0
+        j = abs(width - self.width) / self.jump_m
+        return 0.5 if j > 1.0 else 1.0 - 0.5 * j * j
+
+    def steered(self, width: Optional[float]) -> None:
+        """A frame steered by: its width joins the memory."""
+        self._against = []
+        if width is not None and width > 0:
+            self.width = width if self.width is None else 0.7 * self.width + 0.3 * width
+
+    def held_back(self, width: Optional[float]) -> None:
+        """A frame that only its width kept from being steered by."""
+        if width is None or width <= 0:
+            return
+        self._against = (self._against + [width])[-self.reset_frames:]
+        if len(self._against) == self.reset_frames and max(self._against) - min(self._against) <= self.jump_m:
+            self.width = float(np.median(self._against))
+            self._against = []
+
+
 class HoldPolicy:
     """Bounded hold from one edge: frames since the last good two-edge estimate, the smoothed
     corridor width, and how a single edge places the centre line."""
@@ -391,11 +437,13 @@ class Steering:
                                 (math.radians(cfg.gate_heading_rate_deg_s), cfg.gate_offset_rate_m_s),
                                 (cfg.continuity_heading_deg, cfg.continuity_offset_m))
         self.hold = HoldPolicy(cfg.hold_frames, cfg.min_edge_length_m)
+        self.widths = WidthTrack(cfg.width_jump_m if cfg.filter else 0.0, cfg.outlier_reset_frames)
 
     def reset(self) -> None:
         self.filter.reset()
         self.gate.clear()
         self.hold.reset()
+        self.widths.reset()
 
     def skip(self) -> None:
         """A frame without data (bad frame): it counts towards the hold limit."""
@@ -468,13 +516,26 @@ class Steering:
         est = self.measure(det)
         dt = self.filter.dt(timestamp)
         if est.detected:
-            return self._final(self._filtered(est, dt, timestamp))
+            # the corridor keeps its width: a frame of another width has an edge on another line
+            f = self.widths.factor(est.width_m)
+            est.confidence *= f
+            est = self._final(self._filtered(est, dt, timestamp))
+            # remembered: the frames confident enough to steer by at width_memory_confidence (not
+            # min_confidence: every frame's confidence is the same whatever threshold reads it)
+            if not est.outlier and est.reason in (Reason.NONE, Reason.LOW_CONFIDENCE):
+                bar = self.cfg.width_memory_confidence
+                if est.confidence >= bar:
+                    self.widths.steered(est.width_m)
+                elif f < 1.0 and est.confidence >= f * bar:
+                    self.widths.held_back(est.width_m)
+            return est
         self.hold.miss()
         held = self._held(est, dt, timestamp)
         if held is not None:
             return self._final(held)
         if self.hold.expired:
             self.filter.reset()
+            self.widths.reset()
         return est
 
     def _filtered(self, est: Estimate, dt: float, timestamp) -> Estimate:

@@ -1,5 +1,6 @@
 """Steering estimate: signs, confidence, temporal filter."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -102,7 +103,8 @@ def test_an_unconfirmed_track_says_nothing_against_the_next_frame():
     jump is an outlier at half confidence."""
     cfg = load_config(None).steering
     a = (_line_through(0.45, 0), _line_through(-0.45, 0))
-    b = (_line_through(0.85, 0.2), _line_through(-0.05, 0.2))       # 0.4 m left and turned 11 deg
+    half = 0.45 * math.sqrt(1.0 + 0.2 ** 2)                         # the same 0.9 m corridor, turned
+    b = (_line_through(0.4 + half, 0.2), _line_through(0.4 - half, 0.2))   # 0.4 m left and turned 11 deg
     alone = Steering(cfg, CAL).update(_det(*b))
     st = Steering(cfg, CAL)
     st.update(_det(*a), timestamp=0.0)
@@ -319,3 +321,69 @@ def test_alpha_beta_filter_gate_and_hold_policy():
     assert h.confidence(line) == pytest.approx(0.375)
     h.miss()
     assert h.expired
+
+
+def test_a_frame_of_another_corridor_width_has_an_edge_on_another_line():
+    """The corridor keeps its width between frames, whatever the pose: a frame whose right edge is
+    on a line 0.25 m inside it (a seam, a hose) steers 12 cm off, and after frames of 0.9 m it is
+    not steered by; the same frame alone, or a frame of the same width from another pose, is."""
+    cfg = load_config(None).steering
+    a = (_line_through(0.45, 0), _line_through(-0.45, 0))
+    seam = (_line_through(0.45, 0), _line_through(-0.20, 0))          # width 0.65 m
+    half = 0.45 * math.sqrt(1.0 + 0.1 ** 2)
+    turned = (_line_through(0.2 + half, 0.1), _line_through(0.2 - half, 0.1))
+    seam_det = dataclasses.replace(_det(*seam), score=0.9)              # verified, not perfectly
+    alone = Steering(cfg, CAL).update(seam_det)
+    assert alone.detected and alone.confidence == pytest.approx(0.9)
+    st = Steering(cfg, CAL)
+    st.update(_det(*a), timestamp=0.0)
+    e = st.update(seam_det, timestamp=1 / 30)
+    assert not e.detected and e.reason is Reason.LOW_CONFIDENCE
+    assert e.confidence == pytest.approx(0.5 * alone.confidence)
+    st = Steering(cfg, CAL)
+    st.update(_det(*a), timestamp=0.0)
+    e = st.update(_det(*turned), timestamp=1 / 30)
+    assert e.detected and e.confidence == pytest.approx(Steering(cfg, CAL).update(_det(*turned)).confidence)
+    # off: the seam frame is steered by
+    off = load_config(None, ["steering.width_jump_m=0"]).steering
+    st = Steering(off, CAL)
+    st.update(_det(*a), timestamp=0.0)
+    assert st.update(seam_det, timestamp=1 / 30).detected
+
+
+def test_a_corridor_that_really_changes_width_is_followed():
+    """Frames held back only by their width, agreeing with each other, replace the remembered width
+    after outlier_reset_frames of them (a wider bay): the robot is not held stopped for ever."""
+    cfg = load_config(None).steering
+    a = (_line_through(0.45, 0), _line_through(-0.45, 0))
+    wide = (_line_through(0.65, 0), _line_through(-0.65, 0))          # 1.3 m, same centre line
+    st = Steering(cfg, CAL)
+    for i in range(3):
+        assert st.update(_det(*a), timestamp=i / 30).detected
+    wide_det = dataclasses.replace(_det(*wide), score=0.9)
+    got = [st.update(wide_det, timestamp=(3 + i) / 30).detected for i in range(cfg.outlier_reset_frames + 2)]
+    assert got == [False] * cfg.outlier_reset_frames + [True, True]
+    assert st.widths.width == pytest.approx(1.3, abs=0.02)
+
+
+def test_width_track_memory():
+    from kinect_nav.steering import WidthTrack
+
+    w = WidthTrack(0.2, reset_frames=3)
+    assert w.factor(0.9) == 1.0                                       # nothing remembered
+    w.steered(0.9)
+    assert w.factor(0.9) == 1.0 and w.factor(1.0) == pytest.approx(1.0 - 0.5 * 0.25)
+    assert w.factor(1.2) == 0.5 and w.factor(0.6) == 0.5
+    w.steered(1.0)
+    assert w.width == pytest.approx(0.93)                             # 0.7 old, 0.3 new
+    w.held_back(1.4)
+    w.held_back(1.8)                                                  # disagree with each other
+    w.held_back(1.45)
+    assert w.width == pytest.approx(0.93)
+    w.held_back(1.5)
+    w.held_back(1.55)
+    assert w.width == pytest.approx(1.5)                              # 1.45, 1.5, 1.55 agree
+    w.steered(1.5)
+    w.reset()
+    assert w.width is None and w.factor(3.0) == 1.0
+    assert WidthTrack(0.0).factor(5.0) == 1.0                         # off

@@ -325,6 +325,13 @@ class OutlierGate:
         self.support = 0
 
 
+#: how much the width of one corridor measured in different frames differs with no edge wrong
+#: (tuning sets, round 9: a correctly steered frame's width against the median of the 3 detected
+#: frames before it, 1.8 cm median, 6.4 cm at the 90th percentile): up to this, a width says
+#: nothing against a frame
+WIDTH_NOISE_M = 0.05
+
+
 class WidthTrack:
     """The corridor's width as the frames steered by measured it, and what a frame's own width says
     against it.
@@ -332,7 +339,8 @@ class WidthTrack:
     A row's corridor keeps its width from one frame to the next, whatever the pose, so a frame that
     measures another width has one of its edges on another line (a seam, a hose, a shadow, the far
     side of the foil) and its offset wrong by half the difference, its heading still right.  Its
-    confidence falls as ``1 - 0.5 (dw / jump_m) ** 2`` up to ``jump_m`` and is halved beyond it.
+    confidence falls as ``1 - 0.5 j ** 2`` with ``j = (dw - WIDTH_NOISE_M) / (jump_m - WIDTH_NOISE_M)``
+    (nothing within the measurement's own noise), and is halved beyond ``jump_m``.
     Only frames steered by (at ``width_memory_confidence``, not outliers) are remembered (0.7 old,
     0.3 new).  The memory ends with the track (the hold expired, a reset), and ``reset_frames``
     frames in a row that only their width kept from being steered by, and that agree with each
@@ -352,7 +360,11 @@ class WidthTrack:
         """What this frame's width leaves of its confidence (1.0 without a remembered width)."""
         if self.width is None or width is None or self.jump_m <= 0:
             return 1.0
-        j = abs(width - self.width) / self.jump_m
+        noise = min(WIDTH_NOISE_M, 0.5 * self.jump_m)
+        dw = abs(width - self.width)
+        if dw <= noise:
+            return 1.0
+        j = (dw - noise) / (self.jump_m - noise)
         return 0.5 if j > 1.0 else 1.0 - 0.5 * j * j
 
     def steered(self, width: Optional[float]) -> None:

@@ -372,7 +372,8 @@ def test_width_track_memory():
     w = WidthTrack(0.2, reset_frames=3)
     assert w.factor(0.9) == 1.0                                       # nothing remembered
     w.steered(0.9)
-    assert w.factor(0.9) == 1.0 and w.factor(1.0) == pytest.approx(1.0 - 0.5 * 0.25)
+    assert w.factor(0.9) == 1.0 and w.factor(0.94) == 1.0             # within the measurement's noise
+    assert w.factor(1.0) == pytest.approx(1.0 - 0.5 / 9) and w.factor(0.8) == pytest.approx(1.0 - 0.5 / 9)
     assert w.factor(1.2) == 0.5 and w.factor(0.6) == 0.5
     w.steered(1.0)
     assert w.width == pytest.approx(0.93)                             # 0.7 old, 0.3 new

@@ -260,6 +260,8 @@ steering:
   width_jump_m: 0.2
   # the confidence from which a frame's corridor width is remembered for width_jump_m (the default threshold; not min_confidence, so that a frame's confidence does not depend on the threshold that reads it) [range 0.0..1.0]
   width_memory_confidence: 0.5
+  # a frame that agrees with a confirmed track (within the continuity limits) keeps at least this share of the previous frame's confidence (times the track's support and the closeness of the agreement); 0 turns it off [range 0.0..1.0]
+  track_carry: 0.8
   # left and right edges differing more than this in direction are not a corridor [deg; range 0.5..90.0]
   max_direction_diff_deg: 12.0
   # largest share of the area between the two edges whose depth stands above the floor (an obstacle, a wall, a row head: no corridor) [range 0.0..1.0]

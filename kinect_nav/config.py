@@ -290,6 +290,10 @@ class SteeringConfig:
                                               "for width_jump_m (the default threshold; not min_confidence, so "
                                               "that a frame's confidence does not depend on the threshold that "
                                               "reads it)", min=0.0, max=1.0)
+    track_carry: float = opt(0.8, "a frame that agrees with a confirmed track (within the continuity limits) "
+                                  "keeps at least this share of the previous frame's confidence (times the "
+                                  "track's support and the closeness of the agreement); 0 turns it off",
+                             min=0.0, max=1.0)
     max_direction_diff_deg: float = opt(12.0, "left and right edges differing more than this in direction "
                                               "are not a corridor", unit="deg", min=0.5, max=90.0)
     max_corridor_blocked: float = opt(0.15, "largest share of the area between the two edges whose depth stands "

@@ -450,12 +450,15 @@ class Steering:
                                 (cfg.continuity_heading_deg, cfg.continuity_offset_m))
         self.hold = HoldPolicy(cfg.hold_frames, cfg.min_edge_length_m)
         self.widths = WidthTrack(cfg.width_jump_m if cfg.filter else 0.0, cfg.outlier_reset_frames)
+        self._carry = 0.0          # what the track holds the next agreeing frame up to
+        self._agreed = None        # (support, jump) of this frame, where it agreed with the track
 
     def reset(self) -> None:
         self.filter.reset()
         self.gate.clear()
         self.hold.reset()
         self.widths.reset()
+        self._carry = 0.0
 
     def skip(self) -> None:
         """A frame without data (bad frame): it counts towards the hold limit."""
@@ -531,7 +534,16 @@ class Steering:
             # the corridor keeps its width: a frame of another width has an edge on another line
             f = self.widths.factor(est.width_m)
             est.confidence *= f
-            est = self._final(self._filtered(est, dt, timestamp))
+            self._agreed = None
+            est = self._filtered(est, dt, timestamp)
+            if self._agreed is not None:
+                # a frame that agrees with a confirmed track (within the continuity limits) is held
+                # up by it: at least track_carry of the previous frame's confidence, as far as the
+                # track's support, the closeness of the agreement and the frame's width allow
+                support, jump = self._agreed
+                est.confidence = max(est.confidence, self._carry * support * (1.0 - jump * jump) * f)
+            est = self._final(est)
+            self._carry = 0.0 if est.outlier else self.cfg.track_carry * est.confidence
             # remembered: the frames confident enough to steer by at width_memory_confidence (not
             # min_confidence: every frame's confidence is the same whatever threshold reads it)
             if not est.outlier and est.reason in (Reason.NONE, Reason.LOW_CONFIDENCE):
@@ -542,6 +554,7 @@ class Steering:
                     self.widths.held_back(est.width_m)
             return est
         self.hold.miss()
+        self._carry = 0.0
         held = self._held(est, dt, timestamp)
         if held is not None:
             return self._final(held)
@@ -578,6 +591,7 @@ class Steering:
             else:
                 est.confidence *= 1.0 - 0.5 * support * jump ** 2
                 if gate.continuous(r, dt):
+                    self._agreed = (support, jump)
                     gate.agreed()
                     f.correct(xp, r, dt, timestamp)
                     self.hold.good()

@@ -388,3 +388,35 @@ def test_width_track_memory():
     w.reset()
     assert w.width is None and w.factor(3.0) == 1.0
     assert WidthTrack(0.0).factor(5.0) == 1.0                         # off
+
+
+def test_a_weak_frame_that_agrees_with_a_confirmed_track_is_held_up_by_it():
+    """A frame below the threshold whose estimate agrees with a confirmed track keeps
+    track_carry of the previous frame's confidence: a run of weak frames of the same view is
+    bridged for a few frames (the carry decays), not for ever; a weak frame that disagrees (an
+    outlier), a weak frame with no track, and a weak frame with the carry off are not held up."""
+    cfg = load_config(None).steering
+    a = (_line_through(0.45, 0), _line_through(-0.45, 0))
+    strong, weak = _det(*a), dataclasses.replace(_det(*a), score=0.3)
+    alone = Steering(cfg, CAL).update(weak)
+    assert not alone.detected and alone.confidence == pytest.approx(0.3)     # no track: its own
+    st = Steering(cfg, CAL)
+    for i in range(3):
+        assert st.update(strong, timestamp=i / 30).confidence == pytest.approx(1.0)
+    got = [st.update(weak, timestamp=(3 + i) / 30) for i in range(5)]
+    confs = [e.confidence for e in got]
+    assert confs == pytest.approx([0.8, 0.64, 0.512, 0.41, 0.328], abs=1e-3)  # 0.8 of the last each
+    assert [e.detected for e in got] == [True, True, True, False, False]     # bounded: 0.41 < 0.5
+    assert all(e.offset_m is None for e in got[3:])
+    # the frame that disagrees with the track is not held up (an outlier at half its confidence)
+    st = Steering(cfg, CAL)
+    for i in range(3):
+        st.update(strong, timestamp=i / 30)
+    off = dataclasses.replace(_det(_line_through(0.85, 0), _line_through(-0.05, 0)), score=0.3)
+    e = st.update(off, timestamp=3 / 30)
+    assert e.outlier and not e.detected and e.confidence == pytest.approx(0.15)
+    # the carry off
+    st = Steering(load_config(None, ["steering.track_carry=0"]).steering, CAL)
+    for i in range(3):
+        st.update(strong, timestamp=i / 30)
+    assert st.update(weak, timestamp=3 / 30).confidence == pytest.approx(0.3)

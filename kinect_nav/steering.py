@@ -354,7 +354,13 @@ class WidthTrack:
 
     def reset(self) -> None:
         self.width: Optional[float] = None
+        self.confidence = 0.0        # the confidence of the last frame steered by
         self._against: list[float] = []
+
+    def agrees(self, width: Optional[float]) -> bool:
+        """This frame's width is the remembered one, within the measurement's own noise."""
+        return (self.width is not None and width is not None and self.jump_m > 0
+                and abs(width - self.width) <= min(WIDTH_NOISE_M, 0.5 * self.jump_m))
 
     def factor(self, width: Optional[float]) -> float:
         """What this frame's width leaves of its confidence (1.0 without a remembered width)."""
@@ -367,9 +373,10 @@ class WidthTrack:
         j = (dw - noise) / (self.jump_m - noise)
         return 0.5 if j > 1.0 else 1.0 - 0.5 * j * j
 
-    def steered(self, width: Optional[float]) -> None:
-        """A frame steered by: its width joins the memory."""
+    def steered(self, width: Optional[float], confidence: float = 0.0) -> None:
+        """A frame steered by (at ``confidence``): its width joins the memory."""
         self._against = []
+        self.confidence = float(confidence)
         if width is not None and width > 0:
             self.width = width if self.width is None else 0.7 * self.width + 0.3 * width
 
@@ -542,6 +549,10 @@ class Steering:
                 # track's support, the closeness of the agreement and the frame's width allow
                 support, jump = self._agreed
                 est.confidence = max(est.confidence, self._carry * support * (1.0 - jump * jump) * f)
+            if not est.outlier and self.widths.agrees(est.width_m):
+                # the frame measures the width the frames steered by measured: a second, separate
+                # check of its edges (separate poses of one row too), worth what the carry is worth
+                est.confidence = max(est.confidence, self.cfg.track_carry * self.widths.confidence)
             est = self._final(est)
             self._carry = 0.0 if est.outlier else self.cfg.track_carry * est.confidence
             # remembered: the frames confident enough to steer by at width_memory_confidence (not
@@ -549,7 +560,7 @@ class Steering:
             if not est.outlier and est.reason in (Reason.NONE, Reason.LOW_CONFIDENCE):
                 bar = self.cfg.width_memory_confidence
                 if est.confidence >= bar:
-                    self.widths.steered(est.width_m)
+                    self.widths.steered(est.width_m, est.confidence)
                 elif f < 1.0 and est.confidence >= f * bar:
                     self.widths.held_back(est.width_m)
             return est

@@ -395,7 +395,7 @@ def test_a_weak_frame_that_agrees_with_a_confirmed_track_is_held_up_by_it():
     track_carry of the previous frame's confidence: a run of weak frames of the same view is
     bridged for a few frames (the carry decays), not for ever; a weak frame that disagrees (an
     outlier), a weak frame with no track, and a weak frame with the carry off are not held up."""
-    cfg = load_config(None).steering
+    cfg = load_config(None, ["steering.width_jump_m=0"]).steering    # the carry alone (no width check)
     a = (_line_through(0.45, 0), _line_through(-0.45, 0))
     strong, weak = _det(*a), dataclasses.replace(_det(*a), score=0.3)
     alone = Steering(cfg, CAL).update(weak)
@@ -416,7 +416,34 @@ def test_a_weak_frame_that_agrees_with_a_confirmed_track_is_held_up_by_it():
     e = st.update(off, timestamp=3 / 30)
     assert e.outlier and not e.detected and e.confidence == pytest.approx(0.15)
     # the carry off
-    st = Steering(load_config(None, ["steering.track_carry=0"]).steering, CAL)
+    st = Steering(load_config(None, ["steering.track_carry=0", "steering.width_jump_m=0"]).steering, CAL)
     for i in range(3):
         st.update(strong, timestamp=i / 30)
     assert st.update(weak, timestamp=3 / 30).confidence == pytest.approx(0.3)
+
+
+def test_a_weak_frame_of_the_remembered_width_is_held_up_on_separate_poses_too():
+    """Separate poses of one row restart the track every frame (no carry), but share its width: a
+    weak frame whose width is the remembered one within the noise keeps track_carry of the last
+    steered frame's confidence; one of another width, or with the check off, keeps its own."""
+    cfg = load_config(None).steering
+    half = lambda slope: 0.45 * math.sqrt(1.0 + slope ** 2)        # noqa: E731  (a 0.9 m corridor)
+    poses = [(0.0, 0.0), (0.25, 0.15), (-0.2, -0.12)]               # offset, slope: each its own view
+    frames = [(_line_through(o + half(k), k), _line_through(o - half(k), k)) for o, k in poses]
+    weak_same = dataclasses.replace(_det(*frames[2]), score=0.3)
+    narrow = (_line_through(-0.2 + 0.3, -0.12), _line_through(-0.2 - 0.3, -0.12))   # 0.6 m
+    weak_other = dataclasses.replace(_det(*narrow), score=0.3)
+    for weak, expected in ((weak_same, 0.8 * 0.9), (weak_other, None)):
+        st = Steering(cfg, CAL)
+        for i, f in enumerate(frames[:2]):
+            st.update(dataclasses.replace(_det(*f), score=0.9), timestamp=i / 30)
+        e = st.update(weak, timestamp=2 / 30)
+        own = Steering(cfg, CAL).update(weak).confidence
+        if expected is None:
+            assert e.confidence <= own + 1e-9 and not e.detected
+        else:
+            assert e.detected and e.confidence == pytest.approx(expected, abs=0.02) and own < 0.5
+    st = Steering(load_config(None, ["steering.width_jump_m=0"]).steering, CAL)
+    for i, f in enumerate(frames[:2]):
+        st.update(dataclasses.replace(_det(*f), score=0.9), timestamp=i / 30)
+    assert not st.update(weak_same, timestamp=2 / 30).detected

@@ -326,9 +326,9 @@ class OutlierGate:
 
 
 #: how much the width of one corridor measured in different frames differs with no edge wrong
-#: (tuning sets, round 9: a correctly steered frame's width against the median of the 3 detected
-#: frames before it, 1.8 cm median, 6.4 cm at the 90th percentile): up to this, a width says
-#: nothing against a frame
+#: (tuning sets, round 9: a correctly steered frame's width, as Steering.measure gives it, against
+#: the median of the 3 detected frames before it, 0.7 cm median, 4.4 cm at the 90th percentile):
+#: up to this, a width says nothing against a frame
 WIDTH_NOISE_M = 0.05
 
 
@@ -357,20 +357,28 @@ class WidthTrack:
         self.confidence = 0.0        # the confidence of the last frame steered by
         self._against: list[float] = []
 
+    @property
+    def noise_m(self) -> float:
+        """The width difference that says nothing (WIDTH_NOISE_M, at most half of ``jump_m``)."""
+        return min(WIDTH_NOISE_M, 0.5 * self.jump_m)
+
+    def _difference(self, width: Optional[float]) -> Optional[float]:
+        """How far this frame's width is from the remembered one (None: nothing to compare, or off)."""
+        if self.width is None or width is None or self.jump_m <= 0:
+            return None
+        return abs(width - self.width)
+
     def agrees(self, width: Optional[float]) -> bool:
         """This frame's width is the remembered one, within the measurement's own noise."""
-        return (self.width is not None and width is not None and self.jump_m > 0
-                and abs(width - self.width) <= min(WIDTH_NOISE_M, 0.5 * self.jump_m))
+        dw = self._difference(width)
+        return dw is not None and dw <= self.noise_m
 
     def factor(self, width: Optional[float]) -> float:
         """What this frame's width leaves of its confidence (1.0 without a remembered width)."""
-        if self.width is None or width is None or self.jump_m <= 0:
+        dw = self._difference(width)
+        if dw is None or dw <= self.noise_m:
             return 1.0
-        noise = min(WIDTH_NOISE_M, 0.5 * self.jump_m)
-        dw = abs(width - self.width)
-        if dw <= noise:
-            return 1.0
-        j = (dw - noise) / (self.jump_m - noise)
+        j = (dw - self.noise_m) / (self.jump_m - self.noise_m)
         return 0.5 if j > 1.0 else 1.0 - 0.5 * j * j
 
     def steered(self, width: Optional[float], confidence: float = 0.0) -> None:
@@ -458,7 +466,6 @@ class Steering:
         self.hold = HoldPolicy(cfg.hold_frames, cfg.min_edge_length_m)
         self.widths = WidthTrack(cfg.width_jump_m if cfg.filter else 0.0, cfg.outlier_reset_frames)
         self._carry = 0.0          # what the track holds the next agreeing frame up to
-        self._agreed = None        # (support, jump) of this frame, where it agreed with the track
 
     def reset(self) -> None:
         self.filter.reset()
@@ -541,28 +548,11 @@ class Steering:
             # the corridor keeps its width: a frame of another width has an edge on another line
             f = self.widths.factor(est.width_m)
             est.confidence *= f
-            self._agreed = None
-            est = self._filtered(est, dt, timestamp)
-            if self._agreed is not None:
-                # a frame that agrees with a confirmed track (within the continuity limits) is held
-                # up by it: at least track_carry of the previous frame's confidence, as far as the
-                # track's support, the closeness of the agreement and the frame's width allow
-                support, jump = self._agreed
-                est.confidence = max(est.confidence, self._carry * support * (1.0 - jump * jump) * f)
-            if not est.outlier and self.widths.agrees(est.width_m):
-                # the frame measures the width the frames steered by measured: a second, separate
-                # check of its edges (separate poses of one row too), worth what the carry is worth
-                est.confidence = max(est.confidence, self.cfg.track_carry * self.widths.confidence)
+            est, agreement = self._filtered(est, dt, timestamp)
+            self._held_up(est, agreement, f)
             est = self._final(est)
             self._carry = 0.0 if est.outlier else self.cfg.track_carry * est.confidence
-            # remembered: the frames confident enough to steer by at width_memory_confidence (not
-            # min_confidence: every frame's confidence is the same whatever threshold reads it)
-            if not est.outlier and est.reason in (Reason.NONE, Reason.LOW_CONFIDENCE):
-                bar = self.cfg.width_memory_confidence
-                if est.confidence >= bar:
-                    self.widths.steered(est.width_m, est.confidence)
-                elif f < 1.0 and est.confidence >= f * bar:
-                    self.widths.held_back(est.width_m)
+            self._remember_width(est, f)
             return est
         self.hold.miss()
         self._carry = 0.0
@@ -574,9 +564,36 @@ class Steering:
             self.widths.reset()
         return est
 
-    def _filtered(self, est: Estimate, dt: float, timestamp) -> Estimate:
-        """A detected measurement through the gate and the filter."""
+    def _held_up(self, est: Estimate, agreement: float, f: float) -> None:
+        """A weak frame held up by what came before it: one that agrees with a confirmed track
+        (within the continuity limits) keeps at least track_carry of the previous frame's
+        confidence, as far as its ``agreement`` (the track's support and the closeness of the
+        agreement) and its width factor ``f`` allow; one that measures the remembered width (a
+        second, separate check of its edges, on separate poses of one row too) keeps track_carry
+        of the last steered frame's."""
+        if agreement > 0.0:
+            est.confidence = max(est.confidence, self._carry * agreement * f)
+        if not est.outlier and self.widths.agrees(est.width_m):
+            est.confidence = max(est.confidence, self.cfg.track_carry * self.widths.confidence)
+
+    def _remember_width(self, est: Estimate, f: float) -> None:
+        """The frames confident enough to steer by at width_memory_confidence (not min_confidence:
+        every frame's confidence is the same whatever threshold reads it) join the width memory;
+        one that only its width factor ``f`` kept below it counts towards replacing the memory."""
+        if est.outlier or est.reason not in (Reason.NONE, Reason.LOW_CONFIDENCE):
+            return
+        bar = self.cfg.width_memory_confidence
+        if est.confidence >= bar:
+            self.widths.steered(est.width_m, est.confidence)
+        elif f < 1.0 and est.confidence >= f * bar:
+            self.widths.held_back(est.width_m)
+
+    def _filtered(self, est: Estimate, dt: float, timestamp) -> tuple[Estimate, float]:
+        """A detected measurement through the gate and the filter, and how far it agreed with a
+        confirmed track (the track's support times ``1 - jump**2``; 0.0 where it restarted the
+        track or was an outlier)."""
         f, gate = self.filter, self.gate
+        agreement = 0.0
         z = np.array([est.heading_rad, est.offset_m])
         if not self.cfg.filter or not f.started or self.hold.expired:
             self._restart(z, timestamp)
@@ -598,11 +615,11 @@ class Steering:
                     # prediction) at a confidence that says it disagrees with the track
                     f.coast(xp, timestamp)
                     est.outlier = True
-                    return est
+                    return est, agreement
             else:
                 est.confidence *= 1.0 - 0.5 * support * jump ** 2
                 if gate.continuous(r, dt):
-                    self._agreed = (support, jump)
+                    agreement = support * (1.0 - jump * jump)
                     gate.agreed()
                     f.correct(xp, r, dt, timestamp)
                     self.hold.good()
@@ -613,7 +630,7 @@ class Steering:
                     # jump as above, and a new track from it
                     self._restart(z, timestamp)
         self.hold.note_width(est.width_m)
-        return est
+        return est, agreement
 
     def _held(self, est: Estimate, dt: float, timestamp) -> Optional[Estimate]:
         """The bounded hold (never over what ends the corridor), or None."""

@@ -241,10 +241,13 @@ def _appearance(rgb: np.ndarray):
 TEXTURE_WINDOW = 5
 
 
-def local_texture(rgb: np.ndarray, k: int = TEXTURE_WINDOW) -> np.ndarray:
+def local_texture(rgb: np.ndarray, k: int = TEXTURE_WINDOW, grey: Optional[np.ndarray] = None) -> np.ndarray:
     """Local contrast of the grey level (std / mean over k x k), float32: a cast shadow scales the
-    brightness and keeps it; gravel beside paving, or smooth foil beside concrete, changes it."""
-    g = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY).astype(np.float32)
+    brightness and keeps it; gravel beside paving, or smooth foil beside concrete, changes it.
+    ``grey``: the grey image of ``rgb`` where the caller already has it."""
+    if grey is None:
+        grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+    g = grey.astype(np.float32)
     mu = cv2.blur(g, (k, k))
     mu2 = cv2.blur(g * g, (k, k))
     sd = np.sqrt(np.maximum(mu2 - mu * mu, 0.0))

@@ -89,7 +89,9 @@ class Verify:
         if max(abs(drift[0]), abs(drift[1])) > cfg.mount_drift_deg or abs(drift[2]) > cfg.mount_drift_m:
             use = effective_mount(st.plane, mount)
         st.mount_drift, st.mount_used = drift, use
-        texture = local_texture(st.color_s)
+        # the reduced grey image: the local texture and the floor segments' edge directions
+        grey = cv2.cvtColor(np.ascontiguousarray(st.color_s), cv2.COLOR_RGB2GRAY)
+        texture = local_texture(st.color_s, grey=grey)
         # the fronts of flat structure standing over the floor (a bench's top), on the calibrated floor
         overhead = overhead_lines(overhead_points(st.depth, g.intr, g.mount, st.plane), g.intr, g.mount, st.plane,
                                   depth=st.depth)
@@ -115,7 +117,7 @@ class Verify:
         edges, best = decide(props)
         if cfg.floor_segments and (best is None or best[2].score < CLEAR_SCORE or "rival" in best[2].terms
                                    or "ambiguous" in best[2].terms):
-            props = props + self._segments(st)
+            props = props + self._segments(st, grey)
             edges, best = decide(props)
         # the boundaries of the robot's own floor material where the lines found so far leave the
         # corridor unconfirmed (their cells place an edge less exactly than the lines above)
@@ -223,10 +225,10 @@ class Verify:
                         self._seed_win = (slice(rc - half_h, g.hs), slice(cc - half_w, cc + half_w + 1))
         return self._seed_win
 
-    def _segments(self, st: FrameState):
-        """The long Canny segments on the floor as proposals (full-image coordinates)."""
+    def _segments(self, st: FrameState, grey: np.ndarray):
+        """The long Canny segments on the floor as proposals (full-image coordinates; ``grey``: the
+        reduced grey image)."""
         g = st.geom
         # structure: any depth reading (nearer than the depth range too) standing above the floor
         above = (st.depth_s > 0) & (st.height > np.float32(self.cfg.verify_line_height_m))
-        grey = cv2.cvtColor(np.ascontiguousarray(st.color_s), cv2.COLOR_RGB2GRAY)
         return [(line, "segment", None) for line in floor_segments(st.canny, above, grey, g.s, g.r0)]

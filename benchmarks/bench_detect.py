@@ -157,6 +157,7 @@ def main(argv=None) -> int:
     for rep in range(args.repeat + 1):  # pass 0 warms the caches (per-calibration tables) and is not counted
         for _, calib, frames in loaded:
             pipe = Pipeline(cfg, calib)
+            pipe.warm_up()    # the per-calibration tables, as replay and the daemon build them first
             for f in frames:
                 k += 1
                 ref_first = k % 2 == 0            # alternate the order: neither always runs on a warm cache

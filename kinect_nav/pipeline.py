@@ -110,17 +110,23 @@ class Pipeline:
         self.steering.reset()
 
     def warm_up(self) -> float:
-        """Process one made-up frame of this calibration (a flat floor with a path on it) and forget
-        it; returns the seconds it took.
+        """Process two made-up frames of this calibration (a flat floor with a path on it, and the
+        same floor without one) and forget them; returns the seconds it took.
 
         The per-calibration tables (floor heights per pixel, the palette's look-ups) are built on the
         first frame that needs them (the palette's tables alone took 34 ms of a 60 ms first frame,
-        against 10 ms for the frames after it).  The daemon calls this when the camera comes up, so
-        its first DRIVE is as fresh as the rest.  The tables are pure functions of the calibration:
-        the results of real frames do not change."""
+        against 10 ms for the frames after it), and OpenCV and numpy pay a first-call cost in each
+        function they run.  The path frame runs every stage; the open floor has no clear corridor,
+        so the verification also runs the proposal sources it tries only then (the floor segments,
+        the floor-material boundaries: 11 ms of a first real frame's 25 ms verification when only
+        the path frame had run).  The daemon calls this when the camera comes up, so its first
+        DRIVE is as fresh as the rest; replay calls it before its first frame, so each frame's
+        ``ms`` is that frame's own work.  The tables are pure functions of the calibration and
+        the steering's track is reset: the results of real frames do not change."""
         t0 = time.perf_counter()
-        rgb, depth = _warm_up_frame(self.calibration)
-        self.process(Frame(index=0, timestamp=0.0, color=rgb, depth=depth))
+        for path in (True, False):
+            rgb, depth = _warm_up_frame(self.calibration, path=path)
+            self.process(Frame(index=0, timestamp=0.0, color=rgb, depth=depth))
         self.reset()
         return time.perf_counter() - t0
 
@@ -178,10 +184,11 @@ class Pipeline:
                           f"detector failed: {type(exc).__name__}: {exc}")
 
 
-def _warm_up_frame(calibration: Calibration) -> tuple[np.ndarray, np.ndarray]:
+def _warm_up_frame(calibration: Calibration, path: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """(rgb, depth) of a flat floor seen from the calibrated mount, a 0.9 m path of one colour
-    between two of another: cheap to make (a few float32 operations on the per-calibration
-    factors the detector builds anyway); the detector finds its path, so every stage runs on it."""
+    between two of another (``path`` False: the path's colour everywhere): cheap to make (a few
+    float32 operations on the per-calibration factors the detector builds anyway); the detector
+    finds its path, so every stage runs on it."""
     from kinect_nav.detect.candidates import height_factor
 
     intr, mount = calibration.color, calibration.mount
@@ -193,7 +200,8 @@ def _warm_up_frame(calibration: Calibration) -> tuple[np.ndarray, np.ndarray]:
     # the path: within 0.45 m of the optical axis' column at each row's floor distance (lateral
     # X = (u - cx) / fx * depth for a camera without roll: near enough for a warm-up)
     u = np.arange(intr.width, dtype=np.float32)[None, :]
-    path = floor & (np.abs((u - np.float32(intr.cx)) / np.float32(intr.fx) * depth) <= np.float32(0.45))
+    path = floor & (np.abs((u - np.float32(intr.cx)) / np.float32(intr.fx) * depth) <= np.float32(0.45)) \
+        if path else floor
     rgb = np.empty(depth.shape + (3,), np.uint8)
     rgb[...] = (60, 110, 45)                                       # the rows' green
     rgb[path] = (150, 130, 110)                                    # the path

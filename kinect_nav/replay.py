@@ -40,6 +40,7 @@ class ReplaySummary:
     bad: int = 0
     ms: list = field(default_factory=list)
     wall_s: float = 0.0
+    setup_ms: float = 0.0       # the per-calibration tables, built before the first frame
 
     @property
     def median_ms(self) -> float:
@@ -52,7 +53,8 @@ class ReplaySummary:
     def line(self) -> str:
         pct = 100.0 * self.detected / self.frames if self.frames else 0.0
         return (f"replay: {self.frames} frames, detected {pct:.1f}% ({self.detected}), bad frames {self.bad}, "
-                f"median {self.median_ms:.2f} ms, p99 {self.p99_ms:.2f} ms per frame")
+                f"median {self.median_ms:.2f} ms, p99 {self.p99_ms:.2f} ms per frame "
+                f"(set-up {self.setup_ms:.0f} ms before the first)")
 
 
 def _mount_from_config(config: Config) -> Mount:
@@ -112,6 +114,10 @@ def replay(recording: str | Path, config: Config, jsonl: str | Path | None, edge
         progress = sys.stderr.isatty() and not loop
     bar = _Progress(len(rec), sys.stderr) if progress else None
     summary = ReplaySummary()
+    # the per-calibration tables and first calls, before the first frame (as the daemon does when
+    # its camera comes up): each frame's ``ms`` is then its own work, the first frame's included
+    summary.setup_ms = 1e3 * pipe.warm_up()
+    log.debug("per-calibration set-up: %.1f ms", summary.setup_ms)
     stop = stop or threading.Event()
     times = rec.timestamps()
     span = (times[-1] - times[0] + _frame_interval(times)) if times else 0.0

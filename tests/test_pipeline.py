@@ -140,3 +140,21 @@ def test_warm_up_changes_no_result_and_forgets_its_frame():
     for g, w in zip(got, want):
         g.pop("ms"), w.pop("ms")
         assert g == w
+
+
+def test_warm_up_runs_the_proposal_sources_tried_only_without_a_clear_corridor():
+    """The floor segments and the floor-material boundaries are proposed only where the cheap
+    proposals leave the corridor unclear; their first calls cost a first real frame 11 ms, so the
+    warm-up's open floor (no path on it) runs them too."""
+    from kinect_nav.detect.stages.verify import Verify
+
+    pipe = Pipeline(load_config(None), CAL)
+    verify = next(s for s in pipe.detector.stages if isinstance(s, Verify))
+    called = []
+    for name in ("_segments", "_materials"):
+        def spy(*a, _f=getattr(verify, name), _n=name, **k):
+            called.append(_n)
+            return _f(*a, **k)
+        setattr(verify, name, spy)
+    pipe.warm_up()
+    assert "_segments" in called and "_materials" in called

@@ -81,3 +81,21 @@ def test_errors_are_one_line(tmp_path, capsys):
     assert len(err) == 1 and "missing" in err[0]
     rc = main(["replay", str(tmp_path), "--jsonl", str(tmp_path / "o.jsonl"), "--set", "detect.mode=nope"])
     assert rc == 2
+
+
+def test_the_per_calibration_set_up_comes_before_the_first_frame(recording, tmp_path, capsys):
+    """replay builds the calibration's tables (Pipeline.warm_up) before its first frame, as the
+    daemon does, and says how long that took; the frames' results are those of a cold pipeline."""
+    from kinect_nav.config import load_config
+    from kinect_nav.pipeline import Pipeline
+    from kinect_nav.recordings import open_recording
+
+    rc, rows = _run(recording, tmp_path)
+    assert rc == 0
+    assert "set-up" in capsys.readouterr().err
+    rec = open_recording(recording)
+    cold = Pipeline(load_config(None), rec.calibration)
+    want = [cold.process(f).to_json() for f in rec]
+    for g, w in zip(rows, want):
+        g.pop("ms"), w.pop("ms")
+        assert g == w

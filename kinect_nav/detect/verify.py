@@ -549,12 +549,16 @@ def _inner_strips(line: FloorEdge, yo_lo: float, yo_hi: float, k: int) -> tuple:
     return _strip(line, -sgn, yo_lo, yo_hi), _strip(line, sgn, yo_lo, yo_hi)
 
 
-def _is_boundary(far, near) -> bool:
-    """An inner line is a material boundary, not a shadow's: the floor differs across it."""
+def _inner_relation(far, near) -> Optional[str]:
+    """How the floor compares across an inner line (:func:`appearance_relation` of its two strips),
+    or None where either strip has fewer than 4 samples in view.  'different': a material boundary
+    (the inner-line rule); 'same': a mark on one floor (a paving joint, a seam, a painted line),
+    whose own contrast is in the texture of the samples beside it (:func:`_one_material`)."""
     a_in, c_in = far[0], far[3]
     a_out, c_out = near[0], near[3]
-    return bool(a_in.sum() >= 4 and a_out.sum() >= 4 and
-                appearance_relation(c_in[a_in], c_out[a_out], edge=True) == "different")
+    if a_in.sum() < 4 or a_out.sum() < 4:
+        return None
+    return appearance_relation(c_in[a_in], c_out[a_out], edge=True)
 
 
 #: an edge within this of a front of flat structure over the floor (a bench's top, from depth:
@@ -573,8 +577,9 @@ def _under_front(edge: FloorEdge, sign: float, y_lo: float, y_hi: float, fronts)
 
 def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: float, block_height_m: float,
                 reads, fronts=None) -> Optional[tuple]:
-    """(in_floor, overhead, uniform, outside) of a pair from its reads (see :func:`score_pair`),
-    or None where too little of the inside is in view."""
+    """(in_floor, overhead, uniform, outside, material) of a pair from its reads (see
+    :func:`score_pair`; ``material``: the :class:`MaterialReads` its uniform came from, read again
+    where marks on the floor lie inside the pair), or None where too little of the inside is in view."""
     (inside, dv, h, col), (ins_l, dv_l, h_l, col_l), (ins_r, dv_r, h_r, col_r), far_l, far_r = reads[0]
     (seen_o, occ_o), over_l, over_r = reads[1]
     if inside.sum() < 12:
@@ -596,13 +601,8 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
     cin = col[inside]
     st_in = _stats(cin)
     ref = st_in[4:]    # the inside's median colour (and texture)
-    # one material: every strip along the corridor (a column of the grid) mostly of the corridor's
-    # material; scattered weeds or debris lower every strip a little, a strip of another material
-    # (foil inside the pair) empties one
-    same = same_material(col, ref) & inside
-    per_col = same.reshape(-1, _FRAC.size).sum(axis=0) / np.maximum(inside.reshape(-1, _FRAC.size).sum(axis=0), 1)
-    seen = inside.reshape(-1, _FRAC.size).sum(axis=0) >= 2
-    uniform = float(per_col[seen].min()) if seen.any() else 0.0
+    material = MaterialReads(col, inside, ref, same_material(col, ref) & inside)
+    uniform = _one_material(material)
     # outside, each side: height, appearance or overhead structure differ from the corridor (every
     # set is read in one _read, so all have the texture column or none has)
     texture = cin.shape[1] >= 4
@@ -630,7 +630,55 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
             if _relation(st_in, _stats(colb), texture) == "same":
                 ev *= 0.2
         outside.append(max(ev, min(1.0, stands / 0.4)))
-    return in_floor, overhead, uniform, outside
+    return in_floor, overhead, uniform, outside, material
+
+
+@dataclass(frozen=True)
+class MaterialReads:
+    """The inside grid's appearance as the one-material test reads it: samples (N, 3 or 4, texture
+    4th), which are in view, the inside's median (``ref``), and which are of that material."""
+
+    col: np.ndarray
+    inside: np.ndarray
+    ref: np.ndarray
+    same: np.ndarray
+
+
+def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -> float:
+    """The one-material term: every strip along the corridor (a column of the grid) mostly of the
+    corridor's material; scattered weeds or debris lower every strip a little, a strip of another
+    material (foil inside the pair) empties one.  It is the share of the emptiest strip.
+
+    ``beside_marks``: the samples whose texture window (TEXTURE_WINDOW cells) reaches a mark on the
+    floor inside the pair (a line with the same floor on both sides, :func:`_inner_relation`: a
+    paving's joint along the corridor has 4-6 times the paving's contrast in the windows on it).
+    Their texture is the mark's, not the floor's: they are judged on colour and brightness alone,
+    as the floor-material region is next to its boundary."""
+    same = m.same
+    if beside_marks is not None and beside_marks.any():
+        same = np.where(beside_marks, same_material(m.col[:, :3], m.ref[:3]) & m.inside, same)
+    n_in = m.inside.reshape(-1, _FRAC.size).sum(axis=0)
+    per_col = same.reshape(-1, _FRAC.size).sum(axis=0) / np.maximum(n_in, 1)
+    seen = n_in >= 2
+    return float(per_col[seen].min()) if seen.any() else 0.0
+
+
+def _beside_marks(marks: Sequence[FloorEdge], grid, maps: FloorMaps, floor_z: float, inside: np.ndarray):
+    """Which inside-grid samples (``grid``: their floor X, Y) lie within the texture window's reach
+    of one of the floor lines ``marks``: (TEXTURE_WINDOW // 2 + 1) reduced cells, in image columns
+    at the sample's own row of the floor."""
+    X, Y = grid
+    n = X.size
+    pts = np.empty(((len(marks) + 1) * n, 3))
+    pts[:n, 0], pts[:, 1], pts[:, 2] = X, np.tile(Y, len(marks) + 1), floor_z
+    for k, o in enumerate(marks):
+        pts[(k + 1) * n:(k + 2) * n, 0] = o.x0 + o.slope * Y
+    u, _, _ = world_to_pixel(pts, maps.intr, maps.mount)
+    reach = (TEXTURE_WINDOW // 2 + 1) * maps.s
+    near = np.zeros(n, bool)
+    for k in range(len(marks)):
+        near |= np.abs(u[:n] - u[(k + 1) * n:(k + 2) * n]) <= reach
+    return near & inside
 
 
 def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Sequence[FloorEdge], *,
@@ -657,6 +705,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     bounds = maps.cache.setdefault("inner", {})
     new = [c for c in inners if (id(left), id(right), id(c[0])) not in bounds]
     floor_sets, over_sets = [], []
+    grid = None
     if hit is None:
         # the floor points read: the grid inside the pair and a strip beyond each edge
         frac = _FRAC
@@ -673,21 +722,32 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         got_floor, got_over = _read(maps, floor_sets, over_sets, floor_z)
         if hit is None:
             hit = (left, right, _pair_terms(left, right, geo, floor_z, block_height_m,
-                                            (got_floor[:5], got_over), fronts=maps.fronts))
+                                            (got_floor[:5], got_over), fronts=maps.fronts), grid)
             pairs[key] = hit
             got_floor = got_floor[5:]
         for n, (o, _, _, _) in enumerate(new):
-            bounds[(id(left), id(right), id(o))] = (o, _is_boundary(got_floor[2 * n], got_floor[2 * n + 1]))
+            bounds[(id(left), id(right), id(o))] = (o, _inner_relation(got_floor[2 * n], got_floor[2 * n + 1]))
     terms = hit[2]
     if terms is None:
         return None
-    in_floor, overhead, uniform, outside = terms
+    in_floor, overhead, uniform, outside, material = terms
     out_term = math.sqrt(max(outside[0], 0.05) * max(outside[1], 0.05))
-    # another long floor line running parallel inside the pair: a material boundary inside
+    # another long floor line running parallel inside the pair: a material boundary inside, or a
+    # mark on the corridor's own floor (the same floor both sides), read out of the texture beside it
     inner = 1.0
+    marks = []
     for o, _, _, _ in inners:
-        if bounds[(id(left), id(right), id(o))][1]:
+        rel = bounds[(id(left), id(right), id(o))][1]
+        if rel == "different":
             inner = min(inner, 0.3)
+        elif rel == "same":
+            marks.append(o)
+    if marks and material.col.shape[1] >= 4:
+        marked = maps.cache.setdefault("marks", {})
+        mkey = key + tuple(id(o) for o in marks)
+        if mkey not in marked:
+            marked[mkey] = _one_material(material, _beside_marks(marks, hit[3], maps, floor_z, material.inside))
+        uniform = marked[mkey]
     score = geo.bound * in_floor * min(1.0, uniform / 0.6) * out_term * inner
     terms = {"geometry": round(geo.bound, 3), "inside_floor": round(in_floor, 3), "overhead": round(overhead, 3), "uniform": round(uniform, 3),
              "outside": [round(x, 3) for x in outside], "inner_line": inner, "width_m": round(width, 3),

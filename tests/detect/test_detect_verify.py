@@ -10,7 +10,7 @@ from kinect_nav.config import load_config
 from kinect_nav.detect import Detector
 from kinect_nav.detect.bridge import ImageLine
 from kinect_nav.detect.simple_scene import SimpleScene, render
-from kinect_nav.detect.verify import (FloorEdge, FloorMaps, appearance_relation, choose_pair, effective_mount,
+from kinect_nav.detect.verify import (FloorEdge, FloorMaps, appearance_relation, choose_pair, effective_mount, local_texture,
                                       floor_edge, mount_drift, rival_margin, score_pair)
 from kinect_nav.evaluate import edge_match_counts
 from kinect_nav.geometry import Mount, pixels_to_floor, world_to_pixel
@@ -269,3 +269,38 @@ def test_a_nested_rival_takes_the_margin_as_it_comes_close():
     assert weak >= 0.95
     assert close <= 0.65
     assert rival_margin(1.0, 0.9, nested=True) < 0.2
+
+
+def _with_joint(maps, x_m: float, factor: float, half_px: int = 1):
+    """``maps`` with a paving joint painted along the corridor at floor X = ``x_m`` (its colour
+    times ``factor``, 2 half_px + 1 pixels wide), and the local texture of that colour."""
+    colour = maps.colour.copy()
+    P = np.array([[x_m, 1.0, -0.5], [x_m, 6.0, -0.5]])
+    u, v, _ = world_to_pixel(P, CAL.color, Mount())
+    for k in range(int(v[1]), min(int(v[0]), colour.shape[0] - 1) + 1):
+        c = int(round(u[1] + (k - v[1]) / (v[0] - v[1]) * (u[0] - u[1])))
+        px = colour[k, c - half_px:c + half_px + 1].astype(np.float32) * factor
+        colour[k, c - half_px:c + half_px + 1] = np.clip(px, 0, 255).astype(np.uint8)
+    return dataclasses.replace(maps, colour=colour, texture=local_texture(colour))
+
+
+def test_a_joint_along_the_path_is_read_out_of_the_texture_beside_it():
+    """A paving's joint along the corridor raises the local texture of the samples whose window
+    reaches it to several times the paving's; they read as another material and the corridor's
+    one-material term fell (0.25 on the true pair of a drive-test row).  A floor line inside the
+    pair with the same floor on both sides is a mark on that floor: the samples beside it are
+    judged on colour and brightness.  A strip of another material inside the pair still empties
+    its strip of the grid."""
+    maps, _ = _maps(SimpleScene(width_m=1.2, noise=2.0))
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
+    joint = _with_joint(maps, 0.0, 0.6)
+    mark = _edge(0.0)
+    unaware = score_pair(_edge(0.6), _edge(-0.6), joint, [], **kw)
+    aware = score_pair(_edge(0.6), _edge(-0.6), joint, [mark], **kw)
+    assert unaware is not None and aware is not None
+    assert unaware.terms["uniform"] < 0.6 <= aware.terms["uniform"]
+    assert aware.terms["inner_line"] == 1.0          # not a material boundary
+    # a wide strip of white foil inside the pair, along the same line: a material boundary
+    foil = _with_joint(maps, 0.1, 1.6, half_px=40)
+    strip = score_pair(_edge(0.6), _edge(-0.6), foil, [mark], **kw)
+    assert strip is None or strip.score < 0.5 * aware.score

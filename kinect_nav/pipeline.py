@@ -169,6 +169,7 @@ class Pipeline:
                 dbg = dict(det.debug or {})
                 dbg["estimate"] = est
                 dbg["pair"] = (det.left.line, det.right.line, det.score)
+                dbg["pair_terms"] = det.pair_terms
             return Result(
                 index, ts, est.detected,
                 est.heading_rad if est.detected else None,

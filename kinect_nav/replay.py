@@ -294,11 +294,36 @@ def montage(color: Optional[np.ndarray], res: Result, pipe: Pipeline) -> np.ndar
         left, right, score = d.get("pair", (None, None, 0.0))
         tiles.append(_tile(draw_proposals(color, d["proposals"], left, right, thick=4),
                            f"proposals (by source) + verified pair, score {score:.2f}"))
+        terms = pair_terms_text(d.get("pair_terms"))
+        if terms:
+            t = tiles[-1]
+            cv2.rectangle(t, (0, _TILE_H - 18), (_TILE_W, _TILE_H), (0, 0, 0), -1)
+            cv2.putText(t, terms, (4, _TILE_H - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.34, (255, 255, 255), 1, cv2.LINE_AA)
     tiles.append(_tile(img, "fitted edges + centre line"))
     t = tiles[-1]
     cv2.rectangle(t, (0, _TILE_H - 18), (_TILE_W, _TILE_H), (0, 0, 0), -1)
     cv2.putText(t, txt, (4, _TILE_H - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (255, 255, 0), 1, cv2.LINE_AA)
     return _grid(tiles)
+
+
+def pair_terms_text(terms: Optional[dict]) -> str:
+    """One line of the verified pair's terms for the montage (docs/algorithm.md, "The decision"):
+    what the floor says (on the floor, one material, each side's difference), the inner-line
+    rule, and what took the margin (a rival's score, a group of one corridor's edges)."""
+    if not terms:
+        return ""
+    out = [f"geo {terms.get('geometry', 0):.2f}", f"floor {terms.get('inside_floor', 0):.2f}",
+           f"one material {terms.get('uniform', 0):.2f}"]
+    side = terms.get("outside")
+    if side:
+        out.append("outside " + "/".join(f"{x:.2f}" for x in side))
+    if terms.get("inner_line", 1.0) < 1.0:
+        out.append(f"inner {terms['inner_line']:.1f}")
+    if "rival" in terms:
+        out.append(f"rival {terms['rival']:.2f}")
+    if "width_m" in terms:
+        out.append(f"w {terms['width_m']:.2f} m")
+    return "  ".join(out)
 
 
 def _grid(tiles: list[np.ndarray]) -> np.ndarray:

@@ -99,3 +99,22 @@ def test_the_per_calibration_set_up_comes_before_the_first_frame(recording, tmp_
     for g, w in zip(rows, want):
         g.pop("ms"), w.pop("ms")
         assert g == w
+
+
+def test_the_montage_names_the_verified_pairs_terms(recording):
+    """The debug montage's proposals tile carries the verified pair's terms in one line: a user
+    sees which check held the frame back (here the pipeline's own terms of a real frame)."""
+    from kinect_nav.config import load_config
+    from kinect_nav.pipeline import Pipeline
+    from kinect_nav.recordings import open_recording
+    from kinect_nav.replay import pair_terms_text
+
+    rec = open_recording(recording)
+    res = Pipeline(load_config(None), rec.calibration).process(next(iter(rec)), debug=True)
+    terms = res.debug["pair_terms"]
+    assert terms is not None and "uniform" in terms
+    text = pair_terms_text(terms)
+    assert f"one material {terms['uniform']:.2f}" in text and "outside " in text
+    assert "rival 0.47" in pair_terms_text(dict(terms, rival=0.47))
+    assert "inner 0.3" in pair_terms_text(dict(terms, inner_line=0.3))
+    assert pair_terms_text(None) == ""

@@ -125,7 +125,7 @@ class Pipeline:
         the steering's track is reset: the results of real frames do not change."""
         t0 = time.perf_counter()
         for path in (True, False):
-            rgb, depth = _warm_up_frame(self.calibration, path=path)
+            rgb, depth = _warm_up_frame(self.calibration, with_path=path)
             self.process(Frame(index=0, timestamp=0.0, color=rgb, depth=depth))
         self.reset()
         return time.perf_counter() - t0
@@ -185,11 +185,12 @@ class Pipeline:
                           f"detector failed: {type(exc).__name__}: {exc}")
 
 
-def _warm_up_frame(calibration: Calibration, path: bool = True) -> tuple[np.ndarray, np.ndarray]:
+def _warm_up_frame(calibration: Calibration, with_path: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """(rgb, depth) of a flat floor seen from the calibrated mount, a 0.9 m path of one colour
-    between two of another (``path`` False: the path's colour everywhere): cheap to make (a few
-    float32 operations on the per-calibration factors the detector builds anyway); the detector
-    finds its path, so every stage runs on it."""
+    between two of another (``with_path`` False: the path's colour everywhere): cheap to make (a
+    few float32 operations on the per-calibration factors the detector builds anyway).  The
+    detector finds the path, so every stage runs on it; on the open floor it finds no clear
+    corridor, so the verification also tries the proposal sources it keeps for that."""
     from kinect_nav.detect.candidates import height_factor
 
     intr, mount = calibration.color, calibration.mount
@@ -202,7 +203,7 @@ def _warm_up_frame(calibration: Calibration, path: bool = True) -> tuple[np.ndar
     # X = (u - cx) / fx * depth for a camera without roll: near enough for a warm-up)
     u = np.arange(intr.width, dtype=np.float32)[None, :]
     path = floor & (np.abs((u - np.float32(intr.cx)) / np.float32(intr.fx) * depth) <= np.float32(0.45)) \
-        if path else floor
+        if with_path else floor
     rgb = np.empty(depth.shape + (3,), np.uint8)
     rgb[...] = (60, 110, 45)                                       # the rows' green
     rgb[path] = (150, 130, 110)                                    # the path

@@ -296,14 +296,16 @@ def montage(color: Optional[np.ndarray], res: Result, pipe: Pipeline) -> np.ndar
                            f"proposals (by source) + verified pair, score {score:.2f}"))
         terms = pair_terms_text(d.get("pair_terms"))
         if terms:
-            t = tiles[-1]
-            cv2.rectangle(t, (0, _TILE_H - 18), (_TILE_W, _TILE_H), (0, 0, 0), -1)
-            cv2.putText(t, terms, (4, _TILE_H - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.34, (255, 255, 255), 1, cv2.LINE_AA)
+            _caption(tiles[-1], terms, (255, 255, 255), 0.34)
     tiles.append(_tile(img, "fitted edges + centre line"))
-    t = tiles[-1]
-    cv2.rectangle(t, (0, _TILE_H - 18), (_TILE_W, _TILE_H), (0, 0, 0), -1)
-    cv2.putText(t, txt, (4, _TILE_H - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (255, 255, 0), 1, cv2.LINE_AA)
+    _caption(tiles[-1], txt, (255, 255, 0), 0.38)
     return _grid(tiles)
+
+
+def _caption(tile: np.ndarray, text: str, colour: tuple, scale: float) -> None:
+    """One line of text on a black band along the foot of a montage tile (in place)."""
+    cv2.rectangle(tile, (0, _TILE_H - 18), (_TILE_W, _TILE_H), (0, 0, 0), -1)
+    cv2.putText(tile, text, (4, _TILE_H - 5), cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)
 
 
 def pair_terms_text(terms: Optional[dict]) -> str:

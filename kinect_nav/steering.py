@@ -325,6 +325,14 @@ class OutlierGate:
         self.support = 0
 
 
+def smoothed_width(old: Optional[float], width: Optional[float]) -> Optional[float]:
+    """A remembered corridor width updated with a measured one (0.7 old, 0.3 new); a missing or
+    non-positive measurement leaves it as it was."""
+    if width is None or width <= 0:
+        return old
+    return width if old is None else 0.7 * old + 0.3 * width
+
+
 #: how much the width of one corridor measured in different frames differs with no edge wrong
 #: (tuning sets, round 9: a correctly steered frame's width, as Steering.measure gives it, against
 #: the median of the 3 detected frames before it, 0.7 cm median, 4.4 cm at the 90th percentile):
@@ -385,8 +393,7 @@ class WidthTrack:
         """A frame steered by (at ``confidence``): its width joins the memory."""
         self._against = []
         self.confidence = float(confidence)
-        if width is not None and width > 0:
-            self.width = width if self.width is None else 0.7 * self.width + 0.3 * width
+        self.width = smoothed_width(self.width, width)
 
     def held_back(self, width: Optional[float]) -> None:
         """A frame that only its width kept from being steered by."""
@@ -422,9 +429,8 @@ class HoldPolicy:
         return self.since_good > self.hold_frames
 
     def note_width(self, width: Optional[float]) -> None:
-        """Smooth the measured corridor width (0.7 old, 0.3 new)."""
-        if width is not None and width > 0:
-            self.width = width if self.width is None else 0.7 * self.width + 0.3 * width
+        """Smooth the measured corridor width (:func:`smoothed_width`)."""
+        self.width = smoothed_width(self.width, width)
 
     def centre_from(self, side: Side, line: FloorLine) -> np.ndarray:
         """(heading, offset) of the centre line half the remembered width from one edge."""

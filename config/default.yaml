@@ -231,6 +231,8 @@ detect:
   floor_segments: true
   # full mode: the side boundaries of the floor of the corridor's own material, read where the robot stands, are edge proposals
   material_lines: true
+  # full mode: where no pair verifies and the steering remembers the corridor's width, the floor lines parallel to the strongest edges that far away (within this) with an image edge along them are proposals; 0 turns it off [m; range 0.0..0.5]
+  width_search_m: 0.04
   # full mode: where this frame's floor differs from the calibrated mount by more than this in tilt or roll, this frame's floor is used [deg; range 0.0..45.0]
   mount_drift_deg: 1.0
   # full mode: the same for the mount height [m; range 0.0..1.0]

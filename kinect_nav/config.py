@@ -259,6 +259,10 @@ class DetectConfig:
                                      "(material changes at floor height)")
     material_lines: bool = opt(True, "full mode: the side boundaries of the floor of the corridor's own material, "
                                      "read where the robot stands, are edge proposals")
+    width_search_m: float = opt(0.04, "full mode: where no pair verifies and the steering remembers the "
+                                      "corridor's width, the floor lines parallel to the strongest edges that "
+                                      "far away (within this) with an image edge along them are proposals; 0 "
+                                      "turns it off", unit="m", min=0.0, max=0.5)
     mount_drift_deg: float = opt(1.0, "full mode: where this frame's floor differs from the calibrated mount by "
                                       "more than this in tilt or roll, this frame's floor is used", unit="deg",
                                  min=0.0, max=45.0)

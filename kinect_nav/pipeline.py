@@ -150,7 +150,9 @@ class Pipeline:
             depth = frame.depth
             if depth.dtype != np.float32:
                 depth = depth.astype(np.float32)
-            det = self.detector.detect(color, depth, debug=debug)
+            # the corridor width the steering remembers: where no pair verifies, the detector looks
+            # for the other edge of a clear one there
+            det = self.detector.detect(color, depth, debug=debug, width_hint=self.steering.widths.width)
             t1 = time.perf_counter()
             est = self.steering.update(det, timestamp=ts)
             extras = est.extras()

@@ -158,3 +158,28 @@ def test_warm_up_runs_the_proposal_sources_tried_only_without_a_clear_corridor()
         setattr(verify, name, spy)
     pipe.warm_up()
     assert "_segments" in called and "_materials" in called
+
+
+def test_a_frame_whose_other_edge_no_source_proposes_is_found_at_the_remembered_width(tmp_path):
+    """A randomised plain row (seed 5, #14, four frames): its last frame's right edge is proposed by
+    no source, and no pair verifies.  The steering remembers the corridor's width from the frames
+    before it, and the floor line parallel to the clear edge at that width is the other edge:
+    steered within the wrong-steer bounds.  With the search off, the frame is not detected."""
+    from kinect_nav.recordings import open_recording
+    from kinect_nav.synth.randomized import random_scenario
+    from kinect_nav.synth.suite import generate_scenario
+    sc = random_scenario(5, 14)
+    out = tmp_path / sc.name
+    generate_scenario(out, sc, 4, 5, sc.suite_layout)
+    truth = [json.loads(line) for line in (out / "truth.jsonl").read_text().splitlines()]
+    got = {}
+    for width_search in (0.04, 0.0):
+        rec = open_recording(out)
+        pipe = Pipeline(load_config(None, [f"detect.width_search_m={width_search}"]), rec.calibration)
+        got[width_search] = [pipe.process(f) for f in rec]
+    before, last = got[0.04][:3], got[0.04][3]
+    assert [r.confidence for r in before] == [r.confidence for r in got[0.0][:3]]   # no memory used there
+    assert not got[0.0][3].detected
+    assert last.detected and last.confidence >= 0.5
+    assert abs(last.heading_rad - truth[3]["heading_rad"]) < math.radians(5)
+    assert abs(last.offset_m - truth[3]["offset_m"]) < 0.10

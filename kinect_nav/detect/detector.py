@@ -115,7 +115,9 @@ class Detector:
     The stages of ``detect.mode``'s composition (:mod:`kinect_nav.detect.compositions`)
     run in order on a :class:`~kinect_nav.detect.state.FrameState`; the finish turns it
     into a :class:`Detection`.  ``width_range``: the plausible corridor widths (metres)
-    the verification accepts (``steering.corridor_width_min_m``/``max_m``)."""
+    the verification accepts (``steering.corridor_width_min_m``/``max_m``).  What it knows of
+    earlier frames comes in with each call: ``width_hint``, the corridor width the steering
+    remembers (the verification looks for a missing edge there, ``detect.width_search_m``)."""
 
     def __init__(self, cfg: DetectConfig, calibration: Calibration, width_range: tuple = (0.4, 1.6)):
         self.cfg = cfg
@@ -134,10 +136,11 @@ class Detector:
             self._geom_key = key
         return self._geom
 
-    def detect(self, color: np.ndarray, depth: np.ndarray, debug: bool = False) -> Detection:
+    def detect(self, color: np.ndarray, depth: np.ndarray, debug: bool = False,
+               width_hint: Optional[float] = None) -> Detection:
         h, w = color.shape[:2]
         g = self.geometry(h, w)
-        st = FrameState(g, color, depth, {} if debug else None)
+        st = FrameState(g, color, depth, {} if debug else None, width_hint)
         for stage in self.stages:
             if not stage(st):
                 return Detection(np.zeros((h, w), np.uint8), _empty_side(), _empty_side(), g.horizon, st.n_cand,

@@ -55,7 +55,8 @@ def _process(rec, frame, sets=(), debug=True):
 
 #: proposal sources and their colours (RGB) in :func:`proposals_over`
 SOURCE_COLOURS = {"paper": (255, 220, 0), "segment": (255, 0, 255), "height_step": (0, 230, 0),
-                  "foot": (0, 220, 255)}
+                  "foot": (0, 220, 255), "material": (255, 140, 0), "overhead": (0, 255, 160),
+                  "parallel": (255, 255, 255)}
 
 
 def proposals_over(color: np.ndarray, det) -> np.ndarray:

@@ -8,7 +8,10 @@
 * :func:`boundary_lines`: the side boundaries of the floor-height region (height
   steps in depth), one robust line per side;
 * :func:`material_lines`: the side boundaries of the floor of the corridor's own
-  material, read where the robot stands (a change of material at floor height).
+  material, read where the robot stands (a change of material at floor height);
+* :func:`parallel_lines`: where no pair verifies, the floor lines parallel to a clear edge at
+  the corridor width the steering remembers, with an image edge along them (the other edge,
+  broken or faint).
 
 Every proposal is an :class:`~kinect_nav.detect.bridge.ImageLine` in full-image
 coordinates; :mod:`kinect_nav.detect.verify` decides which of them are edges.
@@ -452,4 +455,64 @@ def overhead_lines(pts, intr, mount, plane, *, depth=None, level_m: float = 0.04
         if line is not None:
             out.append((ImageLine(line.a, line.b, int(xs.size), int(xs.size), line.row_min, line.row_max, 0.0),
                         (float(x0), float(slope), sign)))
+    return out
+
+
+
+#: a floor line parallel to a clear edge is proposed where this share of its samples has a Canny
+#: pixel within 2 px (and no width next to it has more)
+PARALLEL_MIN_CANNY = 0.4
+
+
+def parallel_lines(edges, maps, widths, *, max_anchors: int = 3, per_anchor: int = 2,
+                   samples: int = 24) -> list[ImageLine]:
+    """Floor lines parallel to the clearest measured ``edges``, one of ``widths`` away across
+    the corridor, where the image has an edge along them (full-image coordinates).
+
+    The two edges of a corridor are parallel on the floor and a corridor keeps its width.  Where
+    one edge is clear and the other is broken or faint (leaves over it, a weak change of material),
+    no proposal source may hold the other.  Here it is looked for along the floor lines parallel to
+    each clear edge (Canny share >= 0.5 along it, 1 m long, on the floor as an edge), at each of
+    ``widths`` (measured square to the edges) on the side the floor lies: the Canny share along each
+    line (:func:`~kinect_nav.detect.verify.canny_shares`, within 2 px); each local maximum at
+    PARALLEL_MIN_CANNY or above is a proposal, the strongest ``per_anchor`` per side.  The sensor
+    must lie between the two lines, as :func:`~kinect_nav.detect.verify.pair_geometry` requires.
+    The verification decides."""
+    from kinect_nav.detect.verify import canny_shares
+    widths = np.asarray(widths, np.float64)
+    anchors = [e for e in edges if e.canny >= 0.5 and e.length_m >= 1.0 and max(e.on_floor) >= 0.8]
+    anchors.sort(key=lambda e: -e.canny * e.length_m)
+    out: list[ImageLine] = []
+    if widths.size == 0:
+        return out
+    floor_z = -maps.mount.height_m
+    for e in anchors[:max_anchors]:
+        ys = np.linspace(e.y_lo, e.y_hi, samples)
+        cos_a = math.cos(e.angle)
+        # on_floor[0]: the floor reaches the line from its right (a left edge): the other edge lies
+        # to the right (-X); on_floor[1]: a right edge, the other to the left
+        for sign, on in ((-1.0, e.on_floor[0]), (1.0, e.on_floor[1])):
+            if on < 0.6:
+                continue
+            x0 = e.x0 + sign * widths / cos_a
+            keep = np.abs(0.5 * (e.x0 + x0)) * cos_a <= 0.5 * widths + 0.05
+            if not keep.any():
+                continue
+            x0 = x0[keep]
+            X = x0[:, None] + e.slope * ys[None, :]
+            P = np.stack([X.ravel(), np.tile(ys, x0.size), np.full(X.size, floor_z)], axis=1)
+            u, v, zc = world_to_pixel(P, maps.intr, maps.mount)
+            u, v, zc = u.reshape(X.shape), v.reshape(X.shape), zc.reshape(X.shape)
+            ok = (zc > 0) & np.isfinite(u) & np.isfinite(v) & (u >= 0) & (u < maps.intr.width) & \
+                (v >= maps.r0) & (v < maps.intr.height)
+            u, v = np.where(ok, u, -1.0), np.where(ok, v, -1.0)
+            share = np.where(ok.sum(axis=1) >= samples // 2, canny_shares(maps, u, v - maps.r0, ok), 0.0)
+            peak = (share >= PARALLEL_MIN_CANNY) & (share >= np.r_[share[1:], -1.0]) & \
+                (share >= np.r_[-1.0, share[:-1]])
+            for k in np.flatnonzero(peak)[np.argsort(-share[peak], kind="stable")][:per_anchor]:
+                seen = np.flatnonzero(ok[k])
+                i0, i1 = int(seen[0]), int(seen[-1])
+                line = _line_from_segment(float(u[k, i0]), float(v[k, i0]), float(u[k, i1]), float(v[k, i1]))
+                if line is not None:
+                    out.append(line)
     return out

@@ -101,6 +101,7 @@ class FrameState:
     color: np.ndarray                  # full RGB frame
     depth: np.ndarray                  # full depth, metres (float32)
     debug: Optional[dict] = None
+    width_hint: Optional[float] = None      # the corridor width the steering remembers (m)
     stage_ms: dict = field(default_factory=dict)
     color_roi: Optional[np.ndarray] = None
     color_s: Optional[np.ndarray] = None    # reduced ROI colour

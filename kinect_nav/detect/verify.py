@@ -178,7 +178,7 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
         got = (hit[..., 0] | hit[..., c1] | hit[..., c2]).sum(axis=1)
         n_depth = np.maximum(n_depth, seen)
         on.append(np.where(seen > 0, got / np.maximum(seen, 1), 0.0))
-    canny = _canny_shares(maps, u, v - maps.r0, ok)
+    canny = canny_shares(maps, u, v - maps.r0, ok)
     Ymin = np.where(ok, Y, np.inf).min(axis=1)
     Ymax = np.where(ok, Y, -np.inf).max(axis=1)
     out = []
@@ -208,7 +208,7 @@ def _canny_near(maps: FloorMaps, tol: int = 2) -> np.ndarray:
     return near
 
 
-def _canny_shares(maps: FloorMaps, u: np.ndarray, v_roi: np.ndarray, ok: np.ndarray, tol: int = 2) -> np.ndarray:
+def canny_shares(maps: FloorMaps, u: np.ndarray, v_roi: np.ndarray, ok: np.ndarray, tol: int = 2) -> np.ndarray:
     """Per line (row of ``u``/``v_roi``): the share of its samples with a Canny pixel within ``tol``
     columns (a column beyond the image reads the columns of the image nearest it)."""
     hh, ww = maps.canny.shape

@@ -304,3 +304,36 @@ def test_a_joint_along_the_path_is_read_out_of_the_texture_beside_it():
     foil = _with_joint(maps, 0.1, 1.6, half_px=40)
     strip = score_pair(_edge(0.6), _edge(-0.6), foil, [mark], **kw)
     assert strip is None or strip.score < 0.5 * aware.score
+
+
+def _draw_floor_line(canny, x0, mount=Mount(), y=(1.2, 3.5), dash_m=None):
+    """Canny pixels along the floor line X = x0 (straight ahead), dashed every ``dash_m`` of Y."""
+    import cv2
+    ys = np.arange(y[0], y[1], dash_m) if dash_m else np.array(y)
+    for k in range(0, len(ys) - 1, 2 if dash_m else 1):
+        P = np.array([[x0, ys[k], -mount.height_m], [x0, ys[k + 1], -mount.height_m]])
+        u, v, _ = world_to_pixel(P, CAL.color, mount)
+        cv2.line(canny, (int(round(u[0])), int(round(v[0]))), (int(round(u[1])), int(round(v[1]))), 255, 1)
+
+
+def test_the_other_edge_is_looked_for_where_the_corridor_width_puts_it():
+    """A clear left edge, and a right edge whose Canny pixels are broken into dashes: the floor line
+    parallel to the left edge at the remembered width, with the image's edge along it, is proposed;
+    at a width where the image has no edge, nothing is."""
+    from kinect_nav.detect.proposals import parallel_lines
+    maps, _ = _maps()
+    canny = np.zeros_like(maps.canny)
+    _draw_floor_line(canny, 0.45)
+    _draw_floor_line(canny, -0.45, dash_m=0.12)
+    maps = dataclasses.replace(maps, canny=canny)
+    horizon = lambda u: 240.0  # noqa: E731  (level mount, cy 239.5)
+    left = floor_edge(_line_through_floor(0.45, 0.0), "paper", maps, horizon, 0.06)
+    assert left is not None and left.canny > 0.9
+    got = parallel_lines([left], maps, np.arange(0.86, 0.94 + 1e-9, 0.01))
+    assert got, "the broken right edge is not proposed"
+    fe = floor_edge(got[0], "parallel", maps, horizon, 0.06)
+    assert fe.x(2.0) == pytest.approx(-0.45, abs=0.012) and abs(fe.slope) < 0.01
+    assert parallel_lines([left], maps, np.arange(0.60, 0.68 + 1e-9, 0.01)) == []
+    # the search starts from clear edges only (an image edge along half of it at least)
+    faint = dataclasses.replace(left, canny=0.4)
+    assert parallel_lines([faint], maps, np.arange(0.86, 0.94 + 1e-9, 0.01)) == []

@@ -8,7 +8,7 @@ from kinect_nav.detect.arrays import gather, linspace
 from kinect_nav.detect.bridge import ImageLine
 from kinect_nav.detect.edges import canny_on_line
 from kinect_nav.detect.proposals import _FloorPixels, _fit_pixels
-from kinect_nav.detect.verify import (SATURATED, TEXTURE_RATIO, FloorEdge, FloorMaps, _appearance, _canny_shares,
+from kinect_nav.detect.verify import (SATURATED, TEXTURE_RATIO, FloorEdge, FloorMaps, _appearance, canny_shares,
                                       _relation, _saturated, _stats, appearance_relation, floor_edges,
                                       same_floor_line, same_material)
 from kinect_nav.geometry import Mount
@@ -45,7 +45,7 @@ def test_canny_shares_read_once_per_sample_match_the_window_read(seed):
     u = rng.uniform(-8, 648, (7, 32))
     v = rng.uniform(-8, 248, (7, 32))
     ok = rng.random((7, 32)) < 0.9
-    np.testing.assert_array_equal(_canny_shares(maps, u, v, ok), _canny_shares_direct(maps.canny, u, v, ok))
+    np.testing.assert_array_equal(canny_shares(maps, u, v, ok), _canny_shares_direct(maps.canny, u, v, ok))
 
 
 def test_floor_pixels_are_canny_on_line_without_the_cells_above_the_floor():

@@ -5,6 +5,9 @@ with their grown pixels), long Canny segments on the floor, the height steps of
 the floor-height region, and the lines of the rows' foot points
 (:mod:`kinect_nav.detect.proposals`).  Each is measured on this frame's floor
 and the best verified pair is the corridor (:mod:`kinect_nav.detect.verify`).
+Where none verifies and the steering remembers the corridor's width, the floor
+lines parallel to a clear edge at that width are proposed too (the other edge,
+broken or faint).
 Where this frame's floor disagrees with the calibrated mount by more than
 ``mount_drift_deg`` / ``mount_drift_m`` (a bumped camera), the edges are measured
 on this frame's floor.  No verified pair: no edges, whatever the paper's steps
@@ -23,7 +26,8 @@ import numpy as np
 
 from kinect_nav.config import DetectConfig
 from kinect_nav.detect.bridge import fit_line
-from kinect_nav.detect.proposals import boundary_lines, floor_segments, material_lines, overhead_lines, overhead_points
+from kinect_nav.detect.proposals import (boundary_lines, floor_segments, material_lines, overhead_lines, overhead_points,
+                                        parallel_lines)
 from kinect_nav.detect.edges import canny_on_line
 from kinect_nav.detect.state import EMPTY, FrameState
 from kinect_nav.detect.verify import (FloorMaps, choose_pair, effective_mount, floor_edges, local_texture,
@@ -60,6 +64,9 @@ CLEAR_SCORE = 0.75
 
 #: below this best score the material boundaries are proposed too
 WEAK_SCORE = 0.4
+
+#: the widths looked at around the remembered one are this far apart (m)
+PARALLEL_WIDTH_STEP_M = 0.01
 
 
 def _distinct_on_floor(edges, dx_m: float = 0.03, dangle_deg: float = 1.0):
@@ -119,6 +126,14 @@ class Verify:
                                    or "ambiguous" in best[2].terms):
             props = props + self._segments(st, grey)
             edges, best = decide(props)
+        # no pair at all, and the steering remembers the corridor's width: the other edge of a clear
+        # one is looked for where that width puts it (a broken or faint edge no source proposed)
+        if cfg.width_search_m > 0 and st.width_hint is not None and \
+                (best is None or best[2].score < cfg.verify_min_score):
+            more = self._parallel(edges, maps, st.width_hint)
+            if more:
+                props = props + more
+                edges, best = decide(props)
         # the boundaries of the robot's own floor material where the lines found so far leave the
         # corridor unconfirmed (their cells place an edge less exactly than the lines above)
         if cfg.material_lines and (best is None or best[2].score < WEAK_SCORE):
@@ -198,6 +213,15 @@ class Verify:
         props += [(line, "height_step", None) for line in boundary_lines(st.cand, g.s, g.r0)]
         props += [(line, "overhead", None) for line in under_fronts]
         return props
+
+    def _parallel(self, edges, maps, width: float):
+        """The floor lines parallel to the strongest measured edges, ``width`` (within
+        ``width_search_m``) away, that have an image edge along them, as proposals."""
+        r = self.cfg.width_search_m
+        widths = np.arange(width - r, width + r + 1e-9, PARALLEL_WIDTH_STEP_M)
+        lo, hi = self.width_range
+        widths = widths[(widths >= lo) & (widths <= hi)]
+        return [(line, "parallel", None) for line in parallel_lines(edges, maps, widths)] if widths.size else []
 
     def _materials(self, st: FrameState, texture):
         """The side boundaries of the robot's own floor material as proposals (full-image coordinates)."""

@@ -152,7 +152,7 @@ class Pipeline:
                 depth = depth.astype(np.float32)
             # the corridor width the steering remembers: where no pair verifies, the detector looks
             # for the other edge of a clear one there
-            det = self.detector.detect(color, depth, debug=debug, width_hint=self.steering.widths.width)
+            det = self.detector.detect(color, depth, debug=debug, width_hint=self.steering.remembered_width)
             t1 = time.perf_counter()
             est = self.steering.update(det, timestamp=ts)
             extras = est.extras()

@@ -480,6 +480,13 @@ class Steering:
         self.widths.reset()
         self._carry = 0.0
 
+    @property
+    def remembered_width(self) -> Optional[float]:
+        """The corridor width the frames steered by measured (:class:`WidthTrack`), or None: no
+        such frame since the track began, or the width track off (``width_jump_m`` 0, or no
+        filter).  The detector looks for a missing edge there (``detect.width_search_m``)."""
+        return self.widths.width if self.widths.jump_m > 0 else None
+
     def skip(self) -> None:
         """A frame without data (bad frame): it counts towards the hold limit."""
         self.hold.miss()

@@ -173,13 +173,15 @@ def test_a_frame_whose_other_edge_no_source_proposes_is_found_at_the_remembered_
     generate_scenario(out, sc, 4, 5, sc.suite_layout)
     truth = [json.loads(line) for line in (out / "truth.jsonl").read_text().splitlines()]
     got = {}
-    for width_search in (0.04, 0.0):
+    for name, sets in (("on", []), ("off", ["detect.width_search_m=0"]),
+                       ("no memory", ["steering.width_jump_m=0"])):
         rec = open_recording(out)
-        pipe = Pipeline(load_config(None, [f"detect.width_search_m={width_search}"]), rec.calibration)
-        got[width_search] = [pipe.process(f) for f in rec]
-    before, last = got[0.04][:3], got[0.04][3]
-    assert [r.confidence for r in before] == [r.confidence for r in got[0.0][:3]]   # no memory used there
-    assert not got[0.0][3].detected
+        pipe = Pipeline(load_config(None, sets), rec.calibration)
+        got[name] = [pipe.process(f) for f in rec]
+    before, last = got["on"][:3], got["on"][3]
+    assert [r.confidence for r in before] == [r.confidence for r in got["off"][:3]]   # no memory used there
+    assert not got["off"][3].detected
+    assert not got["no memory"][3].detected     # the width track off: nothing remembered to search at
     assert last.detected and last.confidence >= 0.5
     assert abs(last.heading_rad - truth[3]["heading_rad"]) < math.radians(5)
     assert abs(last.offset_m - truth[3]["offset_m"]) < 0.10

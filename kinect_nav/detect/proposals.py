@@ -29,7 +29,7 @@ from kinect_nav.detect.bridge import ImageLine, fit_line
 from kinect_nav.detect.candidates import sparse_world_factors
 from kinect_nav.detect.edges import canny_on_line, side_boundaries
 from kinect_nav.detect.regions import component_overlapping, largest_component
-from kinect_nav.detect.verify import TEXTURE_WINDOW, depth_agrees, same_material
+from kinect_nav.detect.verify import TEXTURE_WINDOW, canny_shares, depth_agrees, same_material
 from kinect_nav.geometry import world_to_pixel
 
 
@@ -458,7 +458,6 @@ def overhead_lines(pts, intr, mount, plane, *, depth=None, level_m: float = 0.04
     return out
 
 
-
 #: a floor line parallel to a clear edge is proposed where this share of its samples has a Canny
 #: pixel within 2 px (and no width next to it has more)
 PARALLEL_MIN_CANNY = 0.4
@@ -478,7 +477,6 @@ def parallel_lines(edges, maps, widths, *, max_anchors: int = 3, per_anchor: int
     PARALLEL_MIN_CANNY or above is a proposal, the strongest ``per_anchor`` per side.  The sensor
     must lie between the two lines, as :func:`~kinect_nav.detect.verify.pair_geometry` requires.
     The verification decides."""
-    from kinect_nav.detect.verify import canny_shares
     widths = np.asarray(widths, np.float64)
     anchors = [e for e in edges if e.canny >= 0.5 and e.length_m >= 1.0 and max(e.on_floor) >= 0.8]
     anchors.sort(key=lambda e: -e.canny * e.length_m)

@@ -302,10 +302,23 @@ def montage(color: Optional[np.ndarray], res: Result, pipe: Pipeline) -> np.ndar
     return _grid(tiles)
 
 
+def caption_scale(text: str, scale: float, width: int = _TILE_W - 8) -> float:
+    """``scale``, or the smaller one at which ``text`` fits in ``width`` pixels (a long line of
+    terms is shrunk to fit the tile rather than cut off at its edge)."""
+    for _ in range(8):     # (the text's width is not quite proportional to the scale)
+        w = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0]
+        if w <= width:
+            break
+        scale *= 0.97 * width / w
+    return scale
+
+
 def _caption(tile: np.ndarray, text: str, colour: tuple, scale: float) -> None:
-    """One line of text on a black band along the foot of a montage tile (in place)."""
+    """One line of text on a black band along the foot of a montage tile (in place), shrunk to
+    fit the tile's width."""
     cv2.rectangle(tile, (0, _TILE_H - 18), (_TILE_W, _TILE_H), (0, 0, 0), -1)
-    cv2.putText(tile, text, (4, _TILE_H - 5), cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)
+    cv2.putText(tile, text, (4, _TILE_H - 5), cv2.FONT_HERSHEY_SIMPLEX, caption_scale(text, scale), colour, 1,
+                cv2.LINE_AA)
 
 
 def pair_terms_text(terms: Optional[dict]) -> str:

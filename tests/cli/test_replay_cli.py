@@ -118,3 +118,10 @@ def test_the_montage_names_the_verified_pairs_terms(recording):
     assert "rival 0.47" in pair_terms_text(dict(terms, rival=0.47))
     assert "inner 0.3" in pair_terms_text(dict(terms, inner_line=0.3))
     assert pair_terms_text(None) == ""
+    # the longest line (a rival and the width too) fits the tile: shrunk, not cut off at its edge
+    import cv2
+    from kinect_nav.replay import _TILE_W, caption_scale
+    long = pair_terms_text(dict(terms, rival=0.47, inner_line=0.3, width_m=1.234))
+    scale = caption_scale(long, 0.34)
+    assert cv2.getTextSize(long, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0] <= _TILE_W - 8
+    assert caption_scale("short", 0.34) == 0.34

@@ -653,14 +653,41 @@ def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -
     floor inside the pair (a line with the same floor on both sides, :func:`_inner_relation`: a
     paving's joint along the corridor has 4-6 times the paving's contrast in the windows on it).
     Their texture is the mark's, not the floor's: they are judged on colour and brightness alone,
-    as the floor-material region is next to its boundary."""
+    as the floor-material region is next to its boundary.
+
+    Plant matter scattered on the path (weeds, moss: green samples of another appearance making
+    no run longer than SCATTERED_RUN along a strip) is left out of that strip's share: it is
+    clutter on the corridor's floor, not a strip of another material."""
     same = m.same
     if beside_marks is not None and beside_marks.any():
         same = np.where(beside_marks, same_material(m.col[:, :3], m.ref[:3]) & m.inside, same)
-    n_in = m.inside.reshape(-1, _FRAC.size).sum(axis=0)
+    ins = m.inside.reshape(-1, _FRAC.size)
+    n_in = ins.sum(axis=0)
+    # plant matter scattered on the path (weeds, moss, a seedling) is not another material: where
+    # the green samples of another appearance along a strip make no run longer than SCATTERED_RUN
+    # (of the strip's samples in view, in order along the corridor), they are left out of its share;
+    # a strip of plants along the corridor (a row's leaves leaning in, a verge) still empties it
+    c = m.col[:, :3].astype(np.float32)
+    green = (2.0 * c[:, 1] - c[:, 0] - c[:, 2]) > GREEN_EXCESS * (c.sum(axis=1) + 1.0)
+    plants = ins & ~same.reshape(-1, _FRAC.size) & green.reshape(-1, _FRAC.size)
+    if plants.any():
+        run = np.zeros(_FRAC.size, np.int64)
+        longest = np.zeros(_FRAC.size, np.int64)
+        for row_in, row_plants in zip(ins, plants):
+            run = np.where(row_plants, run + 1, np.where(row_in, 0, run))
+            np.maximum(longest, run, out=longest)
+        n_in = np.where(longest <= SCATTERED_RUN, n_in - plants.sum(axis=0), n_in)
     per_col = same.reshape(-1, _FRAC.size).sum(axis=0) / np.maximum(n_in, 1)
     seen = n_in >= 2
     return float(per_col[seen].min()) if seen.any() else 0.0
+
+
+#: a sample whose green exceeds its red and blue by this share of its brightness (2 G - R - B over
+#: R + G + B) is plant matter, for the one-material term's scattered plants
+GREEN_EXCESS = 0.06
+
+#: plant samples along a strip in a run no longer than this (of its 8) are scattered on the path
+SCATTERED_RUN = 2
 
 
 def _beside_marks(marks: Sequence[FloorEdge], grid, maps: FloorMaps, floor_z: float, inside: np.ndarray):

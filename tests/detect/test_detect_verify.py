@@ -337,3 +337,35 @@ def test_the_other_edge_is_looked_for_where_the_corridor_width_puts_it():
     # the search starts from clear edges only (an image edge along half of it at least)
     faint = dataclasses.replace(left, canny=0.4)
     assert parallel_lines([faint], maps, np.arange(0.86, 0.94 + 1e-9, 0.01)) == []
+
+
+def _paint_floor(maps, spots, rgb, radius_m):
+    """``maps`` with discs of ``rgb`` painted on the floor at the (X, Y) ``spots``, and the local
+    texture of that colour."""
+    colour = maps.colour.copy()
+    h, w = colour.shape[:2]
+    v, u = np.mgrid[0:h, 0:w]
+    X, Y, ok = pixels_to_floor(u.astype(np.float64), v.astype(np.float64), CAL.color, Mount())
+    for x0, y0 in spots:
+        colour[ok & ((X - x0) ** 2 + (Y - y0) ** 2 <= radius_m ** 2)] = rgb
+    return dataclasses.replace(maps, colour=colour, texture=local_texture(colour))
+
+
+def test_weeds_scattered_on_the_path_are_not_another_material():
+    """Weeds along the middle of the path, one at every other sample of a strip of the inside
+    grid: half of that strip is plants, but scattered, so the strip is still the path's floor.
+    Blue debris in the same places is not plant matter and still lowers the strip; a continuous
+    strip of plants along the corridor (leaves leaning in, a verge) still empties it."""
+    maps, _ = _maps(SimpleScene(width_m=1.2, noise=2.0))
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
+    left, right = _edge(0.6), _edge(-0.6)
+    x_mid = -0.6 + 1.2 * 0.50                          # the middle strip of the inside grid
+    ys = np.linspace(1.0, 4.0, 8)                      # the grid's rows along the corridor
+    spots = [(x_mid, y) for y in ys[::2]]
+    weeds = score_pair(left, right, _paint_floor(maps, spots, (60, 140, 50), 0.05), [], **kw)
+    debris = score_pair(left, right, _paint_floor(maps, spots, (60, 60, 140), 0.05), [], **kw)
+    verge = score_pair(left, right, _paint_floor(maps, [(x_mid, y) for y in np.linspace(1.0, 4.0, 60)],
+                                                 (60, 140, 50), 0.05), [], **kw)
+    assert weeds.terms["uniform"] >= 0.85
+    assert debris.terms["uniform"] < 0.6          # (below 0.6 the term lowers the score)
+    assert verge.terms["uniform"] <= 0.15

@@ -140,7 +140,7 @@ class Detector:
                width_hint: Optional[float] = None) -> Detection:
         h, w = color.shape[:2]
         g = self.geometry(h, w)
-        st = FrameState(g, color, depth, {} if debug else None, width_hint)
+        st = FrameState(g, color, depth, {} if debug else None, width_hint=width_hint)
         for stage in self.stages:
             if not stage(st):
                 return Detection(np.zeros((h, w), np.uint8), _empty_side(), _empty_side(), g.horizon, st.n_cand,

@@ -24,7 +24,7 @@ import math
 import cv2
 import numpy as np
 
-from kinect_nav.detect.arrays import nonzero2
+from kinect_nav.detect.arrays import linspace, nonzero2
 from kinect_nav.detect.bridge import ImageLine, fit_line
 from kinect_nav.detect.candidates import sparse_world_factors
 from kinect_nav.detect.edges import canny_on_line, side_boundaries
@@ -485,7 +485,7 @@ def parallel_lines(edges, maps, widths, *, max_anchors: int = 3, per_anchor: int
         return out
     floor_z = -maps.mount.height_m
     for e in anchors[:max_anchors]:
-        ys = np.linspace(e.y_lo, e.y_hi, samples)
+        ys = linspace(e.y_lo, e.y_hi, samples)
         cos_a = math.cos(e.angle)
         # on_floor[0]: the floor reaches the line from its right (a left edge): the other edge lies
         # to the right (-X); on_floor[1]: a right edge, the other to the left

@@ -662,6 +662,7 @@ def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -
     if beside_marks is not None and beside_marks.any():
         same = np.where(beside_marks, same_material(m.col[:, :3], m.ref[:3]) & m.inside, same)
     ins = m.inside.reshape(-1, _FRAC.size)
+    same = same.reshape(ins.shape)
     n_in = ins.sum(axis=0)
     # plant matter scattered on the path (weeds, moss, a seedling) is not another material: where
     # the green samples of another appearance along a strip make no run longer than SCATTERED_RUN
@@ -669,7 +670,7 @@ def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -
     # a strip of plants along the corridor (a row's leaves leaning in, a verge) still empties it
     c = m.col[:, :3].astype(np.float32)
     green = (2.0 * c[:, 1] - c[:, 0] - c[:, 2]) > GREEN_EXCESS * (c.sum(axis=1) + 1.0)
-    plants = ins & ~same.reshape(-1, _FRAC.size) & green.reshape(-1, _FRAC.size)
+    plants = ins & ~same & green.reshape(ins.shape)
     if plants.any():
         run = np.zeros(_FRAC.size, np.int64)
         longest = np.zeros(_FRAC.size, np.int64)
@@ -677,7 +678,7 @@ def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -
             run = np.where(row_plants, run + 1, np.where(row_in, 0, run))
             np.maximum(longest, run, out=longest)
         n_in = np.where(longest <= SCATTERED_RUN, n_in - plants.sum(axis=0), n_in)
-    per_col = same.reshape(-1, _FRAC.size).sum(axis=0) / np.maximum(n_in, 1)
+    per_col = same.sum(axis=0) / np.maximum(n_in, 1)
     seen = n_in >= 2
     return float(per_col[seen].min()) if seen.any() else 0.0
 

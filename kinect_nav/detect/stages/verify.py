@@ -128,8 +128,7 @@ class Verify:
             edges, best = decide(props)
         # no pair at all, and the steering remembers the corridor's width: the other edge of a clear
         # one is looked for where that width puts it (a broken or faint edge no source proposed)
-        if cfg.width_search_m > 0 and st.width_hint is not None and \
-                (best is None or best[2].score < cfg.verify_min_score):
+        if cfg.width_search_m > 0 and st.width_hint is not None and not self._verified(best):
             more = self._parallel(edges, maps, st.width_hint)
             if more:
                 props = props + more
@@ -141,7 +140,7 @@ class Verify:
             if more:
                 edges, best = decide(props + more)
         st.put_debug(proposals=[(fe.source, fe.line, tuple(round(x, 2) for x in fe.on_floor)) for fe in edges])
-        if best is None or best[2].score < cfg.verify_min_score:
+        if not self._verified(best):
             st.score, st.pair_terms = (best[2].score, best[2].terms) if best is not None else (0.0, None)
             left, right = st.sides[0].line, st.sides[1].line
             if left is not None and right is not None and st.blocking is not None and \
@@ -214,6 +213,10 @@ class Verify:
         props += [(line, "overhead", None) for line in under_fronts]
         return props
 
+    def _verified(self, best) -> bool:
+        """A best pair (:func:`choose_pair`'s) that is a corridor: it scores ``verify_min_score``."""
+        return best is not None and best[2].score >= self.cfg.verify_min_score
+
     def _parallel(self, edges, maps, width: float):
         """The floor lines parallel to the strongest measured edges, ``width`` (within
         ``width_search_m``) away, that have an image edge along them, as proposals."""
@@ -221,7 +224,7 @@ class Verify:
         widths = np.arange(width - r, width + r + 1e-9, PARALLEL_WIDTH_STEP_M)
         lo, hi = self.width_range
         widths = widths[(widths >= lo) & (widths <= hi)]
-        return [(line, "parallel", None) for line in parallel_lines(edges, maps, widths)] if widths.size else []
+        return [(line, "parallel", None) for line in parallel_lines(edges, maps, widths)]
 
     def _materials(self, st: FrameState, texture):
         """The side boundaries of the robot's own floor material as proposals (full-image coordinates)."""

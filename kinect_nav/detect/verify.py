@@ -623,11 +623,13 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         rel = _edge_relation(st_in, _stats(colo), texture)
         ev = {"different": 1.0, "unclear": UNCLEAR_EVIDENCE, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
         # farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
-        # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow)
+        # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow); read as
+        # at the edge (_edge_relation): a floor brighter there is another material, not the path's
+        # own come back (white foil 12-25 % lighter than concrete in diffuse light)
         insb, dvb, hb, colb = far
         if ev > 0.0 and stands < 0.1 and insb.sum() >= 6 and not np.any((dvb & (hb > np.float32(0.03)))[insb]):
             colb = colb[insb]
-            if _relation(st_in, _stats(colb), texture) == "same":
+            if _edge_relation(st_in, _stats(colb), texture) == "same":
                 ev *= 0.2
         outside.append(max(ev, min(1.0, stands / 0.4)))
     return in_floor, overhead, uniform, outside, material

@@ -238,6 +238,21 @@ def test_a_thin_line_lying_on_the_path_is_not_its_edge():
     assert on_strip.terms["outside"][0] < 0.5 <= real.terms["outside"][0]
 
 
+@pytest.mark.parametrize("lighter", [1.15, 1.22])
+def test_a_wide_lighter_cover_beside_the_path_is_not_the_path_coming_back(lighter):
+    """White foil 15-22 % lighter than the concrete (diffuse light), 0.6 m wide with nothing standing
+    on it: 20-40 cm beyond the edge is still the foil.  Brighter beyond a line along the corridor is
+    another material there as at the edge, so the far strip does not read as the corridor's own floor
+    coming back (that read made a 'thin line on the path' of the foil's edge: outside 0.2)."""
+    floor = (150, 150, 150)
+    maps, _ = _maps(SimpleScene(width_m=0.8, foil_m=0.6, floor_rgb=floor, noise=0.0,
+                                foil_rgb=tuple(int(round(c * lighter)) for c in floor)))
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
+    ps = score_pair(_edge(0.4), _edge(-0.4), maps, [], **kw)
+    assert ps is not None
+    assert min(ps.terms["outside"]) >= 0.9
+
+
 def test_material_lines_find_a_path_between_foil_at_the_same_height():
     """Grey path, white foil beside it at path height: no height step, but the floor of the
     robot's own material ends at the path's edge on each side."""

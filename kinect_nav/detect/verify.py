@@ -28,6 +28,7 @@ not verified is never steered by.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
@@ -606,6 +607,8 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
     # outside, each side: height, appearance or overhead structure differ from the corridor (every
     # set is read in one _read, so all have the texture column or none has)
     texture = cin.shape[1] >= 4
+    # the light's trend across the path, read only where a side's floor reads 'same'
+    trend = functools.cache(lambda: _brightness_trend(col, inside))
     outside = []
     for edge, sign, ins, dvo, ho, colo, (so, oo), far in ((left, 1.0, ins_l, dv_l, h_l, col_l, over_l, far_l),
                                                           (right, -1.0, ins_r, dv_r, h_r, col_r, over_r, far_r)):
@@ -620,7 +623,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         if fronts and _under_front(edge, sign, geo.y_lo, geo.y_hi, fronts):
             stands = 1.0      # a bench's top stands over the floor beyond it
         colo = colo[ins]
-        rel = _edge_relation(st_in, _stats(colo), texture)
+        rel = _beyond_relation(st_in, _stats(colo), texture, trend, sign, 0.09 / geo.width)
         ev = {"different": 1.0, "unclear": UNCLEAR_EVIDENCE, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
         # farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
         # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow); read as
@@ -629,10 +632,68 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         insb, dvb, hb, colb = far
         if ev > 0.0 and stands < 0.1 and insb.sum() >= 6 and not np.any((dvb & (hb > np.float32(0.03)))[insb]):
             colb = colb[insb]
-            if _edge_relation(st_in, _stats(colb), texture) == "same":
+            if _beyond_relation(st_in, _stats(colb), texture, trend, sign, 0.3 / geo.width) == "same":
                 ev *= 0.2
         outside.append(max(ev, min(1.0, stands / 0.4)))
     return in_floor, overhead, uniform, outside, material
+
+
+#: with the light's trend across the path modelled, a floor beyond an edge brighter than the trend
+#: there by this factor is another material
+TREND_BRIGHTER = 1.12
+
+#: the trend is used where it fits every strip's median brightness within this share of the median
+TREND_FIT = 0.04
+
+#: the trend carried beyond the edges is held within this share of the inside's median brightness
+TREND_RANGE = 0.15
+
+
+def _brightness_trend(col: np.ndarray, inside: np.ndarray):
+    """The floor's brightness across a pair: a parabola over the inside grid's strips' median
+    brightness, against the fraction across (0 at the right edge, 1 at the left).  Light falls off
+    smoothly toward the rows (their shade on the path's sides, the lens's vignetting), most often
+    symmetrically, so a parabola is the simplest model that holds it.
+
+    None where the model does not hold: fewer than 5 strips with 3 samples in view, a strip off the
+    parabola by more than TREND_FIT of the median (a shadow's edge, a patch of another floor along
+    the pair), or a clipped sample (its brightness is only a bound).  Else (coefficients, median)."""
+    ins = inside.reshape(-1, _FRAC.size)
+    keep = ins.sum(axis=0) >= 3
+    if keep.sum() < 5 or float(np.max(col[:, :3][inside], initial=0)) >= SATURATED:
+        return None
+    L = (col[:, :3].astype(np.float32).sum(axis=1) + 3.0).reshape(ins.shape)
+    # each strip's median over its samples in view: the rest sorted past them
+    srt = np.sort(np.where(ins, L, np.inf)[:, keep], axis=0)
+    n, j = ins.sum(axis=0)[keep], np.arange(int(keep.sum()))
+    med = 0.5 * (srt[(n - 1) // 2, j] + srt[n // 2, j]).astype(np.float64)
+    f = _FRAC[keep]
+    A = np.stack([np.ones_like(f), f, f * f], axis=1)
+    coef = np.linalg.solve(A.T @ A, A.T @ med)
+    m = float(np.median(med))
+    if float(np.max(np.abs(A @ coef - med))) > TREND_FIT * m:
+        return None
+    return coef, m
+
+
+def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend, sign: float, d_frac: float) -> str:
+    """:func:`_edge_relation` of the corridor's floor and a strip beyond an edge (side ``sign``: +1
+    left, -1 right; its middle ``d_frac`` of the width beyond the edge), with the light's trend
+    across the path carried on to the strip (``trend()``: :func:`_brightness_trend`, read only
+    where needed).  A floor that reads 'same' but is brighter there than the path's own floor would
+    be by TREND_BRIGHTER is another material: the trend, not the whole path's median, is what the
+    path would be at the strip (white foil 9-11 % lighter than the concrete's median, beside
+    concrete that its rows' shade darkens 10-13 % toward them)."""
+    rel = _edge_relation(st_in, st_out, texture)
+    if rel != "same" or _saturated(st_out[4:7]):
+        return rel
+    fit = trend()
+    if fit is None:
+        return rel
+    (c0, c1, c2), m = fit
+    f = 1.0 + d_frac if sign > 0 else -d_frac
+    at = min(max(c0 + c1 * f + c2 * f * f, (1.0 - TREND_RANGE) * m), (1.0 + TREND_RANGE) * m)
+    return "different" if float(st_out[0]) > TREND_BRIGHTER * at else rel
 
 
 @dataclass(frozen=True)

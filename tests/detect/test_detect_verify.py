@@ -253,6 +253,36 @@ def test_a_wide_lighter_cover_beside_the_path_is_not_the_path_coming_back(lighte
     assert min(ps.terms["outside"]) >= 0.9
 
 
+def _shaded_path_beside_foil(shade: float, foil_gain: float):
+    """Maps of a 0.8 m grey path with white foil 0.6 m wide beside it at path height: the path's
+    brightness falls off as a parabola toward its edges (by ``shade`` at them: the rows' shade),
+    the foil is ``foil_gain`` times the path's middle."""
+    centre = 150.0
+    maps, depth = _maps(SimpleScene(width_m=0.8, foil_m=0.6, floor_rgb=(150, 150, 150), noise=0.0,
+                                    foil_rgb=(round(centre * foil_gain),) * 3))
+    # each floor pixel's lateral X (+X left): depth Z at column u lies (cx - u) Z / fx to the left
+    h, w = depth.shape
+    u = np.arange(w)[None, :].astype(np.float64)
+    X = (CAL.color.cx - u) * depth / CAL.color.fx
+    on_path = (depth > 0) & (np.abs(X) < 0.4) & (maps.height < 0.02)
+    gain = np.where(on_path, 1.0 - shade * (X / 0.4) ** 2, 1.0)
+    colour = np.clip(maps.colour.astype(np.float64) * gain[..., None], 0, 255).astype(np.uint8)
+    return dataclasses.replace(maps, colour=colour)
+
+
+def test_a_cover_lighter_than_the_shaded_path_beside_it_is_another_material():
+    """White foil only 5-9 % lighter than the path's median, beside a path its rows' shade darkens
+    by 12 % toward them: carried on to the edge, the light's trend across the path says what the
+    path would be there, and the foil is 15-20 % lighter than that: another material, on each side
+    (read against the median alone, 'same', and the true pair got no outside evidence)."""
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
+    shaded = score_pair(_edge(0.4), _edge(-0.4), _shaded_path_beside_foil(0.12, 1.05), [], **kw)
+    assert shaded is not None and min(shaded.terms["outside"]) >= 0.9
+    # an evenly lit path with the same foil: no trend to carry, and 5 % lighter is the same floor
+    even = score_pair(_edge(0.4), _edge(-0.4), _shaded_path_beside_foil(0.0, 1.05), [], **kw)
+    assert even is not None and max(even.terms["outside"]) <= 0.2
+
+
 def test_material_lines_find_a_path_between_foil_at_the_same_height():
     """Grey path, white foil beside it at path height: no height step, but the floor of the
     robot's own material ends at the path's edge on each side."""

@@ -34,7 +34,7 @@ bench: $(STAMP) $(SUITE)/suite.json
 
 # accuracy protocol (docs/accuracy.md): the detector is tuned only on the named tuning seeds there;
 # it is reported on randomised suites whose seeds were drawn after the last detector change
-HELDOUT_SEEDS ?= 8991 8992 8993 8994 8995 8996
+HELDOUT_SEEDS ?= 9011 9012 9013 9014 9015 9016
 HELDOUT_N     ?= 30
 HELDOUT       := $(foreach s,$(HELDOUT_SEEDS),out/heldout/random-$(s))
 

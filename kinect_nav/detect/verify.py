@@ -400,6 +400,9 @@ def _strip(edge: FloorEdge, sign: float, y_lo: float, y_hi: float, near: float =
     return X.ravel(), np.repeat(ys[:, None], d.size, axis=1).ravel()
 
 
+#: the strip (near, far, m) just beyond an edge read for what lies there
+OUTSIDE_M = (0.03, 0.15)
+
 #: the strip (near, far, m) beyond an edge read for the corridor's own floor coming back
 BEYOND_M = (0.2, 0.4)
 
@@ -623,7 +626,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         if fronts and _under_front(edge, sign, geo.y_lo, geo.y_hi, fronts):
             stands = 1.0      # a bench's top stands over the floor beyond it
         colo = colo[ins]
-        rel = _beyond_relation(st_in, _stats(colo), texture, trend, sign, 0.09 / geo.width)
+        rel = _beyond_relation(st_in, _stats(colo), texture, trend, sign, sum(OUTSIDE_M) / (2.0 * geo.width))
         ev = {"different": 1.0, "unclear": UNCLEAR_EVIDENCE, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
         # farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
         # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow); read as
@@ -632,15 +635,15 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         insb, dvb, hb, colb = far
         if ev > 0.0 and stands < 0.1 and insb.sum() >= 6 and not np.any((dvb & (hb > np.float32(0.03)))[insb]):
             colb = colb[insb]
-            if _beyond_relation(st_in, _stats(colb), texture, trend, sign, 0.3 / geo.width) == "same":
+            if _beyond_relation(st_in, _stats(colb), texture, trend, sign, sum(BEYOND_M) / (2.0 * geo.width)) == "same":
                 ev *= 0.2
         outside.append(max(ev, min(1.0, stands / 0.4)))
     return in_floor, overhead, uniform, outside, material
 
 
 #: with the light's trend across the path modelled, a floor beyond an edge brighter than the trend
-#: there by this factor is another material
-TREND_BRIGHTER = 1.12
+#: there by this factor is another material: BRIGHTER_BEYOND's rule, read against the trend
+TREND_BRIGHTER = BRIGHTER_BEYOND
 
 #: the trend is used where it fits every strip's median brightness within this share of the median
 TREND_FIT = 0.04
@@ -801,8 +804,8 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         # the floor points read: the grid inside the pair and a strip beyond each edge
         frac = _FRAC
         grid = _floor_grid(left, right, y_lo, y_hi, frac)
-        out_l = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(0, 0.03, 0.15))
-        out_r = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(1, 0.03, 0.15))
+        out_l = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(0,) + OUTSIDE_M)
+        out_r = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(1,) + OUTSIDE_M)
         far_l = _floor_grid(left, right, y_lo, y_hi, np.zeros(3), outward_m=(0,) + BEYOND_M)
         far_r = _floor_grid(left, right, y_lo, y_hi, np.zeros(3), outward_m=(1,) + BEYOND_M)
         floor_sets += [grid, out_l, out_r, far_l, far_r]

@@ -29,7 +29,7 @@ from kinect_nav.detect.bridge import ImageLine, fit_line
 from kinect_nav.detect.candidates import sparse_world_factors
 from kinect_nav.detect.edges import canny_on_line, side_boundaries
 from kinect_nav.detect.regions import component_overlapping, largest_component
-from kinect_nav.detect.verify import TEXTURE_WINDOW, canny_shares, depth_agrees, same_material
+from kinect_nav.detect.verify import TEXTURE_WINDOW, canny_shares, depth_agrees, same_material, sensor_outside
 from kinect_nav.geometry import world_to_pixel
 
 
@@ -475,7 +475,8 @@ def parallel_lines(edges, maps, widths, *, max_anchors: int = 3, per_anchor: int
     ``widths`` (measured square to the edges) on the side the floor lies: the Canny share along each
     line (:func:`~kinect_nav.detect.verify.canny_shares`, within 2 px); each local maximum at
     PARALLEL_MIN_CANNY or above is a proposal, the strongest ``per_anchor`` per side.  The sensor
-    must lie between the two lines, as :func:`~kinect_nav.detect.verify.pair_geometry` requires.
+    must lie between the two lines (:func:`~kinect_nav.detect.verify.sensor_outside`, the rule
+    :func:`~kinect_nav.detect.verify.pair_geometry` applies).
     The verification decides."""
     widths = np.asarray(widths, np.float64)
     anchors = [e for e in edges if e.canny >= 0.5 and e.length_m >= 1.0 and max(e.on_floor) >= 0.8]
@@ -493,7 +494,7 @@ def parallel_lines(edges, maps, widths, *, max_anchors: int = 3, per_anchor: int
             if on < 0.6:
                 continue
             x0 = e.x0 + sign * widths / cos_a
-            keep = np.abs(0.5 * (e.x0 + x0)) * cos_a <= 0.5 * widths + 0.05
+            keep = ~sensor_outside(0.5 * (e.x0 + x0), widths, cos_a)
             if not keep.any():
                 continue
             x0 = x0[keep]

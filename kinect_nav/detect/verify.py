@@ -479,6 +479,18 @@ def _read(maps: FloorMaps, floor_sets, over_sets, floor_z: float):
     return floor_out, over_out
 
 
+#: the floor point under the sensor may lie this far beyond a pair's edges (m)
+SENSOR_MARGIN_M = 0.05
+
+
+def sensor_outside(offset_m, width_m, cos_angle):
+    """Whether the floor point under the sensor lies outside a pair of floor lines: their centre's X
+    at Y = 0 (``offset_m``) farther from 0, square to the lines (``cos_angle``: the cosine of their
+    angle), than half their ``width_m`` plus SENSOR_MARGIN_M.  The robot drives in the corridor, so
+    such a pair is not it.  Arrays give arrays (one rule for a pair and for many candidate widths)."""
+    return abs(offset_m) * cos_angle > 0.5 * width_m + SENSOR_MARGIN_M
+
+
 @dataclass(frozen=True)
 class PairGeometry:
     """The image-free part of a pair's score: what the lines alone say (see :func:`pair_geometry`)."""
@@ -514,7 +526,7 @@ def pair_geometry(left: FloorEdge, right: FloorEdge, *, width_range: tuple, max_
         return None
     # the robot drives in the corridor: the floor point under the sensor lies between the edges
     offset = 0.5 * (left.x(0.0) + right.x(0.0))
-    if abs(offset) * cosm > 0.5 * width + 0.05:
+    if sensor_outside(offset, width, cosm):
         return None
     on_term = min(1.0, left.on_floor[0] / 0.8) * min(1.0, right.on_floor[1] / 0.8)
     par_term = 1.0 - 0.5 * dangle / max_angle_deg
@@ -662,13 +674,14 @@ def _brightness_trend(col: np.ndarray, inside: np.ndarray):
     parabola by more than TREND_FIT of the median (a shadow's edge, a patch of another floor along
     the pair), or a clipped sample (its brightness is only a bound).  Else (coefficients, median)."""
     ins = inside.reshape(-1, _FRAC.size)
-    keep = ins.sum(axis=0) >= 3
+    n_in = ins.sum(axis=0)
+    keep = n_in >= 3
     if keep.sum() < 5 or float(np.max(col[:, :3][inside], initial=0)) >= SATURATED:
         return None
     L = (col[:, :3].astype(np.float32).sum(axis=1) + 3.0).reshape(ins.shape)
     # each strip's median over its samples in view: the rest sorted past them
     srt = np.sort(np.where(ins, L, np.inf)[:, keep], axis=0)
-    n, j = ins.sum(axis=0)[keep], np.arange(int(keep.sum()))
+    n, j = n_in[keep], np.arange(int(keep.sum()))
     med = 0.5 * (srt[(n - 1) // 2, j] + srt[n // 2, j]).astype(np.float64)
     f = _FRAC[keep]
     A = np.stack([np.ones_like(f), f, f * f], axis=1)

@@ -698,8 +698,8 @@ def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend
     across the path carried on to the strip (``trend()``: :func:`_brightness_trend`, read only
     where needed).  A floor that reads 'same' but is brighter there than the path's own floor would
     be by TREND_BRIGHTER is another material: the trend, not the whole path's median, is what the
-    path would be at the strip (white foil 9-11 % lighter than the concrete's median, beside
-    concrete that its rows' shade darkens 10-13 % toward them)."""
+    path would be at the strip (white foil 3-13 % lighter than the concrete's median, beside
+    concrete that its rows' shade darkens 11-13 % toward them)."""
     rel = _edge_relation(st_in, st_out, texture)
     if rel != "same" or _saturated(st_out[4:7]):
         return rel

@@ -638,7 +638,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         if fronts and _under_front(edge, sign, geo.y_lo, geo.y_hi, fronts):
             stands = 1.0      # a bench's top stands over the floor beyond it
         colo = colo[ins]
-        rel = _beyond_relation(st_in, _stats(colo), texture, trend, sign, sum(OUTSIDE_M) / (2.0 * geo.width))
+        rel = _beyond_relation(st_in, _stats(colo), texture, trend, sign)
         ev = {"different": 1.0, "unclear": UNCLEAR_EVIDENCE, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
         # farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
         # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow); read as
@@ -647,7 +647,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         insb, dvb, hb, colb = far
         if ev > 0.0 and stands < 0.1 and insb.sum() >= 6 and not np.any((dvb & (hb > np.float32(0.03)))[insb]):
             colb = colb[insb]
-            if _beyond_relation(st_in, _stats(colb), texture, trend, sign, sum(BEYOND_M) / (2.0 * geo.width)) == "same":
+            if _beyond_relation(st_in, _stats(colb), texture, trend, sign) == "same":
                 ev *= 0.2
         outside.append(max(ev, min(1.0, stands / 0.4)))
     return in_floor, overhead, uniform, outside, material
@@ -660,7 +660,7 @@ TREND_BRIGHTER = BRIGHTER_BEYOND
 #: the trend is used where it fits every strip's median brightness within this share of the median
 TREND_FIT = 0.04
 
-#: the trend carried beyond the edges is held within this share of the inside's median brightness
+#: the trend read at an edge is held within this share of the inside's median brightness
 TREND_RANGE = 0.15
 
 
@@ -692,14 +692,19 @@ def _brightness_trend(col: np.ndarray, inside: np.ndarray):
     return coef, m
 
 
-def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend, sign: float, d_frac: float) -> str:
+def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend, sign: float) -> str:
     """:func:`_edge_relation` of the corridor's floor and a strip beyond an edge (side ``sign``: +1
-    left, -1 right; its middle ``d_frac`` of the width beyond the edge), with the light's trend
-    across the path carried on to the strip (``trend()``: :func:`_brightness_trend`, read only
-    where needed).  A floor that reads 'same' but is brighter there than the path's own floor would
-    be by TREND_BRIGHTER is another material: the trend, not the whole path's median, is what the
-    path would be at the strip (white foil 3-13 % lighter than the concrete's median, beside
-    concrete that its rows' shade darkens 11-13 % toward them)."""
+    left, -1 right), with the light's trend across the path read at the edge (``trend()``:
+    :func:`_brightness_trend`, read only where needed).  A floor that reads 'same' but is brighter
+    than the path's own floor at the edge by TREND_BRIGHTER is another material: the trend, not the
+    whole path's median, is what the path is there (white foil 3-13 % lighter than the concrete's
+    median, beside concrete that its rows' shade darkens 11-13 % toward them).
+
+    The trend is known between the edges only (its strips lie 8-92 % across): read at the strip
+    beyond, 15 cm out of a 0.6 m pair, a parabola through strips that darken a little toward both
+    ends fell 14 % below the median there, and the path itself beyond a line on it read as another
+    material (a bench row's brick path: a wrong steer 10 cm off).  The edge itself is the least it is
+    carried; the 12 % rule covers the rest."""
     rel = _edge_relation(st_in, st_out, texture)
     if rel != "same" or _saturated(st_out[4:7]):
         return rel
@@ -707,7 +712,7 @@ def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend
     if fit is None:
         return rel
     (c0, c1, c2), m = fit
-    f = 1.0 + d_frac if sign > 0 else -d_frac
+    f = 1.0 if sign > 0 else 0.0
     at = min(max(c0 + c1 * f + c2 * f * f, (1.0 - TREND_RANGE) * m), (1.0 + TREND_RANGE) * m)
     return "different" if float(st_out[0]) > TREND_BRIGHTER * at else rel
 

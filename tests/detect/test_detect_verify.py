@@ -283,6 +283,36 @@ def test_a_cover_lighter_than_the_shaded_path_beside_it_is_another_material():
     assert even is not None and max(even.terms["outside"]) <= 0.2
 
 
+def _strips(medians, beyond):
+    """The inside grid of a pair whose 9 strips (right edge to left) have these grey brightnesses
+    (R + G + B), and the stats of a floor strip beyond an edge of the given brightness."""
+    from kinect_nav.detect.verify import _FRAC, _stats
+    grey = np.repeat(np.asarray(medians, np.float32)[None, :] / 3.0 - 1.0, 8, axis=0).reshape(-1)
+    col = np.stack([grey, grey, grey, np.full_like(grey, 0.03)], axis=1)
+    inside = np.ones(col.shape[0], bool)
+    assert col.shape[0] == 8 * _FRAC.size
+    out = np.tile(np.array([[beyond / 3.0 - 1.0] * 3 + [0.03]], np.float32), (12, 1))
+    return col, inside, _stats(col), _stats(out)
+
+
+def test_the_light_trend_is_carried_to_the_edge_not_beyond_it():
+    """A line on the path taken for an edge (a bench row's brick path, measured strips 266-310 from the
+    black cover's side to the line, the floor beyond the line 300): the parabola through the strips
+    falls 14 % below the path's median 15 cm beyond the line, and read there the path itself came
+    out 'another material' (a wrong steer 10 cm off).  The trend is known only between the edges:
+    it is read at the edge, where the same floor beyond is the same floor.  The shaded concrete
+    beside white foil (strips 354-409, the foil 401) is another material at the edge too."""
+    from kinect_nav.detect.verify import _beyond_relation, _brightness_trend
+    for medians, beyond, want in (([266, 287, 296, 305, 295, 302, 310, 304, 282], 300.0, "same"),
+                                  ([354, 378, 392, 402, 409, 408, 398, 383, 362], 401.0, "different")):
+        col, inside, st_in, st_out = _strips(medians, beyond)
+        assert _brightness_trend(col, inside) is not None
+        trend = lambda: _brightness_trend(col, inside)  # noqa: E731
+        assert _beyond_relation(st_in, st_out, True, trend, 1.0) == want
+        # without the trend both read 'same': the beyond floor is within 12 % of the median
+        assert _beyond_relation(st_in, st_out, True, lambda: None, 1.0) == "same"
+
+
 def test_material_lines_find_a_path_between_foil_at_the_same_height():
     """Grey path, white foil beside it at path height: no height step, but the floor of the
     robot's own material ends at the path's edge on each side."""

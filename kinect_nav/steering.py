@@ -339,6 +339,11 @@ def smoothed_width(old: Optional[float], width: Optional[float]) -> Optional[flo
 #: up to this, a width says nothing against a frame
 WIDTH_NOISE_M = 0.05
 
+#: a frame this much more confident than the last frame steered by (the one whose width the memory
+#: took last) is not judged by the memory's width: the stronger of two measurements that disagree
+#: decides (round 13: a bench row's wrong frame at 0.67 halved the true pair's 0.97 after it)
+WIDTH_OVERRIDE_MARGIN = 0.2
+
 
 class WidthTrack:
     """The corridor's width as the frames steered by measured it, and what a frame's own width says
@@ -348,7 +353,8 @@ class WidthTrack:
     measures another width has one of its edges on another line (a seam, a hose, a shadow, the far
     side of the foil) and its offset wrong by half the difference, its heading still right.  Its
     confidence falls as ``1 - 0.5 j ** 2`` with ``j = (dw - WIDTH_NOISE_M) / (jump_m - WIDTH_NOISE_M)``
-    (nothing within the measurement's own noise), and is halved beyond ``jump_m``.
+    (nothing within the measurement's own noise), and is halved beyond ``jump_m``; not where the
+    frame is WIDTH_OVERRIDE_MARGIN more confident than the last frame the memory took.
     Only frames steered by (at ``width_memory_confidence``, not outliers) are remembered (0.7 old,
     0.3 new).  The memory ends with the track (the hold expired, a reset), and ``reset_frames``
     frames in a row that only their width kept from being steered by, and that agree with each
@@ -381,10 +387,11 @@ class WidthTrack:
         dw = self._difference(width)
         return dw is not None and dw <= self.noise_m
 
-    def factor(self, width: Optional[float]) -> float:
-        """What this frame's width leaves of its confidence (1.0 without a remembered width)."""
+    def factor(self, width: Optional[float], confidence: float = 0.0) -> float:
+        """What this frame's width leaves of its ``confidence`` (1.0 without a remembered width, or
+        where the frame is WIDTH_OVERRIDE_MARGIN more confident than the memory's last frame)."""
         dw = self._difference(width)
-        if dw is None or dw <= self.noise_m:
+        if dw is None or dw <= self.noise_m or confidence >= self.confidence + WIDTH_OVERRIDE_MARGIN:
             return 1.0
         j = (dw - self.noise_m) / (self.jump_m - self.noise_m)
         return 0.5 if j > 1.0 else 1.0 - 0.5 * j * j
@@ -559,7 +566,7 @@ class Steering:
         dt = self.filter.dt(timestamp)
         if est.detected:
             # the corridor keeps its width: a frame of another width has an edge on another line
-            f = self.widths.factor(est.width_m)
+            f = self.widths.factor(est.width_m, est.confidence)
             est.confidence *= f
             est, agreement = self._filtered(est, dt, timestamp)
             self._held_up(est, agreement, f)

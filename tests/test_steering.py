@@ -351,6 +351,27 @@ def test_a_frame_of_another_corridor_width_has_an_edge_on_another_line():
     assert st.update(seam_det, timestamp=1 / 30).detected
 
 
+def test_a_much_stronger_frame_is_not_judged_by_a_weaker_frames_width():
+    """The width memory is one measurement and the frame another: where they disagree, the stronger
+    decides.  After a frame steered by at 0.67 measuring 0.65 m (one edge on a line inside the
+    corridor), a frame at 0.97 of 0.9 m is steered by at its own confidence; one at 0.8 is still
+    halved, and the memory moves toward the strong frame's width."""
+    cfg = load_config(None).steering
+    seam = (_line_through(0.45, 0), _line_through(-0.20, 0))          # width 0.65 m
+    true = (_line_through(0.45, 0), _line_through(-0.45, 0))          # width 0.9 m
+    for score, halved in ((0.97, False), (0.8, True)):
+        st = Steering(cfg, CAL)
+        first = st.update(dataclasses.replace(_det(*seam), score=0.67), timestamp=0.0)
+        assert first.detected and st.widths.width == pytest.approx(0.65, abs=0.01)
+        alone = Steering(cfg, CAL).update(dataclasses.replace(_det(*true), score=score)).confidence
+        e = st.update(dataclasses.replace(_det(*true), score=score), timestamp=1 / 30)
+        if halved:
+            assert e.confidence == pytest.approx(0.5 * alone) and not e.detected
+        else:
+            assert e.detected and e.confidence == pytest.approx(alone)
+            assert st.widths.width > 0.65 + 0.05
+
+
 def test_a_corridor_that_really_changes_width_is_followed():
     """Frames held back only by their width, agreeing with each other, replace the remembered width
     after outlier_reset_frames of them (a wider bay): the robot is not held stopped for ever."""

@@ -355,6 +355,10 @@ def same_material(samples: np.ndarray, ref: np.ndarray, with_colour: bool = Fals
 #: that the floor ends there: a cast shadow along the corridor is not an edge, a darker material may be
 SHADOW_EVIDENCE = 0.1
 
+#: a shadow-like step across an edge line with an image edge along this share of it (a straight,
+#: unbroken boundary) is a boundary of materials: a plant row's shadow has a ragged border
+STRAIGHT_STEP_CANNY = 0.8
+
 #: what a step beyond an edge is worth where the sun clipped one side and not the other (see
 #: :func:`_relation`): no evidence either way, as for a side out of view
 UNCLEAR_EVIDENCE = 0.5
@@ -639,6 +643,8 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
             stands = 1.0      # a bench's top stands over the floor beyond it
         colo = colo[ins]
         rel = _beyond_relation(st_in, _stats(colo), texture, trend, sign)
+        if rel == "shadow" and edge.canny >= STRAIGHT_STEP_CANNY:
+            rel = "different"     # a straight, unbroken step: a dark cover, not a plant row's shadow
         ev = {"different": 1.0, "unclear": UNCLEAR_EVIDENCE, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
         # farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
         # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow); read as

@@ -283,6 +283,22 @@ def test_a_cover_lighter_than_the_shaded_path_beside_it_is_another_material():
     assert even is not None and max(even.terms["outside"]) <= 0.2
 
 
+def test_a_shadow_like_step_across_a_straight_unbroken_edge_is_another_material():
+    """Black cover 53 % as bright as a grey path, beside it at path height: within the shadow
+    model's range, so it read as the path in a row's shadow and each edge got a tenth of an edge's
+    evidence.  A plant row's shadow has a ragged border; along an edge line with an image edge all
+    along it (a straight, unbroken boundary) the step is a boundary of materials.  Along a broken
+    line (an image edge on half of it) the step is still read as a shadow's."""
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
+    maps, _ = _maps(SimpleScene(width_m=0.8, foil_m=0.6, floor_rgb=(150, 150, 150), noise=0.0,
+                                foil_rgb=(80, 80, 80)))
+    straight = score_pair(_edge(0.4), _edge(-0.4), maps, [], **kw)
+    assert straight is not None and min(straight.terms["outside"]) >= 0.9
+    ragged = [dataclasses.replace(_edge(x), canny=0.5) for x in (0.4, -0.4)]
+    broken = score_pair(ragged[0], ragged[1], maps, [], **kw)
+    assert broken is not None and max(broken.terms["outside"]) <= 0.15
+
+
 def _strips(medians, beyond):
     """The inside grid of a pair whose 9 strips (right edge to left) have these grey brightnesses
     (R + G + B), and the stats of a floor strip beyond an edge of the given brightness."""

@@ -363,6 +363,9 @@ STRAIGHT_STEP_CANNY = 0.8
 #: :func:`_relation`): no evidence either way, as for a side out of view
 UNCLEAR_EVIDENCE = 0.5
 
+#: the evidence that the floor ends at an edge, by how the floor beyond it relates to the corridor's
+_EVIDENCE = {"different": 1.0, "unclear": UNCLEAR_EVIDENCE, "shadow": SHADOW_EVIDENCE, "same": 0.0}
+
 #: a colour channel at or above this (of 255) is clipped: its texture and chromaticity are lost
 SATURATED = 245
 
@@ -642,10 +645,8 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         if fronts and _under_front(edge, sign, geo.y_lo, geo.y_hi, fronts):
             stands = 1.0      # a bench's top stands over the floor beyond it
         colo = colo[ins]
-        rel = _beyond_relation(st_in, _stats(colo), texture, trend, sign)
-        if rel == "shadow" and edge.canny >= STRAIGHT_STEP_CANNY:
-            rel = "different"     # a straight, unbroken step: a dark cover, not a plant row's shadow
-        ev = {"different": 1.0, "unclear": UNCLEAR_EVIDENCE, "shadow": SHADOW_EVIDENCE, "same": 0.0}[rel]
+        straight = edge.canny >= STRAIGHT_STEP_CANNY
+        ev = _EVIDENCE[_beyond_relation(st_in, _stats(colo), texture, trend, sign, straight)]
         # farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
         # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow); read as
         # at the edge (_edge_relation): a floor brighter there is another material, not the path's
@@ -653,7 +654,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         insb, dvb, hb, colb = far
         if ev > 0.0 and stands < 0.1 and insb.sum() >= 6 and not np.any((dvb & (hb > np.float32(0.03)))[insb]):
             colb = colb[insb]
-            if _beyond_relation(st_in, _stats(colb), texture, trend, sign) == "same":
+            if _beyond_relation(st_in, _stats(colb), texture, trend, sign, straight) == "same":
                 ev *= 0.2
         outside.append(max(ev, min(1.0, stands / 0.4)))
     return in_floor, overhead, uniform, outside, material
@@ -698,10 +699,15 @@ def _brightness_trend(col: np.ndarray, inside: np.ndarray):
     return coef, m
 
 
-def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend, sign: float) -> str:
+def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend, sign: float,
+                     straight: bool = False) -> str:
     """:func:`_edge_relation` of the corridor's floor and a strip beyond an edge (side ``sign``: +1
     left, -1 right), with the light's trend across the path read at the edge (``trend()``:
-    :func:`_brightness_trend`, read only where needed).  A floor that reads 'same' but is brighter
+    :func:`_brightness_trend`, read only where needed).
+
+    ``straight``: the edge line has an image edge along STRAIGHT_STEP_CANNY of it.  A shadow-like
+    step across such a straight, unbroken boundary is a boundary of materials, 'different' (a dark
+    cover beside the path; a plant row's shadow has a ragged border).  A floor that reads 'same' but is brighter
     than the path's own floor at the edge by TREND_BRIGHTER is another material: the trend, not the
     whole path's median, is what the path is there (white foil 3-13 % lighter than the concrete's
     median, beside concrete that its rows' shade darkens 11-13 % toward them).
@@ -712,6 +718,8 @@ def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend
     material (a bench row's brick path: a wrong steer 10 cm off).  The edge itself is the least it is
     carried; the 12 % rule covers the rest."""
     rel = _edge_relation(st_in, st_out, texture)
+    if rel == "shadow" and straight:
+        return "different"
     if rel != "same" or _saturated(st_out[4:7]):
         return rel
     fit = trend()

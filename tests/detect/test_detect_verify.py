@@ -300,13 +300,13 @@ def test_a_shadow_like_step_across_a_straight_unbroken_edge_is_another_material(
 
 
 def _strips(medians, beyond):
-    """The inside grid of a pair whose 9 strips (right edge to left) have these grey brightnesses
-    (R + G + B), and the stats of a floor strip beyond an edge of the given brightness."""
-    from kinect_nav.detect.verify import _FRAC, _stats
+    """The inside grid (8 rows of 9) of a pair whose 9 strips (right edge to left) have these grey
+    brightnesses (R + G + B + 3, as the appearance reads them), and the stats of a floor strip
+    beyond an edge of the given brightness."""
+    from kinect_nav.detect.verify import _stats
     grey = np.repeat(np.asarray(medians, np.float32)[None, :] / 3.0 - 1.0, 8, axis=0).reshape(-1)
     col = np.stack([grey, grey, grey, np.full_like(grey, 0.03)], axis=1)
     inside = np.ones(col.shape[0], bool)
-    assert col.shape[0] == 8 * _FRAC.size
     out = np.tile(np.array([[beyond / 3.0 - 1.0] * 3 + [0.03]], np.float32), (12, 1))
     return col, inside, _stats(col), _stats(out)
 

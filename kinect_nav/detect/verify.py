@@ -318,7 +318,7 @@ def appearance_relation(inner: np.ndarray, outer: np.ndarray, edge: bool = False
     (white foil beside grey concrete), darker than any shadow (black foil), or a texture
     contrast TEXTURE_RATIO times the other's; 'unclear' where the sun clipped one side's median
     and not the other's (its chromaticity and texture are gone: the floor's own sunlit half beside
-    its shade, or another material), worth UNCLEAR_EVIDENCE as an edge, as a side out of view is.
+    its shade, or another material), worth UNCLEAR_EVIDENCE as an edge (none, near enough).
     Read on medians, so a few saturated or textured samples do not decide."""
     relation = _edge_relation if edge else _relation
     return relation(_stats(inner), _stats(outer), inner.shape[1] >= 4 and outer.shape[1] >= 4)
@@ -360,8 +360,11 @@ SHADOW_EVIDENCE = 0.1
 STRAIGHT_STEP_CANNY = 0.8
 
 #: what a step beyond an edge is worth where the sun clipped one side and not the other (see
-#: :func:`_relation`): no evidence either way, as for a side out of view
-UNCLEAR_EVIDENCE = 0.5
+#: :func:`_relation`): no evidence that the floor ends there, as little as a cast shadow's.  Worth
+#: half an edge (as a side out of view is) until the tuning sets showed that 15 of the 37 detected
+#: frames with a side read so steered wrongly, 30-75 cm narrow: the sunlit half of the path itself
+#: beyond a shadow's edge on it.  Only height or something standing beyond makes such a line an edge
+UNCLEAR_EVIDENCE = 0.05
 
 #: the evidence that the floor ends at an edge, by how the floor beyond it relates to the corridor's
 _EVIDENCE = {"different": 1.0, "unclear": UNCLEAR_EVIDENCE, "shadow": SHADOW_EVIDENCE, "same": 0.0}

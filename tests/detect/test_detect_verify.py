@@ -299,6 +299,30 @@ def test_a_shadow_like_step_across_a_straight_unbroken_edge_is_another_material(
     assert broken is not None and max(broken.terms["outside"]) <= 0.15
 
 
+def test_the_sunlit_path_beyond_a_shadows_edge_is_no_evidence_of_an_edge():
+    """Hard sun: the path's right part (X < -0.1 m) in sun, clipped white, its left part in a row's
+    shade.  The shadow's edge is a line on the path; beyond it the clipped path has lost its
+    chromaticity and texture ('unclear').  That was worth half an edge, and such pairs, 30-75 cm
+    narrow, were 15 of the 37 detected tuning frames with a side so read.  It is worth no more than
+    a cast shadow now: nothing stands beyond the line, so it is not the corridor's edge."""
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
+    maps, depth = _maps(SimpleScene(width_m=1.5, noise=0.0))   # the rows stand at +-0.75 m
+    u = np.arange(depth.shape[1])[None, :].astype(np.float64)
+    X = (CAL.color.cx - u) * depth / CAL.color.fx
+    sunlit = (depth > 0) & (X < -0.1) & (np.abs(maps.height) < 0.02)
+    colour = maps.colour.copy()
+    colour[sunlit] = 253
+    sun = dataclasses.replace(maps, colour=colour)
+    to_shadow = score_pair(_edge(0.75), _edge(-0.1), sun, [], **kw)
+    assert to_shadow is not None
+    assert to_shadow.terms["outside"][0] >= 0.9          # the left row stands beyond the left edge
+    assert to_shadow.terms["outside"][1] <= 0.1          # the sunlit path beyond the shadow's edge
+    assert to_shadow.score < 0.3
+    # the same pair without the sun: the path's own floor beyond the line, no evidence either
+    plain = score_pair(_edge(0.75), _edge(-0.1), maps, [], **kw)
+    assert plain is not None and plain.terms["outside"][1] <= 0.1
+
+
 def _strips(medians, beyond):
     """The inside grid (8 rows of 9) of a pair whose 9 strips (right edge to left) have these grey
     brightnesses (R + G + B + 3, as the appearance reads them), and the stats of a floor strip

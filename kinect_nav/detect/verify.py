@@ -362,8 +362,9 @@ STRAIGHT_STEP_CANNY = 0.8
 #: what a step beyond an edge is worth where the sun clipped one side and not the other (see
 #: :func:`_relation`): no evidence that the floor ends there, as little as a cast shadow's.  Worth
 #: half an edge (as a side out of view is) until the tuning sets showed that 15 of the 37 detected
-#: frames with a side read so steered wrongly, 30-75 cm narrow: the sunlit half of the path itself
-#: beyond a shadow's edge on it.  Only height or something standing beyond makes such a line an edge
+#: frames with a side worth 0.5 (read so, or out of view) steered wrongly, 30-75 cm narrow: the
+#: sunlit half of the path itself beyond a shadow's edge on it.  Only height or something standing
+#: beyond makes such a line an edge
 UNCLEAR_EVIDENCE = 0.05
 
 #: the evidence that the floor ends at an edge, by how the floor beyond it relates to the corridor's

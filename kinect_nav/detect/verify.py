@@ -362,9 +362,9 @@ STRAIGHT_STEP_CANNY = 0.8
 #: what a step beyond an edge is worth where the sun clipped one side and not the other (see
 #: :func:`_relation`): no evidence that the floor ends there, as little as a cast shadow's.  Worth
 #: half an edge (as a side out of view is) until the tuning sets showed that 15 of the 37 detected
-#: frames with a side worth 0.5 (read so, or out of view) steered wrongly, 30-75 cm narrow: the
-#: sunlit half of the path itself beyond a shadow's edge on it.  Only height or something standing
-#: beyond makes such a line an edge
+#: frames with a side worth 0.5 (read so, or out of view) steered wrongly, all in hard sun, 21-76 cm
+#: narrow, the wrong edge's far side read 'unclear' (one looked at: the sunlit path beyond a shadow's
+#: edge on it).  Only height or something standing beyond makes such a line an edge
 UNCLEAR_EVIDENCE = 0.05
 
 #: the evidence that the floor ends at an edge, by how the floor beyond it relates to the corridor's
@@ -649,24 +649,21 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         if fronts and _under_front(edge, sign, geo.y_lo, geo.y_hi, fronts):
             stands = 1.0      # a bench's top stands over the floor beyond it
         colo = colo[ins]
-        straight = edge.canny >= STRAIGHT_STEP_CANNY
-        ev = _EVIDENCE[_beyond_relation(st_in, _stats(colo), texture, trend, sign, straight)]
+        ev = _EVIDENCE[_beyond_relation(st_in, _stats(colo), texture, trend, sign,
+                                        straight=edge.canny >= STRAIGHT_STEP_CANNY)]
         # farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
         # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow); read as
         # at the edge (_edge_relation): a floor brighter there is another material, not the path's
-        # own come back (white foil 12-25 % lighter than concrete in diffuse light)
+        # own come back (white foil 12-25 % lighter than concrete in diffuse light).  Only 'same'
+        # counts here, so the straight-step rule (a shadow's step read 'different') is not asked
         insb, dvb, hb, colb = far
         if ev > 0.0 and stands < 0.1 and insb.sum() >= 6 and not np.any((dvb & (hb > np.float32(0.03)))[insb]):
             colb = colb[insb]
-            if _beyond_relation(st_in, _stats(colb), texture, trend, sign, straight) == "same":
+            if _beyond_relation(st_in, _stats(colb), texture, trend, sign) == "same":
                 ev *= 0.2
         outside.append(max(ev, min(1.0, stands / 0.4)))
     return in_floor, overhead, uniform, outside, material
 
-
-#: with the light's trend across the path modelled, a floor beyond an edge brighter than the trend
-#: there by this factor is another material: BRIGHTER_BEYOND's rule, read against the trend
-TREND_BRIGHTER = BRIGHTER_BEYOND
 
 #: the trend is used where it fits every strip's median brightness within this share of the median
 TREND_FIT = 0.04
@@ -712,7 +709,7 @@ def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend
     ``straight``: the edge line has an image edge along STRAIGHT_STEP_CANNY of it.  A shadow-like
     step across such a straight, unbroken boundary is a boundary of materials, 'different' (a dark
     cover beside the path; a plant row's shadow has a ragged border).  A floor that reads 'same' but is brighter
-    than the path's own floor at the edge by TREND_BRIGHTER is another material: the trend, not the
+    than the path's own floor at the edge by BRIGHTER_BEYOND is another material: the trend, not the
     whole path's median, is what the path is there (white foil 3-13 % lighter than the concrete's
     median, beside concrete that its rows' shade darkens 11-13 % toward them).
 
@@ -732,7 +729,7 @@ def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend
     (c0, c1, c2), m = fit
     f = 1.0 if sign > 0 else 0.0
     at = min(max(c0 + c1 * f + c2 * f * f, (1.0 - TREND_RANGE) * m), (1.0 + TREND_RANGE) * m)
-    return "different" if float(st_out[0]) > TREND_BRIGHTER * at else rel
+    return "different" if float(st_out[0]) > BRIGHTER_BEYOND * at else rel
 
 
 @dataclass(frozen=True)

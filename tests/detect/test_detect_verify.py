@@ -303,7 +303,7 @@ def test_the_sunlit_path_beyond_a_shadows_edge_is_no_evidence_of_an_edge():
     """Hard sun: the path's right part (X < -0.1 m) in sun, clipped white, its left part in a row's
     shade.  The shadow's edge is a line on the path; beyond it the clipped path has lost its
     chromaticity and texture ('unclear').  That was worth half an edge, and 15 of the 37 detected tuning frames
-    with a side worth 0.5 steered wrongly, such pairs 30-75 cm narrow.  It is worth no more than
+    with a side worth 0.5 steered wrongly, such pairs 21-76 cm narrow.  It is worth no more than
     a cast shadow now: nothing stands beyond the line, so it is not the corridor's edge."""
     kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
     maps, depth = _maps(SimpleScene(width_m=1.5, noise=0.0))   # the rows stand at +-0.75 m

@@ -756,7 +756,11 @@ def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -
 
     Plant matter scattered on the path (weeds, moss: green samples of another appearance making
     no run longer than SCATTERED_RUN along a strip) is left out of that strip's share: it is
-    clutter on the corridor's floor, not a strip of another material."""
+    clutter on the corridor's floor, not a strip of another material.
+
+    A floor of no one appearance (moss and soil in patches, sun in bands across it) leaves no strip
+    mostly the median's: where the emptiest strip's share is under 0.6, the strips are compared with
+    each other instead (:func:`_strips_alike`), and one mix in all of them is worth MIXED_FLOOR_CAP."""
     same = m.same
     if beside_marks is not None and beside_marks.any():
         same = np.where(beside_marks, same_material(m.col[:, :3], m.ref[:3]) & m.inside, same)
@@ -779,7 +783,59 @@ def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -
         n_in = np.where(longest <= SCATTERED_RUN, n_in - plants.sum(axis=0), n_in)
     per_col = same.sum(axis=0) / np.maximum(n_in, 1)
     seen = n_in >= 2
-    return float(per_col[seen].min()) if seen.any() else 0.0
+    share = float(per_col[seen].min()) if seen.any() else 0.0
+    if share >= 0.6:
+        return share
+    # a floor of no one appearance (moss and soil in patches, weeds over paving, sun in bands across
+    # the path): no strip is mostly the median's, yet every strip may hold the same mix
+    return max(share, min(MIXED_FLOOR_CAP, _strips_alike(m)))
+
+
+#: what a floor of one mix in every strip (and no one material) is worth as the one-material term:
+#: short of the 0.6 that is full evidence, as less is known of it.  Tuning sets (10087 random
+#: corridor frames, 2105 negative; before: 5080 detected, 83 of them wrong, 3 false): 0.45
+#: gave +33 right and -1 wrong steer, 0.5 +169 and +0, 0.55 +279 and +9, 1.0 +458 and +42 (a
+#: tray's or a bench's inner side taken for the edge, the clutter left outside the narrower pair);
+#: each of 0.45-0.55 ended the 3 false detections
+MIXED_FLOOR_CAP = 0.5
+
+#: the strips of a pair differ (between their means) this many times more than their samples do
+#: (within a strip) at most for a full "alike" and at least for none: an F statistic; with 9
+#: strips of 3-8 samples, 3 is about the 1 % point of chance alone
+STRIPS_ALIKE_F = (3.0, 8.0)
+
+
+def _strips_alike(m: MaterialReads) -> float:
+    """Whether the strips along the corridor (the inside grid's columns) hold one mix of the same
+    appearances: for each of log brightness, red and blue chromaticity and log texture, the
+    one-way analysis of variance of the samples by strip.  A strip of another material along the
+    pair (a cover, a verge, a row's leaves) differs from the rest far more than its own samples do
+    from each other; scattered patches, clutter or sun bands across the path vary within every
+    strip alike.  1 where the largest F is at most STRIPS_ALIKE_F[0], 0 from STRIPS_ALIKE_F[1], linear
+    between; 0 with fewer than 4 strips of 3 samples in view."""
+    n = _FRAC.size
+    ins = m.inside.reshape(-1, n)
+    n_j = ins.sum(axis=0)
+    keep = n_j >= 3
+    k = int(keep.sum())
+    if k < 4:
+        return 0.0
+    c = m.col[:, :3].astype(np.float64) + 1.0
+    total = c.sum(axis=1)
+    feats = [np.log(total), c[:, 0] / total, c[:, 2] / total]
+    if m.col.shape[1] >= 4:
+        feats.append(np.log(m.col[:, 3].astype(np.float64) + 0.01))
+    f = np.stack(feats).reshape(len(feats), -1, n)[:, :, keep]
+    w = ins[:, keep]
+    nk = n_j[keep].astype(np.float64)
+    N = float(nk.sum())
+    mean_j = np.where(w, f, 0.0).sum(axis=1) / nk
+    grand = (mean_j * nk).sum(axis=1, keepdims=True) / N
+    between = (nk * (mean_j - grand) ** 2).sum(axis=1) / (k - 1)
+    within = np.where(w, (f - mean_j[:, None, :]) ** 2, 0.0).sum(axis=(1, 2)) / max(N - k, 1.0)
+    F = float(np.max(between / np.maximum(within, 1e-12)))
+    lo, hi = STRIPS_ALIKE_F
+    return float(min(1.0, max(0.0, (hi - F) / (hi - lo))))
 
 
 #: a sample whose green exceeds its red and blue by this share of its brightness (2 G - R - B over

@@ -10,8 +10,9 @@ from kinect_nav.config import load_config
 from kinect_nav.detect import Detector
 from kinect_nav.detect.bridge import ImageLine
 from kinect_nav.detect.simple_scene import SimpleScene, render
-from kinect_nav.detect.verify import (FloorEdge, FloorMaps, appearance_relation, choose_pair, effective_mount, local_texture,
-                                      floor_edge, mount_drift, rival_margin, score_pair)
+from kinect_nav.detect.verify import (MIXED_FLOOR_CAP, FloorEdge, FloorMaps, MaterialReads, _one_material, _strips_alike,
+                                      appearance_relation, choose_pair, effective_mount, floor_edge, local_texture,
+                                      mount_drift, rival_margin, same_material, score_pair)
 from kinect_nav.evaluate import edge_match_counts
 from kinect_nav.geometry import Mount, pixels_to_floor, world_to_pixel
 from kinect_nav.recordings import default_calibration
@@ -483,4 +484,47 @@ def test_weeds_scattered_on_the_path_are_not_another_material():
                                                  (60, 140, 50), 0.05), [], **kw)
     assert weeds.terms["uniform"] >= 0.85
     assert debris.terms["uniform"] < 0.6          # (below 0.6 the term lowers the score)
+    assert verge.terms["uniform"] <= 0.15
+
+
+def _reads(col, rows=8):
+    """MaterialReads of an inside grid of ``rows`` x 9 samples (``col``: N x 4), all in view, its
+    reference the median, 'same' as the one-material test reads it."""
+    inside = np.ones(len(col), bool)
+    ref = np.median(col, axis=0)
+    return MaterialReads(col, inside, ref, same_material(col, ref) & inside)
+
+
+def test_strips_of_one_mix_are_alike_and_a_strip_of_another_material_is_not():
+    """Moss and soil in patches over the whole path (a sample of either, at random, in every strip)
+    leave no strip mostly the median's, but every strip holds the same mix; a strip of black cover
+    along one side of the same floor differs from the rest far more than within itself."""
+    rng = np.random.default_rng(3)
+    soil, moss = np.array([120.0, 95.0, 70.0, 0.05]), np.array([70.0, 110.0, 45.0, 0.09])
+    pick = rng.random((8, 9)) < 0.5
+    mosaic = np.where(pick[..., None], moss, soil).reshape(-1, 4) + rng.normal(0, [3, 3, 3, 0.005], (72, 4))
+    strip = np.where(np.arange(9)[None, :, None] >= 7, np.array([25.0, 25.0, 28.0, 0.02]), soil)
+    strip = np.broadcast_to(strip, (8, 9, 4)).reshape(-1, 4) + rng.normal(0, [3, 3, 3, 0.005], (72, 4))
+    m_mix, m_strip = _reads(mosaic.astype(np.float32)), _reads(strip.astype(np.float32))
+    assert _strips_alike(m_mix) == pytest.approx(1.0)
+    assert _strips_alike(m_strip) == 0.0
+    # the one-material term: the mix is worth MIXED_FLOOR_CAP, short of full evidence; the strip none
+    assert _one_material(m_mix) == pytest.approx(MIXED_FLOOR_CAP)
+    assert _one_material(m_strip) == pytest.approx(0.0)
+
+
+def test_a_floor_of_patches_is_one_floor_short_of_full_evidence():
+    """A path covered in moss patches everywhere (60 discs at random over the inside): the median
+    is neither moss nor path, so no strip is mostly 'same', yet the strips hold one mix: the term
+    reads MIXED_FLOOR_CAP, where the share of the emptiest strip alone is less.  A verge of the same
+    moss along the middle (a continuous strip) still empties it."""
+    maps, _ = _maps(SimpleScene(width_m=1.2, noise=2.0))
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
+    left, right = _edge(0.6), _edge(-0.6)
+    rng = np.random.default_rng(5)
+    spots = list(zip(rng.uniform(-0.6, 0.6, 60), rng.uniform(0.9, 4.2, 60)))
+    patches = score_pair(left, right, _paint_floor(maps, spots, (70, 120, 50), 0.13), [], **kw)
+    assert patches.terms["uniform"] == pytest.approx(MIXED_FLOOR_CAP, abs=1e-3)
+    verge = score_pair(left, right, _paint_floor(maps, [(0.0, y) for y in np.linspace(1.0, 4.0, 60)],
+                                                 (70, 120, 50), 0.05), [], **kw)
     assert verge.terms["uniform"] <= 0.15

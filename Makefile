@@ -34,7 +34,7 @@ bench: $(STAMP) $(SUITE)/suite.json
 
 # accuracy protocol (docs/accuracy.md): the detector is tuned only on the named tuning seeds there;
 # it is reported on randomised suites whose seeds were drawn after the last detector change
-HELDOUT_SEEDS ?= 9051 9052 9053 9054 9055 9056
+HELDOUT_SEEDS ?= 9061 9062 9063 9064 9065 9066
 HELDOUT_N     ?= 30
 HELDOUT       := $(foreach s,$(HELDOUT_SEEDS),out/heldout/random-$(s))
 

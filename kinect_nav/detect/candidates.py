@@ -67,17 +67,32 @@ def sparse_world_factors(intr: Intrinsics, mount: Mount, stride: int) -> np.ndar
         world_factors(intr, mount)[:, ::stride, ::stride]).reshape(3, -1))
 
 
+#: floor-plane hypotheses tried (planes through 3 candidate points drawn with a fixed seed), the
+#: residual (m) within which a point supports one, and how many points (every k-th) score them
+PLANE_HYPOTHESES = 48
+PLANE_SUPPORT_M = 0.015
+PLANE_SCORE_POINTS = 300
+
+
 def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsics, mount: Mount,
                     max_points: int = 1500, max_tilt: float = 0.15, max_shift_m: float = 0.15):
-    """Robust least-squares floor Z = a X + b Y + c through the candidate points.
+    """Robust floor Z = a X + b Y + c through the candidate points.
 
-    The calibrated floor (Z = -height) is only as good as the mount
-    calibration; a real floor also slopes and undulates.  Fitting the plane
-    to this frame's candidates and measuring heights from it allows a much
-    tighter floor tolerance (:func:`floor_residual`).  Two trimming rounds
-    drop points off the plane (low plants, edges of the bags).  Returns
-    (a, b, c), or the calibrated floor (0, 0, -height) when the candidates do not
-    support a plausible plane (too few, too steep, too far from the calibration).
+    The calibrated floor (Z = -height) is only as good as the mount calibration; a real floor
+    also slopes and undulates.  Fitting the plane to this frame's candidates and measuring heights
+    from it allows a much tighter floor tolerance (:func:`floor_residual`).
+
+    The candidates lie within 10 cm of the calibrated floor, so they hold what lies flat on it too:
+    seedling trays (5 cm), mats, the tops of low slabs.  A least-squares plane through all of them
+    tilts toward such a surface on one side (a tray row along the right edge: the floor read 3° rolled
+    and 4 cm low, an offset 11 cm off), and trimming around that plane keeps the surface.  So the
+    plane is found first as the one the most points support (PLANE_HYPOTHESES planes through
+    three candidates, drawn with a fixed seed, each scored by the PLANE_SCORE_POINTS points within
+    PLANE_SUPPORT_M of it), then refitted by least squares to its points within 2 cm and within
+    1.5 cm.  Hypotheses steeper than ``max_tilt`` or farther than ``max_shift_m`` from the
+    calibrated floor are not tried.  Returns (a, b, c), or the calibrated floor (0, 0, -height)
+    when the candidates do not support a plausible plane (too few, too steep, too far from the
+    calibration).
     """
     flat = np.flatnonzero(candidates.ravel())
     calib = (0.0, 0.0, -float(mount.height_m))
@@ -86,25 +101,35 @@ def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsic
     if flat.size > max_points:
         flat = flat[:: int(np.ceil(flat.size / max_points))]
     F = world_factors(intr, mount).reshape(3, -1)
-    # (flat takes and boolean compress: the same values as the fancy indices, several times cheaper)
+    # (flat takes: the same values as the fancy indices, several times cheaper)
     d = np.asarray(depth_m, np.float32).ravel().take(flat)
     X, Y, Z = (F[0].take(flat) * d).astype(np.float64), (F[1].take(flat) * d).astype(np.float64), \
         (F[2].take(flat) * d).astype(np.float64)
-    keep = None                   # all points (A itself: the same values and layout as A[all])
-    sol = None
-    A = np.stack([X, Y, np.ones(flat.size)], axis=1)
-    for thr in (None, 0.04, 0.02):
-        if thr is not None and sol is not None:
-            keep = np.abs(Z - A @ sol) <= thr
-        if (flat.size if keep is None else np.count_nonzero(keep)) < 30:
+    n = flat.size
+    A = np.stack([X, Y, np.ones(n)], axis=1)
+    # the hypotheses: planes through three candidates each (a fixed seed: the same frame, the same plane)
+    idx = np.random.default_rng(0).integers(0, n, (PLANE_HYPOTHESES, 3))
+    M, zs = A[idx], Z[idx]
+    ok = np.abs(np.linalg.det(M)) > 1e-9
+    if not ok.any():
+        return calib
+    hyp = np.linalg.solve(M[ok], zs[ok][:, :, None])[:, :, 0]
+    hyp = hyp[(np.abs(hyp[:, 0]) <= max_tilt) & (np.abs(hyp[:, 1]) <= max_tilt) & (np.abs(hyp[:, 2] - calib[2]) <= max_shift_m)]
+    if hyp.shape[0] == 0:
+        return calib
+    step = max(1, n // PLANE_SCORE_POINTS)
+    support = (np.abs(Z[None, ::step] - hyp @ A[::step].T) <= PLANE_SUPPORT_M).sum(axis=1)
+    sol = hyp[int(np.argmax(support))]
+    for thr in (0.02, 0.015):
+        keep = np.abs(Z - A @ sol) <= thr
+        if np.count_nonzero(keep) < 30:
             break
-        Ak, Zk = (A, Z) if keep is None else (A.compress(keep, axis=0), Z.compress(keep))
+        Ak, Zk = A.compress(keep, axis=0), Z.compress(keep)
         try:  # normal equations of the 3-parameter fit: a 3x3 solve
             sol = np.linalg.solve(Ak.T @ Ak, Ak.T @ Zk)
         except np.linalg.LinAlgError:
-            sol = None
-            break
-    if sol is None or abs(sol[0]) > max_tilt or abs(sol[1]) > max_tilt or abs(sol[2] - calib[2]) > max_shift_m:
+            return calib
+    if abs(sol[0]) > max_tilt or abs(sol[1]) > max_tilt or abs(sol[2] - calib[2]) > max_shift_m:
         return calib
     return float(sol[0]), float(sol[1]), float(sol[2])
 

@@ -59,6 +59,29 @@ def test_floor_plane_fit_recovers_a_mount_error():
     assert np.median(np.abs(r[floor])) < 0.01
 
 
+def test_a_row_of_trays_on_one_side_does_not_tilt_the_floor():
+    """Seedling trays (5 cm high) along the right half of the path, 1.2-3.5 m ahead: their tops
+    lie within the candidates' 10 cm of the floor.  The plane is the floor's, not one rolled
+    toward the trays (a tenth of the candidates): the floor under the sensor within 5 mm, its
+    slopes within 0.2 %."""
+    intr = TUM_DEFAULT_INTRINSICS
+    m = Mount(0.5, 8.0, 0.0)
+    rgb, depth, truth = render(SimpleScene(width_m=1.2, noise=0.0), intr, m)
+    u, v = intr.pixel_grid()
+    rays = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], -1) @ m.camera_to_world().T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (0.05 - m.height_m) / rays[..., 2]          # camera depth where the ray meets the trays' top
+    X, Y = t * rays[..., 0], t * rays[..., 1]
+    top = (t > 0) & (X > -0.6) & (X < -0.1) & (Y > 1.2) & (Y < 3.5) & (t < depth)
+    depth = np.where(top, t, depth).astype(np.float32)
+    valid = valid_points(depth, 0.5, 5.0)
+    cand = corridor_candidates(depth, valid, intr, m, 0.1)
+    assert np.count_nonzero(cand & top) > 0.1 * np.count_nonzero(cand)
+    a, b, c = fit_floor_plane(depth, cand, intr, m)
+    assert abs(a) < 0.002 and abs(b) < 0.002
+    assert abs(c + m.height_m) < 0.005
+
+
 def test_floor_plane_fit_falls_back_without_support():
     intr = TUM_DEFAULT_INTRINSICS.scaled(64, 48)
     d = np.zeros((48, 64), np.float32)

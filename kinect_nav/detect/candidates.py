@@ -74,6 +74,18 @@ PLANE_SUPPORT_M = 0.015
 PLANE_SCORE_POINTS = 300
 
 
+_HYPOTHESIS_POINTS: dict = {}
+
+
+def _hypothesis_points(n: int) -> np.ndarray:
+    """The candidates (indices into n) the floor-plane hypotheses pass through: a fixed seed's
+    draw, kept per n (at most ``max_points`` of them: the draw is made once per count)."""
+    idx = _HYPOTHESIS_POINTS.get(n)
+    if idx is None:
+        idx = _HYPOTHESIS_POINTS[n] = np.random.default_rng(0).integers(0, n, (PLANE_HYPOTHESES, 3))
+    return idx
+
+
 def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsics, mount: Mount,
                     max_points: int = 1500, max_tilt: float = 0.15, max_shift_m: float = 0.15):
     """Robust floor Z = a X + b Y + c through the candidate points.
@@ -108,12 +120,15 @@ def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsic
     n = flat.size
     A = np.stack([X, Y, np.ones(n)], axis=1)
     # the hypotheses: planes through three candidates each (a fixed seed: the same frame, the same plane)
-    idx = np.random.default_rng(0).integers(0, n, (PLANE_HYPOTHESES, 3))
+    idx = _hypothesis_points(n)
     M, zs = A[idx], Z[idx]
-    ok = np.abs(np.linalg.det(M)) > 1e-9
-    if not ok.any():
-        return calib
-    hyp = np.linalg.solve(M[ok], zs[ok][:, :, None])[:, :, 0]
+    try:
+        hyp = np.linalg.solve(M, zs[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:     # a point drawn twice: those hypotheses are not planes
+        ok = np.abs(np.linalg.det(M)) > 1e-9
+        if not ok.any():
+            return calib
+        hyp = np.linalg.solve(M[ok], zs[ok][:, :, None])[:, :, 0]
     hyp = hyp[(np.abs(hyp[:, 0]) <= max_tilt) & (np.abs(hyp[:, 1]) <= max_tilt) & (np.abs(hyp[:, 2] - calib[2]) <= max_shift_m)]
     if hyp.shape[0] == 0:
         return calib

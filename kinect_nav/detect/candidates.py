@@ -79,7 +79,7 @@ _HYPOTHESIS_POINTS: dict = {}
 
 def _hypothesis_points(n: int) -> np.ndarray:
     """The candidates (indices into n) the floor-plane hypotheses pass through: a fixed seed's
-    draw, kept per n (at most ``max_points`` of them: the draw is made once per count)."""
+    draw, made once per count and kept (counts run up to ``max_points``, so the table stays small)."""
     idx = _HYPOTHESIS_POINTS.get(n)
     if idx is None:
         idx = _HYPOTHESIS_POINTS[n] = np.random.default_rng(0).integers(0, n, (PLANE_HYPOTHESES, 3))
@@ -102,7 +102,7 @@ def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsic
     three candidates, drawn with a fixed seed, each scored by the PLANE_SCORE_POINTS points within
     PLANE_SUPPORT_M of it), then refitted by least squares to its points within 2 cm and within
     1.5 cm.  Hypotheses steeper than ``max_tilt`` or farther than ``max_shift_m`` from the
-    calibrated floor are not tried.  Returns (a, b, c), or the calibrated floor (0, 0, -height)
+    calibrated floor are dropped.  Returns (a, b, c), or the calibrated floor (0, 0, -height)
     when the candidates do not support a plausible plane (too few, too steep, too far from the
     calibration).
     """

@@ -8,6 +8,8 @@ mount and 0.1 m tolerance).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from kinect_nav.geometry import Intrinsics, Mount, depth_to_world, world_heights
@@ -74,15 +76,12 @@ PLANE_SUPPORT_M = 0.015
 PLANE_SCORE_POINTS = 300
 
 
-_HYPOTHESIS_POINTS: dict = {}
-
-
+@functools.lru_cache(maxsize=4096)
 def _hypothesis_points(n: int) -> np.ndarray:
-    """The candidates (indices into n) the floor-plane hypotheses pass through: a fixed seed's
-    draw, made once per count and kept (counts run up to ``max_points``, so the table stays small)."""
-    idx = _HYPOTHESIS_POINTS.get(n)
-    if idx is None:
-        idx = _HYPOTHESIS_POINTS[n] = np.random.default_rng(0).integers(0, n, (PLANE_HYPOTHESES, 3))
+    """The candidates (indices into n, read-only) the floor-plane hypotheses pass through: a fixed
+    seed's draw, made once per count and kept (counts run up to ``max_points``)."""
+    idx = np.random.default_rng(0).integers(0, n, (PLANE_HYPOTHESES, 3))
+    idx.setflags(write=False)
     return idx
 
 
@@ -108,6 +107,10 @@ def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsic
     """
     flat = np.flatnonzero(candidates.ravel())
     calib = (0.0, 0.0, -float(mount.height_m))
+
+    def plausible(a, b, c):     # not too steep, not too far from the calibrated floor (arrays too)
+        return (np.abs(a) <= max_tilt) & (np.abs(b) <= max_tilt) & (np.abs(c - calib[2]) <= max_shift_m)
+
     if flat.size < 50:
         return calib
     if flat.size > max_points:
@@ -129,7 +132,7 @@ def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsic
         if not ok.any():
             return calib
         hyp = np.linalg.solve(M[ok], zs[ok][:, :, None])[:, :, 0]
-    hyp = hyp[(np.abs(hyp[:, 0]) <= max_tilt) & (np.abs(hyp[:, 1]) <= max_tilt) & (np.abs(hyp[:, 2] - calib[2]) <= max_shift_m)]
+    hyp = hyp[plausible(*hyp.T)]
     if hyp.shape[0] == 0:
         return calib
     step = max(1, n // PLANE_SCORE_POINTS)
@@ -144,7 +147,7 @@ def fit_floor_plane(depth_m: np.ndarray, candidates: np.ndarray, intr: Intrinsic
             sol = np.linalg.solve(Ak.T @ Ak, Ak.T @ Zk)
         except np.linalg.LinAlgError:
             return calib
-    if abs(sol[0]) > max_tilt or abs(sol[1]) > max_tilt or abs(sol[2] - calib[2]) > max_shift_m:
+    if not plausible(*sol):
         return calib
     return float(sol[0]), float(sol[1]), float(sol[2])
 

@@ -708,8 +708,8 @@ def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend
 
     ``straight``: the edge line has an image edge along STRAIGHT_STEP_CANNY of it.  A shadow-like
     step across such a straight, unbroken boundary is a boundary of materials, 'different' (a dark
-    cover beside the path; a plant row's shadow has a ragged border).  A floor that reads 'same' but is brighter
-    than the path's own floor at the edge by BRIGHTER_BEYOND is another material: the trend, not the
+    cover beside the path; a plant row's shadow has a ragged border).  A floor that reads 'same'
+    but is brighter than the path's own floor at the edge by BRIGHTER_BEYOND is another material: the trend, not the
     whole path's median, is what the path is there (white foil 3-13 % lighter than the concrete's
     median, beside concrete that its rows' shade darkens 11-13 % toward them).
 
@@ -742,6 +742,12 @@ class MaterialReads:
     ref: np.ndarray
     same: np.ndarray
 
+    @functools.cached_property
+    def strips_alike(self) -> float:
+        """:func:`_strips_alike` of this grid, read once (marks on the floor change which samples are
+        'same', not the strips' appearance)."""
+        return _strips_alike(self)
+
 
 def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -> float:
     """The one-material term: every strip along the corridor (a column of the grid) mostly of the
@@ -759,8 +765,8 @@ def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -
     clutter on the corridor's floor, not a strip of another material.
 
     A floor of no one appearance (moss and soil in patches, sun in bands across it) leaves no strip
-    mostly the median's: where the emptiest strip's share is under 0.6, the strips are compared with
-    each other instead (:func:`_strips_alike`), and one mix in all of them is worth MIXED_FLOOR_CAP."""
+    mostly the median's: where the emptiest strip's share is under UNIFORM_FULL, the strips are
+    compared with each other instead (:func:`_strips_alike`), and one mix in all of them is worth MIXED_FLOOR_CAP."""
     same = m.same
     if beside_marks is not None and beside_marks.any():
         same = np.where(beside_marks, same_material(m.col[:, :3], m.ref[:3]) & m.inside, same)
@@ -784,15 +790,19 @@ def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -
     per_col = same.sum(axis=0) / np.maximum(n_in, 1)
     seen = n_in >= 2
     share = float(per_col[seen].min()) if seen.any() else 0.0
-    if share >= 0.6:
+    if share >= UNIFORM_FULL:
         return share
     # a floor of no one appearance (moss and soil in patches, weeds over paving, sun in bands across
     # the path): no strip is mostly the median's, yet every strip may hold the same mix
-    return max(share, min(MIXED_FLOOR_CAP, _strips_alike(m)))
+    return max(share, min(MIXED_FLOOR_CAP, m.strips_alike))
+
+
+#: the one-material term at and above which it is full evidence (the score is not lowered by it)
+UNIFORM_FULL = 0.6
 
 
 #: what a floor of one mix in every strip (and no one material) is worth as the one-material term:
-#: short of the 0.6 that is full evidence, as less is known of it.  Tuning sets (10087 random
+#: short of UNIFORM_FULL, as less is known of it.  Tuning sets (10087 random
 #: corridor frames, 2105 negative; before: 5080 detected, 83 of them wrong, 3 false): 0.45
 #: gave +33 right and -1 wrong steer, 0.5 +169 and +0, 0.55 +279 and +9, 1.0 +458 and +42 (a
 #: tray's or a bench's inner side taken for the edge, the clutter left outside the narrower pair);
@@ -800,8 +810,9 @@ def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -
 MIXED_FLOOR_CAP = 0.5
 
 #: the strips of a pair differ (between their means) this many times more than their samples do
-#: (within a strip) at most for a full "alike" and at least for none: an F statistic; with 9
-#: strips of 3-8 samples, 3 is about the 1 % point of chance alone
+#: (within a strip) at most for a full "alike" and at least for none: an F statistic.  Chance alone
+#: (a Monte Carlo of 5000 grids of normal samples, the largest F of four independent features): 9
+#: strips of 8 samples: 2.5 % of grids exceed 3 and none 8; of 3 samples, 9.6 % and 0.06 %
 STRIPS_ALIKE_F = (3.0, 8.0)
 
 
@@ -820,9 +831,8 @@ def _strips_alike(m: MaterialReads) -> float:
     k = int(keep.sum())
     if k < 4:
         return 0.0
-    c = m.col[:, :3].astype(np.float64) + 1.0
-    total = c.sum(axis=1)
-    feats = [np.log(total), c[:, 0] / total, c[:, 2] / total]
+    L, c = _appearance(m.col)
+    feats = [np.log(L.astype(np.float64)), c[:, 0].astype(np.float64), c[:, 2].astype(np.float64)]
     if m.col.shape[1] >= 4:
         feats.append(np.log(m.col[:, 3].astype(np.float64) + 0.01))
     f = np.stack(feats).reshape(len(feats), -1, n)[:, :, keep]
@@ -931,7 +941,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         if mkey not in marked:
             marked[mkey] = _one_material(material, _beside_marks(marks, hit[3], maps, floor_z, material.inside))
         uniform = marked[mkey]
-    score = geo.bound * in_floor * min(1.0, uniform / 0.6) * out_term * inner
+    score = geo.bound * in_floor * min(1.0, uniform / UNIFORM_FULL) * out_term * inner
     terms = {"geometry": round(geo.bound, 3), "inside_floor": round(in_floor, 3), "overhead": round(overhead, 3), "uniform": round(uniform, 3),
              "outside": [round(x, 3) for x in outside], "inner_line": inner, "width_m": round(width, 3),
              "angle_deg": round(dangle, 2)}

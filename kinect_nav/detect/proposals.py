@@ -351,7 +351,13 @@ def overhead_points(depth: np.ndarray, intr, mount, plane, stride: int = 8, y_ra
     return X[keep], Y[keep], Z[keep]
 
 
-def _floor_seen_beyond(depth, intr, mount, plane, x0, slope, sign, y0, y1, beyond=(0.08, 0.16, 0.24)) -> float:
+#: how far beyond a front (m) the floor is looked for beneath the structure: over 40 cm, so that
+#: leaves hanging from a bench's front down to the floor (hiding its first 15-20 cm) leave the floor
+#: beyond them in view, while a row's base a little behind a canopy's front ends it there
+FLOOR_BEYOND_M = (0.08, 0.16, 0.24, 0.32, 0.4)
+
+
+def _floor_seen_beyond(depth, intr, mount, plane, x0, slope, sign, y0, y1, beyond=FLOOR_BEYOND_M) -> float:
     """The share of floor points ``beyond`` metres outward of the floor line X = x0 + slope Y
     (between Y = y0 and y1) that the depth image sees as floor (its depth there is theirs)."""
     ys = np.linspace(y0, y1, 12)
@@ -373,7 +379,7 @@ FRONT_DEPTH_M = 0.6
 
 def overhead_lines(pts, intr, mount, plane, *, depth=None, level_m: float = 0.04, band_m: float = 0.04,
                    min_points: int = 20, min_span_m: float = 1.2, min_reach_m: float = 0.15,
-                   min_floor_seen: float = 0.8, min_front_share: float = FRONT_SHARE) -> list[tuple]:
+                   min_floor_seen: float = 0.5, min_front_share: float = FRONT_SHARE) -> list[tuple]:
     """The floor lines under the inner front of flat overhead structure, one per side at most
     (full-image coordinates), from :func:`overhead_points`.
 
@@ -385,7 +391,8 @@ def overhead_lines(pts, intr, mount, plane, *, depth=None, level_m: float = 0.04
     innermost (a low percentile, at least ``min_reach_m`` out) is the front, and the direction gathering the most points within
     ``band_m`` of it over ``min_span_m`` of Y is the structure's.  Refitted on the points along it
     (none may stand inward of it), holding ``min_front_share`` of all the points over the floor just
-    beyond it (a canopy's innermost leaves do not), with the floor seen running on beneath it, its floor
+    beyond it (a canopy's innermost leaves do not), with ``min_floor_seen`` of the floor points
+    FLOOR_BEYOND_M beyond it seen as floor (the floor runs on beneath a bench), its floor
     line is the proposal: (image line, (x0, slope, side sign)) of each; the verification decides."""
     X, Y, Z = pts
     if X.size < min_points:

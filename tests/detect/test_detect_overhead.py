@@ -78,6 +78,33 @@ def test_no_front_where_the_floor_does_not_run_on_beneath_it():
     assert P.overhead_lines(pts, CAL.color, MOUNT, PLANE, depth=wall) == []
 
 
+def _floor_depth(occluded):
+    """The depth image of the flat floor (PLANE) from MOUNT, with ``occluded(X)`` (the floor's
+    lateral X per pixel) seen through something nearer (at 60 % of the floor's depth)."""
+    from kinect_nav.detect.candidates import height_factor, world_factors
+    with np.errstate(divide="ignore", invalid="ignore"):
+        depth = np.float32(-MOUNT.height_m) / height_factor(CAL.color, MOUNT)
+    floor = np.isfinite(depth) & (depth > 0) & (depth < 8.0)
+    depth[~floor] = 0.0
+    x = world_factors(CAL.color, MOUNT)[0] * depth
+    near = floor & occluded(x)
+    depth[near] *= np.float32(0.6)
+    return depth
+
+
+def test_leaves_hanging_from_a_bench_front_do_not_hide_the_floor_running_on_beneath_it():
+    # a bench whose front is X = 0.45: leaves hang from it down to the floor over its first 20 cm,
+    # the floor runs on beneath the rest of the top (seen 24-40 cm beyond the front)
+    pts = _bench(0.45, 0.0, 1.0)
+    hanging = _floor_depth(lambda x: (x > 0.45) & (x < 0.65))
+    fronts = [f for _, f in P.overhead_lines(pts, CAL.color, MOUNT, PLANE, depth=hanging)]
+    assert len(fronts) == 1 and fronts[0][0] == pytest.approx(0.45, abs=0.02)
+    # leaves leaning over the path from a row whose base (a face) starts 20 cm beyond their front:
+    # the floor ends there, so the line is no bench's front
+    base = _floor_depth(lambda x: x > 0.65)
+    assert P.overhead_lines(pts, CAL.color, MOUNT, PLANE, depth=base) == []
+
+
 def test_an_edge_under_a_front_is_one_that_runs_within_the_match_of_it():
     def edge(x0, slope):
         return FloorEdge(None, "test", x0, slope, 1.0, 4.0, (1.0, 1.0), 20, 0.5)

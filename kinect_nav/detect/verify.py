@@ -931,6 +931,10 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     marks = []
     for o, _, _, _ in inners:
         rel = bounds[(id(left), id(right), id(o))][1]
+        # read as at an edge (_beyond_relation): a shadow-like step across a straight, unbroken
+        # line is a boundary of materials (a dark cover inside a pair that reaches the rows beyond it)
+        if rel == "shadow" and o.canny >= STRAIGHT_STEP_CANNY:
+            rel = "different"
         if rel == "different":
             inner = min(inner, 0.3)
         elif rel == "same":

@@ -300,6 +300,22 @@ def test_a_shadow_like_step_across_a_straight_unbroken_edge_is_another_material(
     assert broken is not None and max(broken.terms["outside"]) <= 0.15
 
 
+def test_a_straight_shadow_like_step_inside_a_pair_is_a_boundary_of_materials_too():
+    """The same black cover (53 % of the path's brightness) read from inside a wider pair, whose
+    left edge is the cover's outer side (the rows stand there): the path's edge runs inside it.
+    Its step read as a shadow's, so the inner-line rule let the wider pair be (a rival that took
+    the true pair's margin: a foil row in diffuse light, not steered by).  Read as at an edge, a
+    straight unbroken step is a boundary of materials, and the pair holding it is not one floor;
+    along a ragged line (an image edge on 70 % of it) it is still a shadow's."""
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
+    maps, _ = _maps(SimpleScene(width_m=0.8, foil_m=0.4, floor_rgb=(150, 150, 150), noise=0.0,
+                                foil_rgb=(80, 80, 80)))
+    straight = score_pair(_edge(0.8), _edge(-0.4), maps, [_edge(0.4)], **kw)
+    assert straight is not None and straight.terms["inner_line"] == 0.3
+    ragged = score_pair(_edge(0.8), _edge(-0.4), maps, [dataclasses.replace(_edge(0.4), canny=0.7)], **kw)
+    assert ragged is not None and ragged.terms["inner_line"] == 1.0
+
+
 def test_the_sunlit_path_beyond_a_shadows_edge_is_no_evidence_of_an_edge():
     """Hard sun: the path's right part (X < -0.1 m) in sun, clipped white, its left part in a row's
     shade.  The shadow's edge is a line on the path; beyond it the clipped path has lost its

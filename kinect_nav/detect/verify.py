@@ -628,7 +628,8 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
     cin = col[inside]
     st_in = _stats(cin)
     ref = st_in[4:]    # the inside's median colour (and texture)
-    material = MaterialReads(col, inside, ref, same_material(col, ref) & inside)
+    material = MaterialReads(col, inside, ref, same_material(col, ref) & inside,
+                             inside & _flat_plants(col, dv, h))
     uniform = _one_material(material)
     # outside, each side: height, appearance or overhead structure differ from the corridor (every
     # set is read in one _read, so all have the texture column or none has)
@@ -648,9 +649,16 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
             stands = max(stands, float(oo.sum()) / float(so.sum()))
         if fronts and _under_front(edge, sign, geo.y_lo, geo.y_hi, fronts):
             stands = 1.0      # a bench's top stands over the floor beyond it
+        # the share of plant matter lying on the floor among the samples whose depth is read there
+        seen_out = dvo & ins
+        flat_out = float(np.mean(_flat_plants(colo, dvo, ho)[seen_out])) if seen_out.sum() >= 4 else 0.0
         colo = colo[ins]
         ev = _EVIDENCE[_beyond_relation(st_in, _stats(colo), texture, trend, sign,
                                         straight=edge.canny >= STRAIGHT_STEP_CANNY)]
+        # plant matter lying on the floor beyond the line, with nothing standing there (moss along
+        # the path's side): clutter on the corridor's floor, not where it ends
+        if stands < 0.1 and flat_out >= FLAT_PLANTS_SHARE:
+            ev = min(ev, SHADOW_EVIDENCE)
         # farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
         # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow); read as
         # at the edge (_edge_relation): a floor brighter there is another material, not the path's
@@ -741,6 +749,7 @@ class MaterialReads:
     inside: np.ndarray
     ref: np.ndarray
     same: np.ndarray
+    flat_plants: Optional[np.ndarray] = None   # plant matter lying on the floor (moss), in view
 
     @functools.cached_property
     def strips_alike(self) -> float:
@@ -770,6 +779,8 @@ def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -
     same = m.same
     if beside_marks is not None and beside_marks.any():
         same = np.where(beside_marks, same_material(m.col[:, :3], m.ref[:3]) & m.inside, same)
+    if m.flat_plants is not None:
+        same = same | m.flat_plants
     ins = m.inside.reshape(-1, _FRAC.size)
     same = same.reshape(ins.shape)
     n_in = ins.sum(axis=0)
@@ -854,6 +865,21 @@ GREEN_EXCESS = 0.06
 
 #: plant samples along a strip in a run no longer than this (of its 8) are scattered on the path
 SCATTERED_RUN = 2
+
+#: plant matter within this of the floor's height (m) lies on the floor (moss); a row's leaves
+#: leaning in, seedlings in their trays and low crops stand higher
+FLAT_PLANTS_M = 0.03
+
+#: the floor beyond an edge is plant matter lying on it where this share of its samples is
+FLAT_PLANTS_SHARE = 0.6
+
+
+def _flat_plants(col: np.ndarray, dv: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """The samples (colour ``col``, depth-valid ``dv``, height ``h`` above the floor) of plant matter
+    lying on the floor: green (GREEN_EXCESS) and within FLAT_PLANTS_M of its height."""
+    c = col[:, :3].astype(np.float32)
+    green = (2.0 * c[:, 1] - c[:, 0] - c[:, 2]) > GREEN_EXCESS * (c.sum(axis=1) + 1.0)
+    return green & dv & (np.abs(h) <= np.float32(FLAT_PLANTS_M))
 
 
 def _beside_marks(marks: Sequence[FloorEdge], grid, maps: FloorMaps, floor_z: float, inside: np.ndarray):

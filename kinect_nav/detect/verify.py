@@ -628,8 +628,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
     cin = col[inside]
     st_in = _stats(cin)
     ref = st_in[4:]    # the inside's median colour (and texture)
-    material = MaterialReads(col, inside, ref, same_material(col, ref) & inside,
-                             inside & _flat_plants(col, dv, h))
+    material = MaterialReads(col, inside, ref, same_material(col, ref) & inside)
     uniform = _one_material(material)
     # outside, each side: height, appearance or overhead structure differ from the corridor (every
     # set is read in one _read, so all have the texture column or none has)
@@ -749,7 +748,6 @@ class MaterialReads:
     inside: np.ndarray
     ref: np.ndarray
     same: np.ndarray
-    flat_plants: Optional[np.ndarray] = None   # plant matter lying on the floor (moss), in view
 
     @functools.cached_property
     def strips_alike(self) -> float:
@@ -779,8 +777,6 @@ def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -
     same = m.same
     if beside_marks is not None and beside_marks.any():
         same = np.where(beside_marks, same_material(m.col[:, :3], m.ref[:3]) & m.inside, same)
-    if m.flat_plants is not None:
-        same = same | m.flat_plants
     ins = m.inside.reshape(-1, _FRAC.size)
     same = same.reshape(ins.shape)
     n_in = ins.sum(axis=0)

@@ -34,7 +34,7 @@ bench: $(STAMP) $(SUITE)/suite.json
 
 # accuracy protocol (docs/accuracy.md): the detector is tuned only on the named tuning seeds there;
 # it is reported on randomised suites whose seeds were drawn after the last detector change
-HELDOUT_SEEDS ?= 9091 9092 9093 9094 9095 9096
+HELDOUT_SEEDS ?= 9101 9102 9103 9104 9105 9106
 HELDOUT_N     ?= 30
 HELDOUT       := $(foreach s,$(HELDOUT_SEEDS),out/heldout/random-$(s))
 

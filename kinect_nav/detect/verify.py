@@ -784,8 +784,7 @@ def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -
     # the green samples of another appearance along a strip make no run longer than SCATTERED_RUN
     # (of the strip's samples in view, in order along the corridor), they are left out of its share;
     # a strip of plants along the corridor (a row's leaves leaning in, a verge) still empties it
-    c = m.col[:, :3].astype(np.float32)
-    green = (2.0 * c[:, 1] - c[:, 0] - c[:, 2]) > GREEN_EXCESS * (c.sum(axis=1) + 1.0)
+    green = _plant_green(m.col)
     plants = ins & ~same & green.reshape(ins.shape)
     if plants.any():
         run = np.zeros(_FRAC.size, np.int64)
@@ -873,9 +872,13 @@ FLAT_PLANTS_SHARE = 0.6
 def _flat_plants(col: np.ndarray, dv: np.ndarray, h: np.ndarray) -> np.ndarray:
     """The samples (colour ``col``, depth-valid ``dv``, height ``h`` above the floor) of plant matter
     lying on the floor: green (GREEN_EXCESS) and within FLAT_PLANTS_M of its height."""
+    return _plant_green(col) & dv & (np.abs(h) <= np.float32(FLAT_PLANTS_M))
+
+
+def _plant_green(col: np.ndarray) -> np.ndarray:
+    """The samples (N, 3 or more) of plant matter: green by more than GREEN_EXCESS of the brightness."""
     c = col[:, :3].astype(np.float32)
-    green = (2.0 * c[:, 1] - c[:, 0] - c[:, 2]) > GREEN_EXCESS * (c.sum(axis=1) + 1.0)
-    return green & dv & (np.abs(h) <= np.float32(FLAT_PLANTS_M))
+    return (2.0 * c[:, 1] - c[:, 0] - c[:, 2]) > GREEN_EXCESS * (c.sum(axis=1) + 1.0)
 
 
 def _beside_marks(marks: Sequence[FloorEdge], grid, maps: FloorMaps, floor_z: float, inside: np.ndarray):

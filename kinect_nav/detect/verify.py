@@ -359,6 +359,14 @@ SHADOW_EVIDENCE = 0.1
 #: unbroken boundary) is a boundary of materials: a plant row's shadow has a ragged border
 STRAIGHT_STEP_CANNY = 0.8
 
+def _straight_step(rel: str, canny: float) -> str:
+    """The straight-step rule, wherever a line's two sides are compared (at a pair's edge, and
+    across a line inside a pair): a shadow-like step ('shadow') across a line with an image edge
+    along STRAIGHT_STEP_CANNY of it (a straight, unbroken boundary) is a boundary of materials,
+    'different' (a dark cover beside or inside the path); a plant row's shadow has a ragged border."""
+    return "different" if rel == "shadow" and canny >= STRAIGHT_STEP_CANNY else rel
+
+
 #: what a step beyond an edge is worth where the sun clipped one side and not the other (see
 #: :func:`_relation`): no evidence that the floor ends there, as little as a cast shadow's.  Worth
 #: half an edge (as a side out of view is) until the tuning sets showed that 15 of the 37 detected
@@ -576,16 +584,18 @@ def _inner_strips(line: FloorEdge, yo_lo: float, yo_hi: float, k: int) -> tuple:
     return _strip(line, -sgn, yo_lo, yo_hi), _strip(line, sgn, yo_lo, yo_hi)
 
 
-def _inner_relation(far, near) -> Optional[str]:
-    """How the floor compares across an inner line (:func:`appearance_relation` of its two strips),
-    or None where either strip has fewer than 4 samples in view.  'different': a material boundary
-    (the inner-line rule); 'same': a mark on one floor (a paving joint, a seam, a painted line),
-    whose own contrast is in the texture of the samples beside it (:func:`_one_material`)."""
+def _inner_relation(far, near, canny: float) -> Optional[str]:
+    """How the floor compares across an inner line (:func:`appearance_relation` of its two strips,
+    read as at an edge, the straight-step rule with the line's ``canny`` share included), or None
+    where either strip has fewer than 4 samples in view.  'different': a material boundary (the
+    inner-line rule; a dark cover inside a pair that reaches the rows beyond it); 'same': a mark on
+    one floor (a paving joint, a seam, a painted line), whose own contrast is in the texture of the
+    samples beside it (:func:`_one_material`)."""
     a_in, c_in = far[0], far[3]
     a_out, c_out = near[0], near[3]
     if a_in.sum() < 4 or a_out.sum() < 4:
         return None
-    return appearance_relation(c_in[a_in], c_out[a_out], edge=True)
+    return _straight_step(appearance_relation(c_in[a_in], c_out[a_out], edge=True), canny)
 
 
 #: an edge within this of a front of flat structure over the floor (a bench's top, from depth:
@@ -648,15 +658,12 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
             stands = max(stands, float(oo.sum()) / float(so.sum()))
         if fronts and _under_front(edge, sign, geo.y_lo, geo.y_hi, fronts):
             stands = 1.0      # a bench's top stands over the floor beyond it
-        # the share of plant matter lying on the floor among the samples whose depth is read there
-        seen_out = dvo & ins
-        flat_out = float(np.mean(_flat_plants(colo, dvo, ho)[seen_out])) if seen_out.sum() >= 4 else 0.0
+        flat_plants = stands < 0.1 and _flat_plants_share(colo, dvo & ins, ho) >= FLAT_PLANTS_SHARE
         colo = colo[ins]
-        ev = _EVIDENCE[_beyond_relation(st_in, _stats(colo), texture, trend, sign,
-                                        straight=edge.canny >= STRAIGHT_STEP_CANNY)]
+        ev = _EVIDENCE[_beyond_relation(st_in, _stats(colo), texture, trend, sign, canny=edge.canny)]
         # plant matter lying on the floor beyond the line, with nothing standing there (moss along
         # the path's side): clutter on the corridor's floor, not where it ends
-        if stands < 0.1 and flat_out >= FLAT_PLANTS_SHARE:
+        if flat_plants:
             ev = min(ev, SHADOW_EVIDENCE)
         # farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
         # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow); read as
@@ -708,14 +715,13 @@ def _brightness_trend(col: np.ndarray, inside: np.ndarray):
 
 
 def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend, sign: float,
-                     straight: bool = False) -> str:
+                     canny: float = 0.0) -> str:
     """:func:`_edge_relation` of the corridor's floor and a strip beyond an edge (side ``sign``: +1
     left, -1 right), with the light's trend across the path read at the edge (``trend()``:
     :func:`_brightness_trend`, read only where needed).
 
-    ``straight``: the edge line has an image edge along STRAIGHT_STEP_CANNY of it.  A shadow-like
-    step across such a straight, unbroken boundary is a boundary of materials, 'different' (a dark
-    cover beside the path; a plant row's shadow has a ragged border).  A floor that reads 'same'
+    ``canny``: the share of the edge line with an image edge along it, for the straight-step rule
+    (:func:`_straight_step`; 0: not asked).  A floor that reads 'same'
     but is brighter than the path's own floor at the edge by BRIGHTER_BEYOND is another material: the trend, not the
     whole path's median, is what the path is there (white foil 3-13 % lighter than the concrete's
     median, beside concrete that its rows' shade darkens 11-13 % toward them).
@@ -725,9 +731,7 @@ def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend
     ends fell 14 % below the median there, and the path itself beyond a line on it read as another
     material (a bench row's brick path: a wrong steer 10 cm off).  The edge itself is the least it is
     carried; the 12 % rule covers the rest."""
-    rel = _edge_relation(st_in, st_out, texture)
-    if rel == "shadow" and straight:
-        return "different"
+    rel = _straight_step(_edge_relation(st_in, st_out, texture), canny)
     if rel != "same" or _saturated(st_out[4:7]):
         return rel
     fit = trend()
@@ -869,10 +873,13 @@ FLAT_PLANTS_M = 0.03
 FLAT_PLANTS_SHARE = 0.6
 
 
-def _flat_plants(col: np.ndarray, dv: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """The samples (colour ``col``, depth-valid ``dv``, height ``h`` above the floor) of plant matter
-    lying on the floor: green (GREEN_EXCESS) and within FLAT_PLANTS_M of its height."""
-    return _plant_green(col) & dv & (np.abs(h) <= np.float32(FLAT_PLANTS_M))
+def _flat_plants_share(col: np.ndarray, seen: np.ndarray, h: np.ndarray) -> float:
+    """The share of plant matter lying on the floor (green by GREEN_EXCESS, within FLAT_PLANTS_M of
+    its height) among the samples ``seen`` (in view, their depth read; colour ``col``, height ``h``
+    above the floor), or 0 with fewer than 4 of them."""
+    if int(seen.sum()) < 4:
+        return 0.0
+    return float(np.mean(_plant_green(col[seen]) & (np.abs(h[seen]) <= np.float32(FLAT_PLANTS_M))))
 
 
 def _plant_green(col: np.ndarray) -> np.ndarray:
@@ -944,7 +951,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
             pairs[key] = hit
             got_floor = got_floor[5:]
         for n, (o, _, _, _) in enumerate(new):
-            bounds[(id(left), id(right), id(o))] = (o, _inner_relation(got_floor[2 * n], got_floor[2 * n + 1]))
+            bounds[(id(left), id(right), id(o))] = (o, _inner_relation(got_floor[2 * n], got_floor[2 * n + 1], o.canny))
     terms = hit[2]
     if terms is None:
         return None
@@ -956,10 +963,6 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     marks = []
     for o, _, _, _ in inners:
         rel = bounds[(id(left), id(right), id(o))][1]
-        # read as at an edge (_beyond_relation): a shadow-like step across a straight, unbroken
-        # line is a boundary of materials (a dark cover inside a pair that reaches the rows beyond it)
-        if rel == "shadow" and o.canny >= STRAIGHT_STEP_CANNY:
-            rel = "different"
         if rel == "different":
             inner = min(inner, 0.3)
         elif rel == "same":

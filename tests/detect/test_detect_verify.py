@@ -319,7 +319,7 @@ def test_a_straight_shadow_like_step_inside_a_pair_is_a_boundary_of_materials_to
 def test_moss_lying_on_the_floor_beside_the_path_is_clutter_on_it_not_where_it_ends():
     """A strip of moss (plant green at the floor's height) 0.4 m wide along each side of a soil
     path, the rows standing beyond it.  Read as another material, it made the path's own margin
-    the corridor's edge: a pair 0.4-0.5 m too narrow (low green on the path, 14-21 cm off).  Plant
+    the corridor's edge: a pair 0.24-0.42 m too narrow (low green on the path, 12-21 cm off).  Plant
     matter lying on the floor with nothing standing there is clutter on the corridor's floor, and
     beyond an edge it is worth a shadow's evidence.  (Inside a pair it still empties its strip: a
     green cover at the floor's height beside a path cannot be told from moss by colour and height.)

@@ -87,6 +87,7 @@ class FloorEdge:
     n_depth: int              # depth-valid samples
     canny: float              # share of samples with a Canny pixel on the line
     pixels: Optional[tuple] = None   # (rows, cols) of the edge pixels the proposal carried
+    blind: bool = False       # no depth along it (the sun took it): on the floor taken as BLIND_ON
 
     @property
     def angle(self) -> float:
@@ -182,14 +183,31 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
     canny = canny_shares(maps, u, v - maps.r0, ok)
     Ymin = np.where(ok, Y, np.inf).min(axis=1)
     Ymax = np.where(ok, Y, -np.inf).max(axis=1)
+    blind = (n_depth < 4) & (canny >= BLIND_CANNY) & ((Ymax - Ymin) >= BLIND_SPAN_M)
     out = []
     for k, (line, source, pixels) in enumerate(proposals):
         if cnt[k] < 4:
             out.append(None)
             continue
+        onk = (BLIND_ON, BLIND_ON) if blind[k] else (float(on[0][k]), float(on[1][k]))
         out.append(FloorEdge(line, source, float(x0[k]), float(slope[k]), float(Ymin[k]), float(Ymax[k]),
-                             (float(on[0][k]), float(on[1][k])), int(n_depth[k]), float(canny[k]), pixels))
+                             onk, int(n_depth[k]), float(canny[k]), pixels, bool(blind[k])))
     return out
+
+
+#: a line with fewer than 4 depth readings (of its samples, at it or inward) is a *blind* edge
+#: where a Canny pixel lies on this share of it, over at least BLIND_SPAN_M of the floor: noon sun
+#: on a bright floor (white foil, a pale path) is beyond the Kinect's infrared, and the floor plane
+#: still holds there, so the image's long straight edge is taken as on the floor
+BLIND_CANNY = 0.8
+BLIND_SPAN_M = 1.5
+
+#: the on-floor share a blind edge is taken at: short of the 0.6 a measured line needs, so its
+#: pair's geometric bound is 0.625 of a measured pair's (a raised line along the corridor without
+#: depth, a sunlit bag's top edge, lies farther out on the floor than it is).  Tuning sets (15989
+#: random corridor frames, 3403 negative; before: 8545 detected, 157 wrong, 0 false): 0.6 gave
+#: 8649 / 154 (of the frames it added, 48 at 0.5-0.6 with 5 wrong), 0.5 gave 8613 / 150, 0 false
+BLIND_ON = 0.5
 
 
 def _canny_near(maps: FloorMaps, tol: int = 2) -> np.ndarray:
@@ -524,9 +542,12 @@ class PairGeometry:
 def pair_geometry(left: FloorEdge, right: FloorEdge, *, width_range: tuple, max_angle_deg: float,
                   min_on_floor: float = 0.6) -> Optional[PairGeometry]:
     """The geometric tests of a left/right pair (no image read), or None where it is impossible:
-    both edges on the floor as that side's edge, at least 0.6 m of span, near-parallel, the
-    width in range, and the floor point under the sensor between the edges."""
-    if left.on_floor[0] < min_on_floor or right.on_floor[1] < min_on_floor:
+    both edges on the floor as that side's edge (a blind edge, BLIND_ON, only beside a measured
+    one), at least 0.6 m of span, near-parallel, the width in range, and the floor point under
+    the sensor between the edges."""
+    if left.blind and right.blind:
+        return None
+    if (left.on_floor[0] < min_on_floor and not left.blind) or (right.on_floor[1] < min_on_floor and not right.blind):
         return None
     # the corridor is verified over the union of the two lines' spans: on a plane their
     # extrapolation is exact, and the near part, where the robot drives next, must hold too (a
@@ -982,8 +1003,9 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
 
 def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tuple, max_angle_deg: float,
                 block_height_m: float, min_on_floor: float):
-    """The best-scoring (left, right, PairScore) among all pairs of ``edges``, or None."""
-    usable = [e for e in edges if max(e.on_floor) >= min_on_floor and e.n_depth >= 4]
+    """The best-scoring (left, right, PairScore) among all pairs of ``edges``, or None: the edges
+    on the floor as either side's edge with 4 depth readings or more, and the blind ones."""
+    usable = [e for e in edges if (max(e.on_floor) >= min_on_floor and e.n_depth >= 4) or e.blind]
     geos = []
     for i, a in enumerate(usable):
         for b in usable[i + 1:]:

@@ -562,3 +562,38 @@ def test_a_floor_of_patches_is_one_floor_short_of_full_evidence():
     verge = score_pair(left, right, _paint_floor(maps, [(0.0, y) for y in np.linspace(1.0, 4.0, 60)],
                                                  (70, 120, 50), 0.05), [], **kw)
     assert verge.terms["uniform"] <= 0.15
+
+
+def _washed_out(scene, x_below):
+    """The scene's frame with the depth gone on the floor where its X (paper frame) is below
+    ``x_below``: noon sun on a bright floor, beyond the Kinect's infrared (the rows keep theirs)."""
+    rgb, depth, truth = render(scene, CAL.color, Mount())
+    from kinect_nav.geometry import world_heights
+    h = world_heights(depth, CAL.color, Mount()) + np.float32(Mount().height_m)
+    u = np.arange(depth.shape[1])[None, :].astype(np.float64)
+    X = (CAL.color.cx - u) * depth / CAL.color.fx
+    depth = np.where((depth > 0) & (X < x_below) & (np.abs(h) < 0.02), 0.0, depth).astype(np.float32)
+    return rgb, depth, truth
+
+
+def test_an_edge_where_the_sun_took_the_depth_is_still_an_edge_beside_one_the_depth_verifies():
+    """Noon sun: a soil path between white foil strips, its right half and the foil beyond it
+    without depth.  An edge line with no depth along it was not usable at all, so the corridor was
+    not found (15 frames of round 34's noon depth loss, the true edges proposed).  The floor plane
+    still holds where the depth is gone: such a line, long and straight in the image, is taken as on
+    the floor at a lower share (BLIND_ON), beside a partner the depth verifies; two such lines are
+    never a corridor."""
+    cfg = load_config(None, [])
+    scene = SimpleScene(width_m=0.8, foil_m=0.4, floor_rgb=(170, 140, 100), offset_m=0.05, heading_rad=0.05)
+    rgb, depth, truth = _washed_out(scene, 0.0)
+    det = Detector(cfg.detect, CAL, WIDTHS).detect(rgb, depth, debug=True)
+    est = Steering(cfg.steering, CAL).measure(det)
+    assert est.detected, est.reason
+    assert abs(math.degrees(est.heading_rad - scene.heading_rad)) < 1.0
+    assert abs(est.offset_m - scene.offset_m) < 0.03
+    assert est.width_m == pytest.approx(0.8, abs=0.05)
+    assert det.score < 0.9              # less is known of the blind edge: BLIND_ON < 0.8 lowers the bound
+    # the depth gone on the whole floor: both edges blind, no corridor
+    rgb, depth, _ = _washed_out(scene, 10.0)
+    det = Detector(cfg.detect, CAL, WIDTHS).detect(rgb, depth, debug=True)
+    assert not Steering(cfg.steering, CAL).measure(det).detected

@@ -183,7 +183,7 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
     canny = canny_shares(maps, u, v - maps.r0, ok)
     Ymin = np.where(ok, Y, np.inf).min(axis=1)
     Ymax = np.where(ok, Y, -np.inf).max(axis=1)
-    blind = (n_depth < 4) & (canny >= BLIND_CANNY) & ((Ymax - Ymin) >= BLIND_SPAN_M)
+    blind = (n_depth < MIN_LINE_DEPTH) & (canny >= BLIND_CANNY) & ((Ymax - Ymin) >= BLIND_SPAN_M)
     out = []
     for k, (line, source, pixels) in enumerate(proposals):
         if cnt[k] < 4:
@@ -195,10 +195,14 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
     return out
 
 
-#: a line with fewer than 4 depth readings (of its samples, at it or inward) is a *blind* edge
-#: where a Canny pixel lies on this share of it, over at least BLIND_SPAN_M of the floor: noon sun
-#: on a bright floor (white foil, a pale path) is beyond the Kinect's infrared, and the floor plane
-#: still holds there, so the image's long straight edge is taken as on the floor
+#: a line's on-floor share is its measure where at least this many of its samples (at it or
+#: inward) have a depth reading
+MIN_LINE_DEPTH = 4
+
+#: a line with fewer depth readings is a *blind* edge where a Canny pixel lies on this share of it,
+#: over at least BLIND_SPAN_M of the floor: noon sun on a bright floor (white foil, a pale path) is
+#: beyond the Kinect's infrared, and the floor plane still holds there, so the image's long
+#: straight edge is taken as on the floor
 BLIND_CANNY = 0.8
 BLIND_SPAN_M = 1.5
 
@@ -1004,8 +1008,8 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
 def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tuple, max_angle_deg: float,
                 block_height_m: float, min_on_floor: float):
     """The best-scoring (left, right, PairScore) among all pairs of ``edges``, or None: the edges
-    on the floor as either side's edge with 4 depth readings or more, and the blind ones."""
-    usable = [e for e in edges if (max(e.on_floor) >= min_on_floor and e.n_depth >= 4) or e.blind]
+    on the floor as either side's edge with MIN_LINE_DEPTH depth readings or more, and the blind ones."""
+    usable = [e for e in edges if (max(e.on_floor) >= min_on_floor and e.n_depth >= MIN_LINE_DEPTH) or e.blind]
     geos = []
     for i, a in enumerate(usable):
         for b in usable[i + 1:]:

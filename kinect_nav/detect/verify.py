@@ -543,15 +543,20 @@ class PairGeometry:
     bound: float          # the product of the geometric terms: an upper bound of the pair's score
 
 
+def _on_floor_as(e: FloorEdge, side: int, min_on_floor: float) -> bool:
+    """Whether the floor reaches ``e`` as a pair's left (``side`` 0) or right (1) edge: along
+    ``min_on_floor`` of its depth readings, of which it has MIN_LINE_DEPTH or more, or a blind edge
+    (taken as on the floor, its ``on_floor`` BLIND_ON being what the pair's bound counts)."""
+    return e.blind or (e.n_depth >= MIN_LINE_DEPTH and e.on_floor[side] >= min_on_floor)
+
+
 def pair_geometry(left: FloorEdge, right: FloorEdge, *, width_range: tuple, max_angle_deg: float,
                   min_on_floor: float = 0.6) -> Optional[PairGeometry]:
     """The geometric tests of a left/right pair (no image read), or None where it is impossible:
     both edges on the floor as that side's edge (a blind edge, BLIND_ON, only beside a measured
     one), at least 0.6 m of span, near-parallel, the width in range, and the floor point under
     the sensor between the edges."""
-    if left.blind and right.blind:
-        return None
-    if (left.on_floor[0] < min_on_floor and not left.blind) or (right.on_floor[1] < min_on_floor and not right.blind):
+    if (left.blind and right.blind) or not (_on_floor_as(left, 0, min_on_floor) and _on_floor_as(right, 1, min_on_floor)):
         return None
     # the corridor is verified over the union of the two lines' spans: on a plane their
     # extrapolation is exact, and the near part, where the robot drives next, must hold too (a
@@ -1007,9 +1012,9 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
 
 def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tuple, max_angle_deg: float,
                 block_height_m: float, min_on_floor: float):
-    """The best-scoring (left, right, PairScore) among all pairs of ``edges``, or None: the edges
-    on the floor as either side's edge with MIN_LINE_DEPTH depth readings or more, and the blind ones."""
-    usable = [e for e in edges if (max(e.on_floor) >= min_on_floor and e.n_depth >= MIN_LINE_DEPTH) or e.blind]
+    """The best-scoring (left, right, PairScore) among all pairs of ``edges`` on the floor as either
+    side's edge (:func:`_on_floor_as`), or None."""
+    usable = [e for e in edges if _on_floor_as(e, 0, min_on_floor) or _on_floor_as(e, 1, min_on_floor)]
     geos = []
     for i, a in enumerate(usable):
         for b in usable[i + 1:]:

@@ -592,7 +592,11 @@ def test_an_edge_where_the_sun_took_the_depth_is_still_an_edge_beside_one_the_de
     assert abs(math.degrees(est.heading_rad - scene.heading_rad)) < 1.0
     assert abs(est.offset_m - scene.offset_m) < 0.03
     assert est.width_m == pytest.approx(0.8, abs=0.05)
-    assert det.score < 0.9              # less is known of the blind edge: BLIND_ON < 0.8 lowers the bound
+    # less is known of a blind edge than of one the depth verifies: the same pair, its depth all
+    # there, scores higher (BLIND_ON 0.5 gives 0.49 against 0.99; at 0.8 the bound would not drop)
+    rgb_d, depth_d, _ = _washed_out(scene, -10.0)
+    measured = Detector(cfg.detect, CAL, WIDTHS).detect(rgb_d, depth_d, debug=True)
+    assert det.score <= 0.7 * measured.score
     # the depth gone on the whole floor: both edges blind, no corridor
     rgb, depth, _ = _washed_out(scene, 10.0)
     det = Detector(cfg.detect, CAL, WIDTHS).detect(rgb, depth, debug=True)

@@ -642,8 +642,70 @@ def _under_front(edge: FloorEdge, sign: float, y_lo: float, y_hi: float, fronts)
     return False
 
 
+#: the heights (m above the floor) of a low object's top beyond an edge: a tray of seedlings (5 cm,
+#: its seedlings 3 cm more), a row's low base (a slab 7.5 cm, a bag 11 cm, a raised bed 12 cm)
+LOW_TOP_M = (0.03, 0.15)
+
+#: a low object's top is flat: its height climbs by at most this per metre away from the line
+LOW_TOP_SLOPE = 0.25
+
+#: beyond an edge on a low object, a row stands this high (m above the floor, the heights probed)
+#: within ROW_REACH_M (m beyond the edge): the crop on its base; a tray on the path has none
+ROW_PROBE_M = (0.2, 0.35)
+ROW_REACH_M = (0.05, 0.25)
+
+#: the share of the probed points in view with a surface at or in front of them that is a row
+ROW_STANDS = 0.25
+
+
+def _low_top(ins: np.ndarray, dv: np.ndarray, h: np.ndarray) -> bool:
+    """Whether what stands just beyond an edge (the OUTSIDE_M strip's samples ``ins``, depth-valid
+    ``dv``, height ``h``, 4 across per row along the edge) is the top of a low object: a third of
+    its valid samples (4 at least) stand above the floor, nearly all of those on a flat top LOW_TOP_M
+    high."""
+    seen = dv & ins
+    n = int(seen.sum())
+    if n < 4:
+        return False
+    up = seen & (h > np.float32(LOW_TOP_M[0]))
+    top = h[up]
+    if top.size < max(4, n / 3) or int(np.sum(top > np.float32(LOW_TOP_M[1]))) > 0.1 * top.size:
+        return False
+    # a top is flat: heights that climb away from the line are a face seen aslant, or depth noise
+    d = np.tile(linspace(OUTSIDE_M[0], OUTSIDE_M[1], 4), h.size // 4)[up]
+    dd = d - d.mean()
+    den = float(np.dot(dd, dd))
+    return den <= 0.0 or float(np.dot(dd, top - top.mean())) / den <= LOW_TOP_SLOPE
+
+
+def row_beyond(maps: "FloorMaps", edge: FloorEdge, sign: float, y_lo: float, y_hi: float, floor_z: float):
+    """The share of points ROW_PROBE_M above the floor ROW_REACH_M beyond ``edge`` (side ``sign``)
+    with a surface at or in front of them (the depth reading no farther than the point), among those
+    in view with a reading; None where fewer than 8 are."""
+    if maps.depth is None:
+        return None
+    ys = linspace(y_lo, y_hi, 8)
+    d = linspace(ROW_REACH_M[0], ROW_REACH_M[1], 4)
+    X = (edge.x_at(ys)[:, None] + sign * d[None, :]).ravel()
+    Y = np.repeat(ys[:, None], d.size, axis=1).ravel()
+    n_z = len(ROW_PROBE_M)
+    pts = np.stack([np.tile(X, n_z), np.tile(Y, n_z), np.repeat(np.array(ROW_PROBE_M) + floor_z, X.size)], axis=1)
+    u, v, zc = world_to_pixel(pts, maps.intr, maps.mount)
+    hh, ww = maps.depth.shape
+    fin = np.isfinite(u) & np.isfinite(v)
+    r = np.rint(np.where(fin, v, -1.0)).astype(np.intp)
+    c = np.rint(np.where(fin, u, -1.0)).astype(np.intp)
+    in_view = fin & (r >= 0) & (r < hh) & (c >= 0) & (c < ww) & (zc > 0)
+    got = gather(maps.depth, np.minimum(np.maximum(r, 0), hh - 1) * ww + np.minimum(np.maximum(c, 0), ww - 1))
+    seen = in_view & (got > 0)
+    n = int(seen.sum())
+    if n < 8:
+        return None
+    return float(np.sum(seen & (got <= zc + 0.06 + 0.03 * zc))) / n
+
+
 def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: float, block_height_m: float,
-                reads, fronts=None) -> Optional[tuple]:
+                reads, fronts=None, row_probe=None) -> Optional[tuple]:
     """(in_floor, overhead, uniform, outside, material) of a pair from its reads (see
     :func:`score_pair`; ``material``: the :class:`MaterialReads` its uniform came from, read again
     where marks on the floor lie inside the pair), or None where too little of the inside is in view."""
@@ -689,6 +751,15 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         if fronts and _under_front(edge, sign, geo.y_lo, geo.y_hi, fronts):
             stands = 1.0      # a bench's top stands over the floor beyond it
         flat_plants = stands < 0.1 and _flat_plants_share(colo, dvo & ins, ho) >= FLAT_PLANTS_SHARE
+        # the top of a low object beyond the line with no crop standing on it or near (a tray of
+        # seedlings on the path along a row): a thing lying on the corridor, not where it ends; what
+        # the strip showed is the object's top, and the floor beside its foot (blurred with it), not
+        # the floor beyond: no evidence either way
+        if row_probe is not None and _low_top(ins, dvo, ho):
+            row = row_probe(edge, sign)
+            if row is not None and row < ROW_STANDS:
+                outside.append(UNCLEAR_EVIDENCE)
+                continue
         colo = colo[ins]
         ev = _EVIDENCE[_beyond_relation(st_in, _stats(colo), texture, trend, sign, canny=edge.canny)]
         # plant matter lying on the floor beyond the line, with nothing standing there (moss along
@@ -976,8 +1047,9 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     if floor_sets:
         got_floor, got_over = _read(maps, floor_sets, over_sets, floor_z)
         if hit is None:
+            probe = lambda e, sign: row_beyond(maps, e, sign, y_lo, y_hi, floor_z)  # noqa: E731
             hit = (left, right, _pair_terms(left, right, geo, floor_z, block_height_m,
-                                            (got_floor[:5], got_over), fronts=maps.fronts), grid)
+                                            (got_floor[:5], got_over), fronts=maps.fronts, row_probe=probe), grid)
             pairs[key] = hit
             got_floor = got_floor[5:]
         for n, (o, _, _, _) in enumerate(new):

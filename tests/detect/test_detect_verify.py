@@ -12,7 +12,7 @@ from kinect_nav.detect.bridge import ImageLine
 from kinect_nav.detect.simple_scene import SimpleScene, render
 from kinect_nav.detect.verify import (MIXED_FLOOR_CAP, FloorEdge, FloorMaps, MaterialReads, _one_material, _strips_alike,
                                       appearance_relation, choose_pair, effective_mount, floor_edge, local_texture,
-                                      mount_drift, rival_margin, same_material, score_pair)
+                                      mount_drift, rival_margin, same_material, score_pair, UNCLEAR_EVIDENCE)
 from kinect_nav.evaluate import edge_match_counts
 from kinect_nav.geometry import Mount, pixels_to_floor, world_to_pixel
 from kinect_nav.recordings import default_calibration
@@ -601,3 +601,38 @@ def test_an_edge_where_the_sun_took_the_depth_is_still_an_edge_beside_one_the_de
     rgb, depth, _ = _washed_out(scene, 10.0)
     det = Detector(cfg.detect, CAL, WIDTHS).detect(rgb, depth, debug=True)
     assert not Steering(cfg.steering, CAL).measure(det).detected
+
+
+def _low_top(maps, depth, x_lo, x_hi, top_m, rgb):
+    """``maps`` (with ``depth``) and a low flat object on the floor from X = ``x_lo`` to ``x_hi``,
+    1-4.5 m ahead: its top ``top_m`` above the floor in the height map, its colour ``rgb``."""
+    h, w = maps.colour.shape[:2]
+    v, u = np.mgrid[0:h, 0:w]
+    X, Y, ok = pixels_to_floor(u.astype(np.float64), v.astype(np.float64), CAL.color, Mount())
+    on = ok & (X >= x_lo) & (X <= x_hi) & (Y >= 1.0) & (Y <= 4.5) & maps.valid
+    height, colour = maps.height.copy(), maps.colour.copy()
+    height[on] = np.float32(top_m)
+    colour[on] = rgb
+    return dataclasses.replace(maps, height=height, colour=colour, depth=depth)
+
+
+def test_a_tray_lying_on_the_path_along_a_row_is_not_where_the_corridor_ends():
+    """Seedling trays (5 cm high, 0.4 m across) on the path along a row: beyond the tray's inner
+    side something stands and looks different, as beyond a row's foot, so the pair on the tray's
+    side was the corridor, 15-35 cm narrow (round 36's tuning sets: 18 of 26 wrong steers in low
+    green).  A row's low base (a bag, a slab) carries its crop; nothing stands 20-35 cm high within
+    25 cm beyond a tray's side.  That side is no evidence either way; a bag's is still an edge."""
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
+    base, depth = _maps(SimpleScene(width_m=1.5, floor_rgb=(150, 150, 150), noise=0.0))   # rows at +-0.75 m
+    tray = _low_top(base, depth, 0.30, 0.70, 0.05, (10, 10, 12))
+    on_tray = score_pair(_edge(0.30), _edge(-0.75), tray, [], **kw)
+    assert on_tray is not None and on_tray.terms["outside"][0] <= UNCLEAR_EVIDENCE
+    assert on_tray.score < 0.5
+    # the same object without its depth map (nothing to probe for a crop): read as before
+    blind = score_pair(_edge(0.30), _edge(-0.75), dataclasses.replace(tray, depth=None), [], **kw)
+    assert blind is not None and blind.terms["outside"][0] >= 0.9
+    # a bag 8 cm high and 15 cm deep at a row's foot: its crop (the row) stands just beyond it
+    rows, depth = _maps(SimpleScene(width_m=0.9, floor_rgb=(150, 150, 150), noise=0.0))   # rows at +-0.45 m
+    bag = _low_top(rows, depth, 0.30, 0.45, 0.08, (10, 10, 12))
+    at_bag = score_pair(_edge(0.30), _edge(-0.45), bag, [], **kw)
+    assert at_bag is not None and at_bag.terms["outside"][0] >= 0.9 and at_bag.score > 0.5

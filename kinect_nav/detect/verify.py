@@ -1007,6 +1007,19 @@ def _beside_marks(marks: Sequence[FloorEdge], grid, maps: FloorMaps, floor_z: fl
     return near & inside
 
 
+#: the proposal source of the floor-height region's side boundaries (``stages.verify``)
+HEIGHT_STEP = "height_step"
+
+#: what a pair with an edge from the floor-height region's boundary keeps of its score.  That
+#: boundary is where the floor the depth sees ends: at a step, but as often where the sun took the
+#: depth (a shaded half of the path beside its sunlit half) or where leaves hide the floor.  The
+#: reduced grid places it only to a cell.  On the tuning sets (round 18), the frames steered by
+#: such a pair were wrong in 10 of 55 (18 %), those steered by the others in 48 of 3853 (1.2 %);
+#: at 0.6 that gave 19 frames steered right fewer and 8 wrong steers fewer (0.8: 20 and 6; 0,
+#: never verified: 6 and 6)
+HEIGHT_STEP_TRUST = 0.6
+
+
 def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Sequence[FloorEdge], *,
                width_range: tuple, max_angle_deg: float, block_height_m: float,
                min_on_floor: float = 0.6, geometry: Optional[PairGeometry] = None) -> Optional[PairScore]:
@@ -1076,6 +1089,8 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
             marked[mkey] = _one_material(material, _beside_marks(marks, hit[3], maps, floor_z, material.inside))
         uniform = marked[mkey]
     score = geo.bound * in_floor * min(1.0, uniform / UNIFORM_FULL) * out_term * inner
+    if left.source == HEIGHT_STEP or right.source == HEIGHT_STEP:
+        score *= HEIGHT_STEP_TRUST
     terms = {"geometry": round(geo.bound, 3), "inside_floor": round(in_floor, 3), "overhead": round(overhead, 3), "uniform": round(uniform, 3),
              "outside": [round(x, 3) for x in outside], "inner_line": inner, "width_m": round(width, 3),
              "angle_deg": round(dangle, 2)}

@@ -12,7 +12,8 @@ from kinect_nav.detect.bridge import ImageLine
 from kinect_nav.detect.simple_scene import SimpleScene, render
 from kinect_nav.detect.verify import (MIXED_FLOOR_CAP, FloorEdge, FloorMaps, MaterialReads, _one_material, _strips_alike,
                                       appearance_relation, choose_pair, effective_mount, floor_edge, local_texture,
-                                      mount_drift, rival_margin, same_material, score_pair, UNCLEAR_EVIDENCE)
+                                      mount_drift, rival_margin, same_material, score_pair, UNCLEAR_EVIDENCE,
+                                      HEIGHT_STEP, HEIGHT_STEP_TRUST)
 from kinect_nav.evaluate import edge_match_counts
 from kinect_nav.geometry import Mount, pixels_to_floor, world_to_pixel
 from kinect_nav.recordings import default_calibration
@@ -636,3 +637,17 @@ def test_a_tray_lying_on_the_path_along_a_row_is_not_where_the_corridor_ends():
     bag = _low_top(rows, depth, 0.30, 0.45, 0.08, (10, 10, 12))
     at_bag = score_pair(_edge(0.30), _edge(-0.45), bag, [], **kw)
     assert at_bag is not None and at_bag.terms["outside"][0] >= 0.9 and at_bag.score > 0.5
+
+
+def test_a_pair_on_the_floor_region_boundary_keeps_less_of_its_score():
+    """The floor-height region's side boundary is where the floor the depth sees ends: at a step,
+    or where the sun took the depth, or under leaves. Pairs with such an edge steered wrongly in 18 %
+    of the tuning sets' frames against 1.2 % for the rest, so such a pair keeps HEIGHT_STEP_TRUST of
+    its score; the same lines from another source keep all of it."""
+    maps, _ = _maps()
+    kw = dict(width_range=WIDTHS, max_angle_deg=5.0, block_height_m=0.05)
+    measured = score_pair(_edge(0.45), _edge(-0.45), maps, [], **kw)
+    maps, _ = _maps()
+    step = score_pair(dataclasses.replace(_edge(0.45), source=HEIGHT_STEP), _edge(-0.45), maps, [], **kw)
+    assert measured is not None and step is not None and measured.score > 0.5
+    assert step.score == pytest.approx(HEIGHT_STEP_TRUST * measured.score)

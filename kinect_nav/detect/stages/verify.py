@@ -30,8 +30,8 @@ from kinect_nav.detect.proposals import (boundary_lines, floor_segments, materia
                                         parallel_lines)
 from kinect_nav.detect.edges import canny_on_line
 from kinect_nav.detect.state import EMPTY, FrameState
-from kinect_nav.detect.verify import (FloorMaps, choose_pair, effective_mount, floor_edges, local_texture,
-                                      mount_drift, same_floor_line, score_pair)
+from kinect_nav.detect.verify import (HEIGHT_STEP, FloorMaps, choose_pair, effective_mount, floor_edges,
+                                      local_texture, mount_drift, same_floor_line, score_pair)
 from kinect_nav.geometry import horizon_row
 
 
@@ -209,7 +209,7 @@ class Verify:
                 fl = fit_line(fr_, fc_, threshold=cfg.bridge_tolerance_px, iterations=24, max_points=200)
                 if fl is not None and fl.n_inliers >= 0.4 * fr_.size:
                     props.append((fl, "foot", None))
-        props += [(line, "height_step", None) for line in boundary_lines(st.cand, g.s, g.r0)]
+        props += [(line, HEIGHT_STEP, None) for line in boundary_lines(st.cand, g.s, g.r0)]
         props += [(line, "overhead", None) for line in under_fronts]
         return props
 

@@ -34,7 +34,7 @@ bench: $(STAMP) $(SUITE)/suite.json
 
 # accuracy protocol (docs/accuracy.md): the detector is tuned only on the named tuning seeds there;
 # it is reported on randomised suites whose seeds were drawn after the last detector change
-HELDOUT_SEEDS ?= 9121 9122 9123 9124 9125 9126
+HELDOUT_SEEDS ?= 9131 9132 9133 9134 9135 9136
 HELDOUT_N     ?= 30
 HELDOUT       := $(foreach s,$(HELDOUT_SEEDS),out/heldout/random-$(s))
 

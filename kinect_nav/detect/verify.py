@@ -464,14 +464,21 @@ def depth_agrees(depth: np.ndarray, u: np.ndarray, v: np.ndarray, zc: np.ndarray
     pixels (u, v) with camera depth ``zc`` (from :func:`~kinect_nav.geometry.world_to_pixel`),
     (in view: in the image and in front of the camera; seen: in view with a reading there; agrees:
     seen, the reading within ``tol_m`` + 3 % of the point's depth)."""
+    in_view, d = depth_at(depth, u, v, zc)
+    seen = in_view & (d > 0)
+    return in_view, seen, seen & (np.abs(d - zc) <= tol_m + 0.03 * zc)
+
+
+def depth_at(depth: np.ndarray, u: np.ndarray, v: np.ndarray, zc: np.ndarray):
+    """(in view, reading) of the full-resolution ``depth`` at pixels (u, v) of points with camera
+    depth ``zc``: in view where the pixel is in the image and the point in front of the camera (the
+    reading is that of the nearest pixel, clamped to the image elsewhere)."""
     hh, ww = depth.shape
     fin = np.isfinite(u) & np.isfinite(v)
     r = np.rint(np.where(fin, v, -1.0)).astype(np.intp)
     c = np.rint(np.where(fin, u, -1.0)).astype(np.intp)
     in_view = fin & (r >= 0) & (r < hh) & (c >= 0) & (c < ww) & (zc > 0)
-    d = gather(depth, np.minimum(np.maximum(r, 0), hh - 1) * ww + np.minimum(np.maximum(c, 0), ww - 1))
-    seen = in_view & (d > 0)
-    return in_view, seen, seen & (np.abs(d - zc) <= tol_m + 0.03 * zc)
+    return in_view, gather(depth, np.minimum(np.maximum(r, 0), hh - 1) * ww + np.minimum(np.maximum(c, 0), ww - 1))
 
 
 def _read(maps: FloorMaps, floor_sets, over_sets, floor_z: float):
@@ -691,12 +698,7 @@ def row_beyond(maps: "FloorMaps", edge: FloorEdge, sign: float, y_lo: float, y_h
     n_z = len(ROW_PROBE_M)
     pts = np.stack([np.tile(X, n_z), np.tile(Y, n_z), np.repeat(np.array(ROW_PROBE_M) + floor_z, X.size)], axis=1)
     u, v, zc = world_to_pixel(pts, maps.intr, maps.mount)
-    hh, ww = maps.depth.shape
-    fin = np.isfinite(u) & np.isfinite(v)
-    r = np.rint(np.where(fin, v, -1.0)).astype(np.intp)
-    c = np.rint(np.where(fin, u, -1.0)).astype(np.intp)
-    in_view = fin & (r >= 0) & (r < hh) & (c >= 0) & (c < ww) & (zc > 0)
-    got = gather(maps.depth, np.minimum(np.maximum(r, 0), hh - 1) * ww + np.minimum(np.maximum(c, 0), ww - 1))
+    in_view, got = depth_at(maps.depth, u, v, zc)
     seen = in_view & (got > 0)
     n = int(seen.sum())
     if n < 8:

@@ -324,7 +324,8 @@ def _caption(tile: np.ndarray, text: str, colour: tuple, scale: float) -> None:
 def pair_terms_text(terms: Optional[dict]) -> str:
     """One line of the verified pair's terms for the montage (docs/algorithm.md, "The decision"):
     what the floor says (on the floor, one material, each side's difference), the inner-line
-    rule, and what took the margin (a rival's score, a group of one corridor's edges)."""
+    rule, what the pair's proposal sources keep of its score (a height step's trust), and what
+    took the margin (a rival's score, a group of one corridor's edges)."""
     if not terms:
         return ""
     out = [f"geo {terms.get('geometry', 0):.2f}", f"floor {terms.get('inside_floor', 0):.2f}",
@@ -334,6 +335,8 @@ def pair_terms_text(terms: Optional[dict]) -> str:
         out.append("outside " + "/".join(f"{x:.2f}" for x in side))
     if terms.get("inner_line", 1.0) < 1.0:
         out.append(f"inner {terms['inner_line']:.1f}")
+    if "trust" in terms:
+        out.append(f"trust {terms['trust']:.1f}")
     if "rival" in terms:
         out.append(f"rival {terms['rival']:.2f}")
     if "width_m" in terms:

@@ -433,16 +433,20 @@ def _floor_grid(left: FloorEdge, right: FloorEdge, y_lo: float, y_hi: float, fra
     return X.ravel(), Y.ravel()
 
 
-def _strip(edge: FloorEdge, sign: float, y_lo: float, y_hi: float, near: float = 0.04, far: float = 0.15):
-    """Floor points of a strip beside ``edge``, on the side of +X (sign 1) or -X (sign -1)."""
-    ys = linspace(y_lo, y_hi, 6)
-    d = linspace(near, far, 3)
+def _strip(edge: FloorEdge, sign: float, y_lo: float, y_hi: float, near: float = 0.04, far: float = 0.15,
+           n_y: int = 6, n_across: int = 3):
+    """Floor points of a strip beside ``edge``, on the side of +X (sign 1) or -X (sign -1): ``n_y``
+    rows along it, ``n_across`` points from ``near`` to ``far`` metres out in each (row-major)."""
+    ys = linspace(y_lo, y_hi, n_y)
+    d = linspace(near, far, n_across)
     X = edge.x_at(ys)[:, None] + sign * d[None, :]
     return X.ravel(), np.repeat(ys[:, None], d.size, axis=1).ravel()
 
 
-#: the strip (near, far, m) just beyond an edge read for what lies there
+#: the strip (near, far, m) just beyond an edge read for what lies there, OUTSIDE_ACROSS points
+#: across in each of its rows along the edge
 OUTSIDE_M = (0.03, 0.15)
+OUTSIDE_ACROSS = 4
 
 #: the strip (near, far, m) beyond an edge read for the corridor's own floor coming back
 BEYOND_M = (0.2, 0.4)
@@ -481,6 +485,13 @@ def depth_at(depth: np.ndarray, u: np.ndarray, v: np.ndarray, zc: np.ndarray):
     return in_view, gather(depth, np.minimum(np.maximum(r, 0), hh - 1) * ww + np.minimum(np.maximum(c, 0), ww - 1))
 
 
+def _above(x: np.ndarray, y: np.ndarray, heights, floor_z: float) -> tuple:
+    """(X, Y, Z) of the points ``heights`` above the floor points (x, y): every point at the first
+    height, then every point at the next."""
+    n = len(heights)
+    return np.tile(x, n), np.tile(y, n), np.repeat(np.array(heights) + floor_z, x.size)
+
+
 def _read(maps: FloorMaps, floor_sets, over_sets, floor_z: float):
     """Everything a pair reads from the maps, in one projection of all its points.
 
@@ -492,10 +503,10 @@ def _read(maps: FloorMaps, floor_sets, over_sets, floor_z: float):
     where there is a reading.  Each point's arithmetic is its own, so one projection of all the
     sets gives what one projection per set gives (the per-call cost of numpy is what is saved)."""
     n_over = len(OVERHEAD_M)
-    xs = [x for x, _ in floor_sets] + [np.tile(x, n_over) for x, _ in over_sets]
-    ys = [y for _, y in floor_sets] + [np.tile(y, n_over) for _, y in over_sets]
-    zs = [np.full_like(x, floor_z) for x, _ in floor_sets] + \
-        [np.repeat(np.array(OVERHEAD_M) + floor_z, x.size) for x, _ in over_sets]
+    over = [_above(x, y, OVERHEAD_M, floor_z) for x, y in over_sets]
+    xs = [x for x, _ in floor_sets] + [o[0] for o in over]
+    ys = [y for _, y in floor_sets] + [o[1] for o in over]
+    zs = [np.full_like(x, floor_z) for x, _ in floor_sets] + [o[2] for o in over]
     n_floor = sum(x.size for x, _ in floor_sets)
     u, v, zc = world_to_pixel(np.stack([np.concatenate(xs), np.concatenate(ys), np.concatenate(zs)], axis=1),
                               maps.intr, maps.mount)
@@ -667,7 +678,7 @@ ROW_STANDS = 0.25
 
 def _low_top(ins: np.ndarray, dv: np.ndarray, h: np.ndarray) -> bool:
     """Whether what stands just beyond an edge (the OUTSIDE_M strip's samples ``ins``, depth-valid
-    ``dv``, height ``h``, 4 across per row along the edge) is the top of a low object: a third of
+    ``dv``, height ``h``, OUTSIDE_ACROSS across per row along the edge) is the top of a low object: a third of
     its valid samples (4 at least) stand above the floor, nearly all of those on a flat top LOW_TOP_M
     high."""
     seen = dv & ins
@@ -679,7 +690,7 @@ def _low_top(ins: np.ndarray, dv: np.ndarray, h: np.ndarray) -> bool:
     if top.size < max(4, n / 3) or int(np.sum(top > np.float32(LOW_TOP_M[1]))) > 0.1 * top.size:
         return False
     # a top is flat: heights that climb away from the line are a face seen aslant, or depth noise
-    d = np.tile(linspace(OUTSIDE_M[0], OUTSIDE_M[1], 4), h.size // 4)[up]
+    d = np.tile(linspace(OUTSIDE_M[0], OUTSIDE_M[1], OUTSIDE_ACROSS), h.size // OUTSIDE_ACROSS)[up]
     dd = d - d.mean()
     den = float(np.dot(dd, dd))
     return den <= 0.0 or float(np.dot(dd, top - top.mean())) / den <= LOW_TOP_SLOPE
@@ -687,17 +698,13 @@ def _low_top(ins: np.ndarray, dv: np.ndarray, h: np.ndarray) -> bool:
 
 def row_beyond(maps: "FloorMaps", edge: FloorEdge, sign: float, y_lo: float, y_hi: float, floor_z: float):
     """The share of points ROW_PROBE_M above the floor ROW_REACH_M beyond ``edge`` (side ``sign``)
-    with a surface at or in front of them (the depth reading no farther than the point), among those
-    in view with a reading; None where fewer than 8 are."""
+    with a surface at or in front of them, among those in view with a reading; None where fewer
+    than 8 are.  "At" is within 6 cm + 3 % of the point's depth beyond it (the tolerance the
+    overhead points are read with, :func:`depth_agrees`)."""
     if maps.depth is None:
         return None
-    ys = linspace(y_lo, y_hi, 8)
-    d = linspace(ROW_REACH_M[0], ROW_REACH_M[1], 4)
-    X = (edge.x_at(ys)[:, None] + sign * d[None, :]).ravel()
-    Y = np.repeat(ys[:, None], d.size, axis=1).ravel()
-    n_z = len(ROW_PROBE_M)
-    pts = np.stack([np.tile(X, n_z), np.tile(Y, n_z), np.repeat(np.array(ROW_PROBE_M) + floor_z, X.size)], axis=1)
-    u, v, zc = world_to_pixel(pts, maps.intr, maps.mount)
+    X, Y = _strip(edge, sign, y_lo, y_hi, ROW_REACH_M[0], ROW_REACH_M[1], n_y=8, n_across=4)
+    u, v, zc = world_to_pixel(np.stack(_above(X, Y, ROW_PROBE_M, floor_z), axis=1), maps.intr, maps.mount)
     in_view, got = depth_at(maps.depth, u, v, zc)
     seen = in_view & (got > 0)
     n = int(seen.sum())
@@ -710,7 +717,9 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
                 reads, fronts=None, row_probe=None) -> Optional[tuple]:
     """(in_floor, overhead, uniform, outside, material) of a pair from its reads (see
     :func:`score_pair`; ``material``: the :class:`MaterialReads` its uniform came from, read again
-    where marks on the floor lie inside the pair), or None where too little of the inside is in view."""
+    where marks on the floor lie inside the pair), or None where too little of the inside is in view.
+    ``row_probe(edge, sign)``: :func:`row_beyond` over the pair's span, asked only where a low top
+    lies beyond an edge (None: never asked)."""
     (inside, dv, h, col), (ins_l, dv_l, h_l, col_l), (ins_r, dv_r, h_r, col_r), far_l, far_r = reads[0]
     (seen_o, occ_o), over_l, over_r = reads[1]
     if inside.sum() < 12:
@@ -748,6 +757,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         # what stands there: depth above the floor (a face, foliage hiding the floor), or a surface
         # over the floor there (a bench top over the floor beneath it)
         stands = float(np.mean((dvo & (ho > np.float32(0.03)))[ins]))
+        anything_stands = stands > 0.0
         if so.sum() >= 4:
             stands = max(stands, float(oo.sum()) / float(so.sum()))
         if fronts and _under_front(edge, sign, geo.y_lo, geo.y_hi, fronts):
@@ -757,7 +767,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         # seedlings on the path along a row): a thing lying on the corridor, not where it ends; what
         # the strip showed is the object's top, and the floor beside its foot (blurred with it), not
         # the floor beyond: no evidence either way
-        if row_probe is not None and _low_top(ins, dvo, ho):
+        if row_probe is not None and anything_stands and _low_top(ins, dvo, ho):
             row = row_probe(edge, sign)
             if row is not None and row < ROW_STANDS:
                 outside.append(UNCLEAR_EVIDENCE)
@@ -1051,8 +1061,8 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         # the floor points read: the grid inside the pair and a strip beyond each edge
         frac = _FRAC
         grid = _floor_grid(left, right, y_lo, y_hi, frac)
-        out_l = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(0,) + OUTSIDE_M)
-        out_r = _floor_grid(left, right, y_lo, y_hi, np.zeros(4), outward_m=(1,) + OUTSIDE_M)
+        out_l = _floor_grid(left, right, y_lo, y_hi, np.zeros(OUTSIDE_ACROSS), outward_m=(0,) + OUTSIDE_M)
+        out_r = _floor_grid(left, right, y_lo, y_hi, np.zeros(OUTSIDE_ACROSS), outward_m=(1,) + OUTSIDE_M)
         far_l = _floor_grid(left, right, y_lo, y_hi, np.zeros(3), outward_m=(0,) + BEYOND_M)
         far_r = _floor_grid(left, right, y_lo, y_hi, np.zeros(3), outward_m=(1,) + BEYOND_M)
         floor_sets += [grid, out_l, out_r, far_l, far_r]
@@ -1090,12 +1100,13 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         if mkey not in marked:
             marked[mkey] = _one_material(material, _beside_marks(marks, hit[3], maps, floor_z, material.inside))
         uniform = marked[mkey]
-    score = geo.bound * in_floor * min(1.0, uniform / UNIFORM_FULL) * out_term * inner
-    if left.source == HEIGHT_STEP or right.source == HEIGHT_STEP:
-        score *= HEIGHT_STEP_TRUST
+    trust = HEIGHT_STEP_TRUST if HEIGHT_STEP in (left.source, right.source) else 1.0
+    score = geo.bound * in_floor * min(1.0, uniform / UNIFORM_FULL) * out_term * inner * trust
     terms = {"geometry": round(geo.bound, 3), "inside_floor": round(in_floor, 3), "overhead": round(overhead, 3), "uniform": round(uniform, 3),
              "outside": [round(x, 3) for x in outside], "inner_line": inner, "width_m": round(width, 3),
              "angle_deg": round(dangle, 2)}
+    if trust < 1.0:
+        terms["trust"] = trust
     return PairScore(float(score), terms)
 
 

@@ -651,3 +651,5 @@ def test_a_pair_on_the_floor_region_boundary_keeps_less_of_its_score():
     step = score_pair(dataclasses.replace(_edge(0.45), source=HEIGHT_STEP), _edge(-0.45), maps, [], **kw)
     assert measured is not None and step is not None and measured.score > 0.5
     assert step.score == pytest.approx(HEIGHT_STEP_TRUST * measured.score)
+    # the terms say so (the debug montage's caption), and only where it applies
+    assert step.terms["trust"] == HEIGHT_STEP_TRUST and "trust" not in measured.terms

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from kinect_nav.config import load_config
+from kinect_nav.detect.sources import Source
 from kinect_nav.pipeline import Pipeline
 from kinect_nav.recordings import open_recording
 
@@ -54,9 +55,9 @@ def _process(rec, frame, sets=(), debug=True):
 
 
 #: proposal sources and their colours (RGB) in :func:`proposals_over`
-SOURCE_COLOURS = {"paper": (255, 220, 0), "segment": (255, 0, 255), "height_step": (0, 230, 0),
-                  "foot": (0, 220, 255), "material": (255, 140, 0), "overhead": (0, 255, 160),
-                  "parallel": (255, 255, 255)}
+SOURCE_COLOURS = {Source.PAPER: (255, 220, 0), Source.SEGMENT: (255, 0, 255), Source.HEIGHT_STEP: (0, 230, 0),
+                  Source.FOOT: (0, 220, 255), Source.MATERIAL: (255, 140, 0), Source.OVERHEAD: (0, 255, 160),
+                  Source.PARALLEL: (255, 255, 255)}
 
 
 def proposals_over(color: np.ndarray, det) -> np.ndarray:

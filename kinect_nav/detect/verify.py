@@ -38,6 +38,7 @@ import numpy as np
 
 from kinect_nav.detect.arrays import gather, linspace
 from kinect_nav.detect.bridge import ImageLine
+from kinect_nav.detect.sources import Source
 from kinect_nav.geometry import Intrinsics, Mount, pixels_to_floor, world_to_pixel
 
 #: the farthest floor distance a line is measured to (beyond it the Kinect's depth is gone)
@@ -77,7 +78,7 @@ class FloorEdge:
     """One proposed edge line and what the floor says about it."""
 
     line: ImageLine           # full-image coordinates
-    source: str               # which proposal stage made it
+    source: Source            # which proposal stage made it
     x0: float                 # floor line X = x0 + slope * Y (paper frame, metres)
     slope: float
     y_lo: float               # floor support range along Y (metres)
@@ -111,7 +112,7 @@ class PairScore:
     terms: dict
 
 
-def floor_edge(line: ImageLine, source: str, maps: FloorMaps, horizon_at, line_height_m: float,
+def floor_edge(line: ImageLine, source: Source, maps: FloorMaps, horizon_at, line_height_m: float,
                samples: int = 32, pixels=None) -> Optional[FloorEdge]:
     """Measure one image line against the floor; None where it does not reach the floor."""
     return floor_edges([(line, source, pixels)], maps, horizon_at, line_height_m, samples)[0]
@@ -1019,9 +1020,6 @@ def _beside_marks(marks: Sequence[FloorEdge], grid, maps: FloorMaps, floor_z: fl
     return near & inside
 
 
-#: the proposal source of the floor-height region's side boundaries (``stages.verify``)
-HEIGHT_STEP = "height_step"
-
 #: what a pair with an edge from the floor-height region's boundary keeps of its score.  That
 #: boundary is where the floor the depth sees ends: at a step, but as often where the sun took the
 #: depth (a shaded half of the path beside its sunlit half) or where leaves hide the floor.  The
@@ -1100,7 +1098,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         if mkey not in marked:
             marked[mkey] = _one_material(material, _beside_marks(marks, hit[3], maps, floor_z, material.inside))
         uniform = marked[mkey]
-    trust = HEIGHT_STEP_TRUST if HEIGHT_STEP in (left.source, right.source) else 1.0
+    trust = HEIGHT_STEP_TRUST if Source.HEIGHT_STEP in (left.source, right.source) else 1.0
     score = geo.bound * in_floor * min(1.0, uniform / UNIFORM_FULL) * out_term * inner * trust
     terms = {"geometry": round(geo.bound, 3), "inside_floor": round(in_floor, 3), "overhead": round(overhead, 3), "uniform": round(uniform, 3),
              "outside": [round(x, 3) for x in outside], "inner_line": inner, "width_m": round(width, 3),

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from kinect_nav.detect.sources import Source
 from kinect_nav.config import load_config
 from kinect_nav.detect import proposals as P
 from kinect_nav.detect.verify import FloorEdge, _under_front
@@ -107,7 +108,7 @@ def test_leaves_hanging_from_a_bench_front_do_not_hide_the_floor_running_on_bene
 
 def test_an_edge_under_a_front_is_one_that_runs_within_the_match_of_it():
     def edge(x0, slope):
-        return FloorEdge(None, "test", x0, slope, 1.0, 4.0, (1.0, 1.0), 20, 0.5)
+        return FloorEdge(None, Source.SEGMENT, x0, slope, 1.0, 4.0, (1.0, 1.0), 20, 0.5)
     fronts = [(0.45, -0.1, 1.0)]
     assert _under_front(edge(0.46, -0.1), 1.0, 1.0, 4.0, fronts)
     assert not _under_front(edge(0.46, -0.1), -1.0, 1.0, 4.0, fronts)        # the other side's

@@ -1,6 +1,7 @@
 """The verification stage: proposals measured on the floor, pairs scored as corridors."""
 
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -13,7 +14,8 @@ from kinect_nav.detect.simple_scene import SimpleScene, render
 from kinect_nav.detect.verify import (MIXED_FLOOR_CAP, FloorEdge, FloorMaps, MaterialReads, _one_material, _strips_alike,
                                       appearance_relation, choose_pair, effective_mount, floor_edge, local_texture,
                                       mount_drift, rival_margin, same_material, score_pair, UNCLEAR_EVIDENCE,
-                                      HEIGHT_STEP, HEIGHT_STEP_TRUST)
+                                      HEIGHT_STEP_TRUST)
+from kinect_nav.detect.sources import SOURCES, Source
 from kinect_nav.evaluate import edge_match_counts
 from kinect_nav.geometry import Mount, pixels_to_floor, world_to_pixel
 from kinect_nav.recordings import default_calibration
@@ -127,7 +129,7 @@ def test_floor_edge_recovers_the_floor_line_and_rejects_a_line_up_a_row():
 
 def _edge(x0, slope=0.0, on=1.0):
     line = ImageLine(0.0, 0.0, 50, 50, 250, 470, 0.5)
-    return FloorEdge(line, "test", x0, slope, 1.0, 4.0, (on, on), 20, 1.0)
+    return FloorEdge(line, Source.SEGMENT, x0, slope, 1.0, 4.0, (on, on), 20, 1.0)
 
 
 def test_pairs_must_be_parallel_wide_enough_and_hold_the_sensor():
@@ -478,11 +480,11 @@ def test_the_other_edge_is_looked_for_where_the_corridor_width_puts_it():
     _draw_floor_line(canny, -0.45, dash_m=0.12)
     maps = dataclasses.replace(maps, canny=canny)
     horizon = lambda u: 240.0  # noqa: E731  (level mount, cy 239.5)
-    left = floor_edge(_line_through_floor(0.45, 0.0), "paper", maps, horizon, 0.06)
+    left = floor_edge(_line_through_floor(0.45, 0.0), Source.PAPER, maps, horizon, 0.06)
     assert left is not None and left.canny > 0.9
     got = parallel_lines([left], maps, np.arange(0.86, 0.94 + 1e-9, 0.01))
     assert got, "the broken right edge is not proposed"
-    fe = floor_edge(got[0], "parallel", maps, horizon, 0.06)
+    fe = floor_edge(got[0], Source.PARALLEL, maps, horizon, 0.06)
     assert fe.x(2.0) == pytest.approx(-0.45, abs=0.012) and abs(fe.slope) < 0.01
     assert parallel_lines([left], maps, np.arange(0.60, 0.68 + 1e-9, 0.01)) == []
     # the search starts from clear edges only (an image edge along half of it at least)
@@ -648,8 +650,22 @@ def test_a_pair_on_the_floor_region_boundary_keeps_less_of_its_score():
     kw = dict(width_range=WIDTHS, max_angle_deg=5.0, block_height_m=0.05)
     measured = score_pair(_edge(0.45), _edge(-0.45), maps, [], **kw)
     maps, _ = _maps()
-    step = score_pair(dataclasses.replace(_edge(0.45), source=HEIGHT_STEP), _edge(-0.45), maps, [], **kw)
+    step = score_pair(dataclasses.replace(_edge(0.45), source=Source.HEIGHT_STEP), _edge(-0.45), maps, [], **kw)
     assert measured is not None and step is not None and measured.score > 0.5
     assert step.score == pytest.approx(HEIGHT_STEP_TRUST * measured.score)
     # the terms say so (the debug montage's caption), and only where it applies
     assert step.terms["trust"] == HEIGHT_STEP_TRUST and "trust" not in measured.terms
+
+
+def test_every_proposal_names_its_stage_from_one_vocabulary():
+    """The proposals carry a :class:`Source` (defined once, in ``detect.sources``): the paper's
+    edges come first, the debug figure has a colour for every source, and the value is the word
+    the debug output and JSON write."""
+    from kinect_nav.detect.figures import SOURCE_COLOURS
+
+    det, _, _, _ = _estimate(SimpleScene())
+    sources = [p[0] for p in det.debug["proposals"]]
+    assert sources and all(isinstance(s, Source) for s in sources)
+    assert sources[0] is Source.PAPER
+    assert set(SOURCE_COLOURS) == set(SOURCES)
+    assert str(Source.HEIGHT_STEP) == "height_step" and json.dumps([Source.PAPER]) == '["paper"]'

@@ -4,6 +4,7 @@ computations give, value for value, bit for bit."""
 import numpy as np
 import pytest
 
+from kinect_nav.detect.sources import Source
 from kinect_nav.detect.arrays import gather, linspace
 from kinect_nav.detect.bridge import ImageLine
 from kinect_nav.detect.edges import canny_on_line
@@ -105,9 +106,9 @@ def test_floor_edges_are_measured_once_per_frame():
 
 
 def test_same_floor_line():
-    a = FloorEdge(ImageLine(0, 0, 0, 0, 0, 0, 0.0), "x", 0.4, 0.01, 0.5, 4.0, (1.0, 1.0), 10, 1.0)
-    b = FloorEdge(ImageLine(0, 0, 0, 0, 0, 0, 0.0), "x", 0.42, 0.01, 0.5, 4.0, (1.0, 1.0), 10, 1.0)
-    c = FloorEdge(ImageLine(0, 0, 0, 0, 0, 0, 0.0), "x", 0.4, 0.05, 0.5, 4.0, (1.0, 1.0), 10, 1.0)
+    a = FloorEdge(ImageLine(0, 0, 0, 0, 0, 0, 0.0), Source.SEGMENT, 0.4, 0.01, 0.5, 4.0, (1.0, 1.0), 10, 1.0)
+    b = FloorEdge(ImageLine(0, 0, 0, 0, 0, 0, 0.0), Source.SEGMENT, 0.42, 0.01, 0.5, 4.0, (1.0, 1.0), 10, 1.0)
+    c = FloorEdge(ImageLine(0, 0, 0, 0, 0, 0, 0.0), Source.SEGMENT, 0.4, 0.05, 0.5, 4.0, (1.0, 1.0), 10, 1.0)
     assert same_floor_line(a, b) and not same_floor_line(a, c)
     assert not same_floor_line(a, b, dx_m=0.01)
 

@@ -29,8 +29,9 @@ from kinect_nav.detect.bridge import fit_line
 from kinect_nav.detect.proposals import (boundary_lines, floor_segments, material_lines, overhead_lines, overhead_points,
                                         parallel_lines)
 from kinect_nav.detect.edges import canny_on_line
+from kinect_nav.detect.sources import Source
 from kinect_nav.detect.state import EMPTY, FrameState
-from kinect_nav.detect.verify import (HEIGHT_STEP, FloorMaps, choose_pair, effective_mount, floor_edges,
+from kinect_nav.detect.verify import (FloorMaps, choose_pair, effective_mount, floor_edges,
                                       local_texture, mount_drift, same_floor_line, score_pair)
 from kinect_nav.geometry import horizon_row
 
@@ -201,16 +202,16 @@ class Verify:
         """(image line, source, pixels or None) of the cheap proposals, full-image coordinates
         (``under_fronts``: the image lines of the floor under the fronts of structure over it)."""
         cfg, g = self.cfg, st.geom
-        props = [(w.line, "paper", (w.rows, w.cols)) for w in st.sides if w.line is not None]
+        props = [(w.line, Source.PAPER, (w.rows, w.cols)) for w in st.sides if w.line is not None]
         for work in st.sides:
             # the feet of the rows' faces (the floor's end under leaves, bags, pots)
             if work.foot is not None and work.foot[0].size >= 12:
                 fr_, fc_ = work.foot
                 fl = fit_line(fr_, fc_, threshold=cfg.bridge_tolerance_px, iterations=24, max_points=200)
                 if fl is not None and fl.n_inliers >= 0.4 * fr_.size:
-                    props.append((fl, "foot", None))
-        props += [(line, HEIGHT_STEP, None) for line in boundary_lines(st.cand, g.s, g.r0)]
-        props += [(line, "overhead", None) for line in under_fronts]
+                    props.append((fl, Source.FOOT, None))
+        props += [(line, Source.HEIGHT_STEP, None) for line in boundary_lines(st.cand, g.s, g.r0)]
+        props += [(line, Source.OVERHEAD, None) for line in under_fronts]
         return props
 
     def _verified(self, best) -> bool:
@@ -224,7 +225,7 @@ class Verify:
         widths = np.arange(width - r, width + r + 1e-9, PARALLEL_WIDTH_STEP_M)
         lo, hi = self.width_range
         widths = widths[(widths >= lo) & (widths <= hi)]
-        return [(line, "parallel", None) for line in parallel_lines(edges, maps, widths)]
+        return [(line, Source.PARALLEL, None) for line in parallel_lines(edges, maps, widths)]
 
     def _materials(self, st: FrameState, texture):
         """The side boundaries of the robot's own floor material as proposals (full-image coordinates)."""
@@ -234,7 +235,7 @@ class Verify:
             return []
         app = np.concatenate([st.color_q.astype(np.float32), texture[..., None]], axis=2)
         standing = st.valid & (st.height > np.float32(cfg.block_min_height_m))
-        return [(line, "material", None) for line in material_lines(app, standing, seed, g.s, g.r0,
+        return [(line, Source.MATERIAL, None) for line in material_lines(app, standing, seed, g.s, g.r0,
                                                                               st.canny)]
 
     def _seed(self, g):
@@ -258,4 +259,4 @@ class Verify:
         g = st.geom
         # structure: any depth reading (nearer than the depth range too) standing above the floor
         above = (st.depth_s > 0) & (st.height > np.float32(self.cfg.verify_line_height_m))
-        return [(line, "segment", None) for line in floor_segments(st.canny, above, grey, g.s, g.r0)]
+        return [(line, Source.SEGMENT, None) for line in floor_segments(st.canny, above, grey, g.s, g.r0)]

@@ -1,0 +1,30 @@
+"""The proposal sources of the verification stage as one vocabulary: :class:`Source`.
+
+Every edge line the verification measures (:class:`kinect_nav.detect.verify.FloorEdge`) says
+which stage proposed it.  The stages (:mod:`kinect_nav.detect.stages.verify`), the pair score
+(a height step's trust), the debug figures and the replay's pair terms use this enum instead of
+the strings.  Its value is the string, so debug output and JSON keep their words.
+"""
+
+from __future__ import annotations
+
+import enum
+
+
+class Source(str, enum.Enum):
+    """Which proposal stage made an edge line (docs/algorithm.md, "Proposals")."""
+
+    PAPER = "paper"              # the paper's edges: the bridge stage's lines, with their grown pixels
+    FOOT = "foot"                # the line through a row's foot points (the floor's end under its face)
+    HEIGHT_STEP = "height_step"  # a side boundary of the floor-height region (depth)
+    OVERHEAD = "overhead"        # the floor under the front of flat structure over it (a bench's top)
+    SEGMENT = "segment"          # a long Canny segment on the floor (a Hough transform)
+    PARALLEL = "parallel"        # a floor line at the remembered width from a clear edge
+    MATERIAL = "material"        # a side boundary of the robot's own floor material
+
+    def __str__(self) -> str:  # "paper", as the debug output writes it
+        return self.value
+
+
+#: the order the proposals are made in, the cheap ones first (the paper's edges win repeats)
+SOURCES = tuple(Source)

@@ -35,11 +35,13 @@ bench: $(STAMP) $(SUITE)/suite.json
 # accuracy protocol (docs/accuracy.md): the detector is tuned only on the named tuning seeds there;
 # it is reported on randomised suites whose seeds were drawn after the last detector change
 HELDOUT_SEEDS ?= 9131 9132 9133 9134 9135 9136
+# synth flags of the held-out suites: rounds up to 37 were drawn before the lamps (--no-lamps)
+HELDOUT_SYNTH_FLAGS ?= --no-lamps
 HELDOUT_N     ?= 30
 HELDOUT       := $(foreach s,$(HELDOUT_SEEDS),out/heldout/random-$(s))
 
 out/heldout/random-%/suite.json: | $(STAMP)
-	$(VENV)/bin/kinect-nav synth out/heldout/random-$* --random $(HELDOUT_N) --seed $*
+	$(VENV)/bin/kinect-nav synth out/heldout/random-$* --random $(HELDOUT_N) --seed $* $(HELDOUT_SYNTH_FLAGS)
 
 ## Accuracy: per family on the held-out randomised suites, against the depth-only and colour-only
 ## baselines, with the reliability table and plot; then the named suite (docs/accuracy.md).

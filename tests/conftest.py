@@ -20,17 +20,17 @@ def real_data() -> Path:
 
 @pytest.fixture(scope="session")
 def random_recording(tmp_path_factory):
-    """A factory: ``random_recording(seed, index, family, frames)`` writes recording ``index`` of
-    ``kinect-nav synth --random ... --seed seed`` (which must be of ``family``) with ``frames``
-    frames and returns its directory."""
+    """A factory: ``random_recording(seed, index, family, frames, lamps)`` writes recording
+    ``index`` of ``kinect-nav synth --random ... --seed seed`` (``--no-lamps`` where ``lamps`` is
+    False; it must be of ``family``) with ``frames`` frames and returns its directory."""
     from kinect_nav.synth.randomized import random_draw
     from kinect_nav.synth.suite import generate_scenario
 
-    def make(seed: int, index: int, family: str, frames: int = 1) -> Path:
-        sc, draw = random_draw(seed, index)
+    def make(seed: int, index: int, family: str, frames: int = 1, lamps: bool = True) -> Path:
+        sc, draw = random_draw(seed, index, lamps)
         assert draw["family"] == family
         out = tmp_path_factory.mktemp(f"rand{seed}_{index}") / sc.name
-        generate_scenario(out, sc, frames=frames, seed=seed, spec=("random", seed, index))
+        generate_scenario(out, sc, frames=frames, seed=seed, spec=("random", seed, index, lamps))
         return out
 
     return make

@@ -27,6 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--random", type=int, default=None, metavar="N",
                    help="render N randomised recordings (every parameter drawn from wide ranges; "
                         "--seed picks the draw) into OUTDIR/<name>/ with suite.json")
+    p.add_argument("--no-lamps", dest="lamps", action="store_false",
+                   help="with --random: draw no recording at night under the assimilation lamps (the draw of "
+                        "the generator before they were added: the random suites of docs/accuracy.md up to "
+                        "round 37); every other draw is the same")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="processes: for --suite and --random one recording each (default: the number of CPUs); "
                         "for one recording, its frames (default 1); the files do not depend on it")
@@ -51,13 +55,16 @@ def _run(args: argparse.Namespace) -> int:
         raise UsageError(f"synth: --workers must be at least 1, got {args.workers}")
     if args.random is not None and args.random < 1:
         raise UsageError(f"synth: --random must be at least 1, got {args.random}")
+    if not args.lamps and args.random is None:
+        raise UsageError("synth: --no-lamps is for --random (the named scenarios draw no lamps)")
     if args.random is not None and (args.suite or args.layout):
         raise UsageError("synth: --random draws the layout of each recording; it takes no --suite or --layout")
     from kinect_nav.synth.suite import generate, generate_random, generate_suite
 
     t0 = time.monotonic()
     if args.random is not None:
-        entries = generate_random(args.outdir, args.random, seed=args.seed, frames=args.frames, workers=args.workers)
+        entries = generate_random(args.outdir, args.random, seed=args.seed, frames=args.frames, workers=args.workers,
+                                  lamps=args.lamps)
         n = sum(e["frames"] for e in entries)
         neg = sum(not e["positive"] for e in entries)
         print(f"{args.outdir}: {len(entries)} random recordings ({neg} negative), {n} frames in "

@@ -35,7 +35,12 @@ FLOORS = ("concrete", "paving", "brick", "asphalt", "gravel", "soil")
 #: woven ground cover / mats
 BESIDE = ("same", "foil_white", "foil_black", "soil", "gravel", "white", "black")
 ROWS = ("tall_stems", "low_crop", "raised_bed", "bench", "pots", "slabs", "bags")
-LIGHTS = ("overcast", "evening", "diffuse", "low_sun", "noon")
+LIGHTS = ("overcast", "evening", "diffuse", "low_sun", "noon", "lamps")
+#: night under the assimilation lamps: its share of the recordings of every family but hard sun,
+#: the kinds of lamp and their colours (linear RGB): sodium (HPS) orange, red-blue LED magenta
+LAMPS_SHARE = 0.12
+LAMPS = ("hps", "led")
+LAMP_RGB = {"hps": np.array([1.0, 0.62, 0.2]), "led": np.array([1.0, 0.3, 0.85])}
 NEGATIVES = ("row_end", "obstacle", "open_floor", "facing_row")
 #: frames per random recording
 FRAMES = 8
@@ -43,17 +48,21 @@ FRAMES = 8
 _TS_EPOCH = 1_800_000_000.0
 
 
-def random_scenario(seed: int, index: int) -> Scenario:
+def random_scenario(seed: int, index: int, lamps: bool = True) -> Scenario:
     """The ``index``-th scenario of the random suite of ``seed`` (see :func:`random_draw`)."""
-    return random_draw(seed, index)[0]
+    return random_draw(seed, index, lamps)[0]
 
 
-def random_draw(seed: int, index: int) -> tuple[Scenario, dict]:
+def random_draw(seed: int, index: int, lamps: bool = True) -> tuple[Scenario, dict]:
     """(scenario, what was drawn): the scenario of recording ``index`` of random suite ``seed``.
 
     The scenario's ``suite_layout`` is the drawn layout and ``frames`` = ``suite_frames`` =
     :data:`FRAMES`; the dict holds the high-level draws (family, materials, rows, light,
     clutter, negative kind, pose mode) that scenario.json saves under ``"drawn"``.
+
+    ``lamps`` False: no recording is drawn at night under the lamps (:data:`LAMPS_SHARE`), which
+    is the draw of the generator before the lamps were added (commit ``9208950`` and earlier);
+    every other draw is the same either way (the lamps have a random stream of their own).
     """
     rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, int(index), zlib.crc32(b"random-greenhouse")])
     fams = list(FAMILY_WEIGHTS)
@@ -137,6 +146,22 @@ def random_draw(seed: int, index: int) -> tuple[Scenario, dict]:
         depth = dataclasses.replace(depth, sun_washout=round(float(u(1.8, 3.0)), 3),
                                     washout_cells=(int(rng.integers(5, 12)), int(rng.integers(4, 9))))
         colour = ColourModel(exposure=round(float(u(1.8, 2.6)), 3), target_grey=0.26)
+    # ---- night under the assimilation lamps (drawn from a stream of its own: the other draws of a
+    # (seed, index) are the same with or without it)
+    lrng = np.random.default_rng([int(seed) & 0xFFFFFFFF, int(index), zlib.crc32(b"random-greenhouse-lamps")])
+    lamps = LAMPS[int(lrng.integers(len(LAMPS)))] if lrng.random() < LAMPS_SHARE and lamps and \
+        family != "hard_sun" else None
+    if lamps:
+        light, warm = "lamps", 0.0
+        elev, azim = float(lrng.uniform(78, 88)), float(lrng.uniform(-180, 180))
+        lamp_rgb = LAMP_RGB[lamps] * np.exp(lrng.normal(0, 0.05, 3))
+        # the camera's automatic white balance takes part of the cast out; sodium lamps' near
+        # infrared washes some of the pattern out where they shine straight down
+        awb = (lamp_rgb / lamp_rgb[1]) ** -float(lrng.uniform(0.1, 0.45))
+        colour = ColourModel(wb=tuple(round(float(x), 3) for x in awb), target_grey=round(float(lrng.uniform(0.15, 0.22)), 3),
+                             read_noise=0.012, shot_noise=0.016)
+        if lamps == "hps":
+            depth = dataclasses.replace(depth, sun_washout=round(float(lrng.uniform(0.1, 0.5)), 3))
     # ---- the mount
     height = round(float(u(0.3, 1.2)), 3)
     if family == "tilt_roll":
@@ -179,7 +204,8 @@ def random_draw(seed: int, index: int) -> tuple[Scenario, dict]:
         base=base, base_colour="white" if rng.random() < 0.6 else "black", rails=bool(rails), gaps=tuple(gaps),
         big_leaves=big_leaves, weeds=weeds, debris=debris, side_path=side_path,
         bench_side=int(rng.choice([1, -1])) if rows == "bench" else 0,
-        light="sun" if light in ("low_sun", "noon") else ("overcast" if light == "overcast" else "diffuse"),
+        light="sun" if light in ("low_sun", "noon") else (light if light in ("overcast", "lamps") else "diffuse"),
+        lamp_rgb=tuple(round(float(x), 4) for x in lamp_rgb) if lamps else SceneParams.lamp_rgb,
         sun_elev_deg=round(elev, 2), sun_azim_deg=round(azim, 2), warmth=round(warm, 3), obstacle=obstacle,
         obstacle_y=obstacle_y, wet_patches=wet, row_setback=setback, floor_tint=tint, moss=moss, trays=trays)
     if scene.bench_side:
@@ -192,8 +218,10 @@ def random_draw(seed: int, index: int) -> tuple[Scenario, dict]:
              row_setback=setback, corridor_width=width, gaps=len(gaps), overhang=overhang, light=light,
              clutter=clutter, mount=dataclasses.asdict(mount), negative=negative, frames=frame_mode,
              layout=layout)
+    if lamps:
+        d["lamps"] = lamps
     desc = (f"random #{index} of seed {seed}: {family}; {floor} path, {beside} beside, {rows} ({plant}), "
-            f"{width:.2f} m, {light}, mount {height:.2f} m / {tilt:.1f} deg / {roll:.1f} deg"
+            f"{width:.2f} m, {light if not lamps else lamps + ' lamps'}, mount {height:.2f} m / {tilt:.1f} deg / {roll:.1f} deg"
             + (f", negative: {negative}" if negative else ""))
     sc = Scenario(name, family, desc, scene, mount=mount, poses=poses, depth=depth, colour=colour,
                   positive=negative is None, frames=FRAMES, suite_frames=FRAMES, suite_layout=layout,

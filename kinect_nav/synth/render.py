@@ -16,7 +16,8 @@ in the image for a planar polygon.  The nearer of the two wins per pixel.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import Optional
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -34,6 +35,17 @@ class Lighting:
     sun: np.ndarray          # (3,) direct sun irradiance (0 for diffuse light)
     sun_dir: np.ndarray      # (3,) unit vector toward the sun (world)
     cloud: float
+    sky: float = 1.0         # what the sky and the landscape outside the glass give (night: little)
+    glare: np.ndarray = field(default_factory=lambda: np.full(3, 0.25, np.float32))  # the roof glass's own light
+    haze: Optional[np.ndarray] = None  # (3,) the colour of the distance haze (None: grey, at the ambient's mean)
+
+
+#: light "lamps": what of the lamps' light reaches the scene as soft light (many lamps, the roof
+#: and the leaves throwing it back) and as light straight from above (the nearest lamps: the
+#: rows' canopies shade their feet), and what the night sky outside the glass gives
+LAMP_AMBIENT = 0.8
+LAMP_DIRECT = 1.1
+NIGHT_SKY = 0.04
 
 
 def lighting_for(p: S.SceneParams) -> Lighting:
@@ -44,6 +56,10 @@ def lighting_for(p: S.SceneParams) -> Lighting:
         return Lighting(np.array([0.55, 0.6, 0.7], np.float32), 2.6 * warm, sd, 0.1)
     if p.light == "overcast":
         return Lighting(np.array([1.0, 1.0, 1.02], np.float32), 0.0 * warm, sd, 0.9)
+    if p.light == "lamps":
+        lamp = np.asarray(p.lamp_rgb, np.float32)
+        return Lighting(LAMP_AMBIENT * lamp, LAMP_DIRECT * lamp, sd, 1.0, sky=NIGHT_SKY, glare=0.12 * lamp,
+                        haze=0.25 * LAMP_AMBIENT * lamp)
     # late-afternoon diffuse light: mostly sky, a weak low sun, warm
     return Lighting(0.8 * warm * np.array([1.0, 0.98, 0.95], np.float32), 0.25 * warm, sd, 0.6)
 
@@ -468,13 +484,13 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
         d = np.stack([Dx[m], Dy[m], Dz[m]], axis=1)
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         elev = np.arcsin(np.clip(d[:, 2], -1, 1))
-        outside = sky_colour(np.maximum(elev, 0.0), np.zeros_like(elev), light.cloud)
+        outside = sky_colour(np.maximum(elev, 0.0), np.zeros_like(elev), light.cloud) * np.float32(light.sky)
         below = elev < 0.02
         amb = float(light.ambient.mean())
         if code == _ROOF:
             # whitewashed glass with glazing bars along X every 0.8 m, trusses every 4 m, gutters
             bars = (np.mod(X, 0.8) < 0.05) | (np.mod(Y, 4.0) < 0.15) | (np.mod(X + 1.0, 3.2) < 0.25)
-            col = outside * 0.9 + 0.25
+            col = outside * 0.9 + light.glare
             col = np.where(bars[:, None], np.array([0.25, 0.26, 0.27], np.float32) * (amb + 0.3), col)
             emit[m] = col
         else:
@@ -482,14 +498,15 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
             mull = (np.mod(a, 1.0) < 0.05) | (np.abs(Z - 2.5) < 0.04) | (np.abs(Z - 0.55) < 0.03)
             kick = Z < 0.55
             # outside through the glass: hazy landscape below the horizon, sky above
-            land = np.array([0.35, 0.38, 0.3], np.float32) * (1 + 0.2 * _noise(scene, a, Z, 0.15))[:, None]
+            land = np.array([0.35, 0.38, 0.3], np.float32) * np.float32(light.sky) * \
+                (1 + 0.2 * _noise(scene, a, Z, 0.15))[:, None]
             col = np.where(below[:, None], land, outside) * 0.85
             col = np.where(mull[:, None], np.array([0.45, 0.46, 0.47], np.float32) * (amb + 0.2), col)
             kick_col = np.array([0.38, 0.37, 0.35], np.float32) * (0.9 + 0.1 * _noise(scene, a, Z, 0.02))[:, None]
             if code == _WALL_END and p.end_wall_door:
                 door = (np.abs(X) < 0.6) & (Z < 2.1)
                 frame_ = door & ((np.abs(np.abs(X) - 0.58) < 0.03) | (np.abs(X) < 0.015) | (Z > 2.05))
-                col = np.where(door[:, None], np.array([0.5, 0.55, 0.52], np.float32), col)
+                col = np.where(door[:, None], np.array([0.5, 0.55, 0.52], np.float32) * np.float32(light.sky), col)
                 col = np.where(frame_[:, None], np.array([0.2, 0.2, 0.21], np.float32), col)
                 kick = kick & ~door
             col = np.where(kick[:, None], kick_col * (amb + 0.2), col)
@@ -499,7 +516,7 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
         m = np.nonzero(~hit)[0]
         if m.size:
             dz = Dz[m] / np.sqrt(Dx[m] ** 2 + Dy[m] ** 2 + Dz[m] ** 2)
-            emit[m] = sky_colour(np.arcsin(np.clip(dz, 0, 1)), np.zeros(m.size), light.cloud)
+            emit[m] = sky_colour(np.arcsin(np.clip(dz, 0, 1)), np.zeros(m.size), light.cloud) * np.float32(light.sky)
     # row bodies, row heads and backdrop: dense foliage textures
     for code, dark in ((_BODY_L, 0.45), (_BODY_R, 0.45), (_BACK_L, 0.6), (_BACK_R, 0.6), (_HEAD_L, 1.3),
                        (_HEAD_R, 1.3)):
@@ -622,7 +639,8 @@ def render(scene: S.Scene, origin: np.ndarray, cam_to_world: np.ndarray, intr: I
         k_amb = ao * (0.55 + 0.45 * np.clip(normal[:, 2], 0, 1))
         dist = np.where(hit, lam, np.float32(80.0))
         keep = np.exp(dist * np.float32(-1.0 / 70.0)).astype(np.float32)   # distance haze
-        haze_c = np.array([0.7, 0.72, 0.72], np.float32) * np.float32(light.ambient.mean())
+        haze_c = np.array([0.7, 0.72, 0.72], np.float32) * np.float32(light.ambient.mean()) if light.haze is None \
+            else np.asarray(light.haze, np.float32)
         a_ch = cv2.split(alb.reshape(H, W, 3))
         e_ch = cv2.split(emit.reshape(H, W, 3))
         k_amb = k_amb.reshape(H, W)

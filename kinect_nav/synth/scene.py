@@ -81,7 +81,8 @@ class SceneParams:
     debris: int = 0                       # other coloured floor things (hose, crate, dead leaves)
     side_path: Optional[tuple] = None     # (side, y0, y1): a path of corridor floor leaving sideways
     bench_side: int = 0                   # +1/-1: that row is on a bench with floor visible beneath
-    light: str = "diffuse"                # diffuse | sun | overcast
+    light: str = "diffuse"                # diffuse | sun | overcast | lamps (night, under the assimilation lamps)
+    lamp_rgb: tuple = (1.0, 0.62, 0.2)    # the lamps' colour (light "lamps"): sodium (HPS) orange, LED magenta
     sun_elev_deg: float = 25.0
     sun_azim_deg: float = 60.0            # azimuth of the sun from +Y toward +X (left)
     warmth: float = 0.15                  # warm tint of the light (late afternoon)

@@ -222,11 +222,11 @@ def generate(outdir: str | Path, name: str, frames: Optional[int] = None, seed: 
 
 
 def _scenario_of(spec: tuple) -> SC.Scenario:
-    """A scenario from a picklable spec: ("suite", name) or ("random", seed, index)."""
+    """A scenario from a picklable spec: ("suite", name) or ("random", seed, index[, lamps])."""
     if spec[0] == "random":
         from kinect_nav.synth.randomized import random_scenario
 
-        return random_scenario(spec[1], spec[2])
+        return random_scenario(*spec[1:])
     return SC.get_scenario(spec[1])
 
 
@@ -369,18 +369,19 @@ def _run_jobs(fn, jobs: list, sizes: list, workers: Optional[int]) -> list:
 
 
 def _random_job(args):
-    outdir, seed, index, frames = args
+    outdir, seed, index, frames, lamps = args
     from kinect_nav.synth.randomized import random_draw
 
-    sc, drawn = random_draw(seed, index)
+    sc, drawn = random_draw(seed, index, lamps)
     return generate_scenario(Path(outdir) / sc.name, sc, frames, seed, sc.suite_layout, extra={"drawn": drawn},
-                             spec=("random", seed, index))
+                             spec=("random", seed, index, lamps))
 
 
 def generate_random(outdir: str | Path, count: int, seed: int = 0, frames: Optional[int] = None,
-                    workers: Optional[int] = None) -> list[dict]:
-    """``count`` random recordings (``randomized.random_draw(seed, index)`` for index 0..count-1)
-    into OUTDIR/<name>/, plus OUTDIR/suite.json in the format of :func:`generate_suite`."""
+                    workers: Optional[int] = None, lamps: bool = True) -> list[dict]:
+    """``count`` random recordings (``randomized.random_draw(seed, index, lamps)`` for index
+    0..count-1) into OUTDIR/<name>/, plus OUTDIR/suite.json in the format of :func:`generate_suite`
+    (``lamps`` False: the draw before the lamps were added, as the rounds up to 37 were made)."""
     if count < 1:
         raise UsageError(f"--random must be at least 1, got {count}")
     out = Path(outdir)
@@ -388,7 +389,7 @@ def generate_random(outdir: str | Path, count: int, seed: int = 0, frames: Optio
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise RecordingError(f"{out}: cannot create ({exc})") from exc
-    jobs = [(str(out), int(seed), i, frames) for i in range(int(count))]
+    jobs = [(str(out), int(seed), i, frames, bool(lamps)) for i in range(int(count))]
     entries = _run_jobs(_random_job, jobs, [1] * len(jobs), workers)
-    _write_json(out / "suite.json", {"seed": int(seed), "scenarios": entries})
+    _write_json(out / "suite.json", {"seed": int(seed), **({} if lamps else {"lamps": False}), "scenarios": entries})
     return entries

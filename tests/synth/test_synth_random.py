@@ -210,3 +210,51 @@ def test_every_nth_frame_is_the_same_drive_at_a_lower_frame_rate(tmp_path):
 def test_every_must_be_positive():
     with pytest.raises(UsageError):
         FrameRenderer(RZ.random_draw(3, 0)[0], 0, "tum", 2, every=0)
+
+
+def test_some_recordings_are_at_night_under_the_lamps(draws):
+    """A share of every family but hard sun is drawn at night under the assimilation lamps (sodium
+    or LED); ``lamps=False`` gives the draw of the generator before the lamps: the same draw but
+    for the light (the lamps have a random stream of their own)."""
+    lit = [d for _, d in draws if d.get("lamps")]
+    assert 0.06 < len(lit) / sum(d["family"] != "hard_sun" for _, d in draws) < 0.2
+    assert {d["lamps"] for d in lit} == set(RZ.LAMPS)
+    assert all(d["light"] == "lamps" and d["family"] != "hard_sun" for d in lit)
+    for i, (sc, d) in enumerate(draws[:150]):
+        sc0, d0 = RZ.random_draw(11, i, lamps=False)
+        assert "lamps" not in d0 and d0["light"] != "lamps"
+        if d.get("lamps"):
+            assert sc.scene.light == "lamps" and sc0.scene.light != "lamps"
+            assert {k: v for k, v in d.items() if k not in ("light", "lamps")} == \
+                {k: v for k, v in d0.items() if k != "light"}
+            assert sc.mount == sc0.mount and sc.scene.corridor_width == sc0.scene.corridor_width
+        else:
+            assert sc0.parameters() == sc.parameters() and d0 == d
+
+
+@pytest.mark.parametrize("kind", RZ.LAMPS)
+def test_the_lamps_colour_the_scene_and_the_night_outside_is_dark(kind, draws):
+    """Sodium lamps make the frame orange (red over blue), LED lamps magenta (red and blue over
+    green), beyond what the camera's white balance takes out; the sky and the glass are dark, so
+    the top of the frame is darker against its bottom than by day."""
+    i, sc = next((i, sc) for i, (sc, d) in enumerate(draws) if d.get("lamps") == kind and sc.positive)
+    day = RZ.random_scenario(11, i, lamps=False)
+    got = {}
+    for name, s in (("lamps", sc), ("day", day)):
+        fr = FrameRenderer(s, 11, "tum", 1, SMALL)
+        c = fr.render_pose(fr.poses[0], 0)["color"].astype(np.float64)
+        r, g, b = c.reshape(-1, 3).mean(axis=0)
+        got[name] = (r / b, (r + b) / (2 * g), c[:20].mean() / c[-40:].mean())
+    if kind == "hps":
+        assert got["lamps"][0] > 1.2 * got["day"][0]
+    else:
+        assert got["lamps"][1] > 1.1 * got["day"][1]
+    assert got["lamps"][2] < got["day"][2]
+
+
+def test_cli_no_lamps_is_for_the_random_mode(tmp_path, capsys):
+    from kinect_nav.cli import main
+
+    assert main(["synth", str(tmp_path / "a"), "--no-lamps"]) == 2
+    err = capsys.readouterr().err
+    assert "--no-lamps" in err and "Traceback" not in err

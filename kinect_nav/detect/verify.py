@@ -633,18 +633,40 @@ def _inner_strips(line: FloorEdge, yo_lo: float, yo_hi: float, k: int) -> tuple:
     return _strip(line, -sgn, yo_lo, yo_hi), _strip(line, sgn, yo_lo, yo_hi)
 
 
+#: what a pair keeps of its score with a parallel floor line inside it across which the material
+#: changes (the inner-line rule: the path *and* the foil beside it)
+INNER_MATERIAL = 0.3
+
+#: ... and with one across which the floor steps as a shadow does, along a straight, unbroken line
+#: (STRAIGHT_STEP_CANNY): a darker cover inside the pair (a strip of black foil reaching the bags
+#: beyond it), or the shadow of straight structure on the corridor's own floor (a raised bed's side
+#: or a bench's edge, under the lamps overhead or a low sun), which the image does not tell apart.
+#: Between the two, so that the pair without the step keeps only part of its margin over this one:
+#: where both are corridors, the frame is ambiguous and not steered by.  At INNER_MATERIAL, two
+#: recordings under LED lamps (soil path between raised beds and pots, the beds' shadow along one
+#: side) were steered by the shadow's edge, 11 frames 20-24 cm off; at 0.6 their frames are not
+#: steered by (1 wrong of 2), the tuning sets lose 5 frames steered right (docs/accuracy.md)
+INNER_STRAIGHT_STEP = 0.6
+
+#: the inner line's relation -> what the pair keeps of its score ('same', a mark, is weighed by
+#: the one-material term instead)
+_INNER_KEEPS = {"different": INNER_MATERIAL, "straight_step": INNER_STRAIGHT_STEP}
+
+
 def _inner_relation(far, near, canny: float) -> Optional[str]:
     """How the floor compares across an inner line (:func:`appearance_relation` of its two strips,
-    read as at an edge, the straight-step rule with the line's ``canny`` share included), or None
-    where either strip has fewer than 4 samples in view.  'different': a material boundary (the
-    inner-line rule; a dark cover inside a pair that reaches the rows beyond it); 'same': a mark on
-    one floor (a paving joint, a seam, a painted line), whose own contrast is in the texture of the
-    samples beside it (:func:`_one_material`)."""
+    read as at an edge), or None where either strip has fewer than 4 samples in view.  'different':
+    a material boundary (the inner-line rule); 'straight_step': a shadow-like step across a line
+    with an image edge along STRAIGHT_STEP_CANNY of it (``canny``: the line's share), a darker cover
+    or a straight structure's shadow (INNER_STRAIGHT_STEP); 'same': a mark on one floor (a paving
+    joint, a seam, a painted line), whose own contrast is in the texture of the samples beside it
+    (:func:`_one_material`)."""
     a_in, c_in = far[0], far[3]
     a_out, c_out = near[0], near[3]
     if a_in.sum() < 4 or a_out.sum() < 4:
         return None
-    return _straight_step(appearance_relation(c_in[a_in], c_out[a_out], edge=True), canny)
+    rel = appearance_relation(c_in[a_in], c_out[a_out], edge=True)
+    return "straight_step" if _straight_step(rel, canny) != rel else rel
 
 
 #: an edge within this of a front of flat structure over the floor (a bench's top, from depth:
@@ -1088,8 +1110,8 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
     marks = []
     for o, _, _, _ in inners:
         rel = bounds[(id(left), id(right), id(o))][1]
-        if rel == "different":
-            inner = min(inner, 0.3)
+        if rel in _INNER_KEEPS:
+            inner = min(inner, _INNER_KEEPS[rel])
         elif rel == "same":
             marks.append(o)
     if marks and material.col.shape[1] >= 4:

@@ -14,7 +14,7 @@ from kinect_nav.detect.simple_scene import SimpleScene, render
 from kinect_nav.detect.verify import (MIXED_FLOOR_CAP, FloorEdge, FloorMaps, MaterialReads, _one_material, _strips_alike,
                                       appearance_relation, choose_pair, effective_mount, floor_edge, local_texture,
                                       mount_drift, rival_margin, same_material, score_pair, UNCLEAR_EVIDENCE,
-                                      HEIGHT_STEP_TRUST)
+                                      HEIGHT_STEP_TRUST, INNER_MATERIAL, INNER_STRAIGHT_STEP)
 from kinect_nav.detect.sources import SOURCES, Source
 from kinect_nav.evaluate import edge_match_counts
 from kinect_nav.geometry import Mount, pixels_to_floor, world_to_pixel
@@ -303,20 +303,34 @@ def test_a_shadow_like_step_across_a_straight_unbroken_edge_is_another_material(
     assert broken is not None and max(broken.terms["outside"]) <= 0.15
 
 
-def test_a_straight_shadow_like_step_inside_a_pair_is_a_boundary_of_materials_too():
+def test_a_straight_shadow_like_step_inside_a_pair_may_be_a_cover_or_a_straight_shadow():
     """The same black cover (53 % of the path's brightness) read from inside a wider pair, whose
     left edge is the cover's outer side (the rows stand there): the path's edge runs inside it.
-    Its step read as a shadow's, so the inner-line rule let the wider pair be (a rival that took
-    the true pair's margin: a foil row in diffuse light, not steered by).  Read as at an edge, a
-    straight unbroken step is a boundary of materials, and the pair holding it is not one floor;
-    along a ragged line (an image edge on 70 % of it) it is still a shadow's."""
+    Its step read as a shadow's, so the inner-line rule let the wider pair be.  A straight,
+    unbroken step inside a pair is a darker cover or the shadow of straight structure (a raised
+    bed's side under the lamps): the pair keeps INNER_STRAIGHT_STEP of its score, more than with a
+    material boundary inside (another colour: INNER_MATERIAL) and less than with a mark; along a
+    ragged line (an image edge on 70 % of it) the step is a plant row's shadow and takes nothing.
+    The narrower pair then has the wider one as a rival: its frame is not steered by."""
     kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
     maps, _ = _maps(SimpleScene(width_m=0.8, foil_m=0.4, floor_rgb=(150, 150, 150), noise=0.0,
                                 foil_rgb=(80, 80, 80)))
     straight = score_pair(_edge(0.8), _edge(-0.4), maps, [_edge(0.4)], **kw)
-    assert straight is not None and straight.terms["inner_line"] == 0.3
+    assert straight is not None and straight.terms["inner_line"] == INNER_STRAIGHT_STEP
+    assert INNER_MATERIAL < INNER_STRAIGHT_STEP < 1.0
     ragged = score_pair(_edge(0.8), _edge(-0.4), maps, [dataclasses.replace(_edge(0.4), canny=0.7)], **kw)
     assert ragged is not None and ragged.terms["inner_line"] == 1.0
+    # another colour inside (green foil): a boundary of materials
+    green, _ = _maps(SimpleScene(width_m=0.8, foil_m=0.4, floor_rgb=(150, 150, 150), noise=0.0,
+                                 foil_rgb=(60, 140, 60)))
+    other = score_pair(_edge(0.8), _edge(-0.4), green, [_edge(0.4)], **kw)
+    assert other is not None and other.terms["inner_line"] == INNER_MATERIAL
+    # the narrower pair beside the wider: a rival that takes most of its margin
+    narrow = score_pair(_edge(0.4), _edge(-0.4), maps, [], **kw)
+    edges = [_edge(0.8), _edge(0.4), _edge(-0.4)]
+    best = choose_pair(edges, maps, width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05, min_on_floor=0.6)
+    assert best is not None and "rival" in best[2].terms
+    assert best[2].score < 0.75 * max(narrow.score, straight.score)
 
 
 def test_moss_lying_on_the_floor_beside_the_path_is_clutter_on_it_not_where_it_ends():

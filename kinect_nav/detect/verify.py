@@ -447,6 +447,11 @@ def _strip(edge: FloorEdge, sign: float, y_lo: float, y_hi: float, near: float =
 #: the strip (near, far, m) just beyond an edge read for what lies there, OUTSIDE_ACROSS points
 #: across in each of its rows along the edge
 OUTSIDE_M = (0.03, 0.15)
+
+#: a floor sample more than this above the floor (m) has something standing there (a face, foliage,
+#: an object's top); below it are the floor's own relief and the depth's noise, and what lies flat
+#: on the floor (moss, a hose)
+STANDS_M = 0.03
 OUTSIDE_ACROSS = 4
 
 #: the strip (near, far, m) beyond an edge read for the corridor's own floor coming back
@@ -685,7 +690,7 @@ def _under_front(edge: FloorEdge, sign: float, y_lo: float, y_hi: float, fronts)
 
 #: the heights (m above the floor) of a low object's top beyond an edge: a tray of seedlings (5 cm,
 #: its seedlings 3 cm more), a row's low base (a slab 7.5 cm, a bag 11 cm, a raised bed 12 cm)
-LOW_TOP_M = (0.03, 0.15)
+LOW_TOP_M = (STANDS_M, 0.15)
 
 #: a low object's top is flat: its height climbs by at most this per metre away from the line
 LOW_TOP_SLOPE = 0.25
@@ -779,7 +784,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
             continue
         # what stands there: depth above the floor (a face, foliage hiding the floor), or a surface
         # over the floor there (a bench top over the floor beneath it)
-        stands = float(np.mean((dvo & (ho > np.float32(0.03)))[ins]))
+        stands = float(np.mean((dvo & (ho > np.float32(STANDS_M)))[ins]))
         anything_stands = stands > 0.0
         if so.sum() >= 4:
             stands = max(stands, float(oo.sum()) / float(so.sum()))
@@ -807,7 +812,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         # own come back (white foil 12-25 % lighter than concrete in diffuse light).  Only 'same'
         # counts here, so the straight-step rule (a shadow's step read 'different') is not asked
         insb, dvb, hb, colb = far
-        if ev > 0.0 and stands < 0.1 and insb.sum() >= 6 and not np.any((dvb & (hb > np.float32(0.03)))[insb]):
+        if ev > 0.0 and stands < 0.1 and insb.sum() >= 6 and not np.any((dvb & (hb > np.float32(STANDS_M)))[insb]):
             colb = colb[insb]
             if _beyond_relation(st_in, _stats(colb), texture, trend, sign) == "same":
                 ev *= 0.2
@@ -1003,7 +1008,7 @@ SCATTERED_RUN = 2
 
 #: plant matter within this of the floor's height (m) lies on the floor (moss); a row's leaves
 #: leaning in, seedlings in their trays and low crops stand higher
-FLAT_PLANTS_M = 0.03
+FLAT_PLANTS_M = STANDS_M
 
 #: the floor beyond an edge is plant matter lying on it where this share of its samples is
 FLAT_PLANTS_SHARE = 0.6

@@ -26,11 +26,11 @@ def random_recording(tmp_path_factory):
     from kinect_nav.synth.randomized import random_draw
     from kinect_nav.synth.suite import generate_scenario
 
-    def make(seed: int, index: int, family: str, frames: int = 1, lamps: bool = True) -> Path:
-        sc, draw = random_draw(seed, index, lamps)
+    def make(seed: int, index: int, family: str, frames: int = 1, lamps: bool = True, fog: bool = True) -> Path:
+        sc, draw = random_draw(seed, index, lamps, fog)
         assert draw["family"] == family
         out = tmp_path_factory.mktemp(f"rand{seed}_{index}") / sc.name
-        generate_scenario(out, sc, frames=frames, seed=seed, spec=("random", seed, index, lamps))
+        generate_scenario(out, sc, frames=frames, seed=seed, spec=("random", seed, index, lamps, fog))
         return out
 
     return make

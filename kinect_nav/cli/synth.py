@@ -31,6 +31,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="with --random: draw no recording at night under the assimilation lamps (the draw of "
                         "the generator before they were added: the random suites of docs/accuracy.md up to "
                         "round 37); every other draw is the same")
+    p.add_argument("--no-fog", dest="fog", action="store_false",
+                   help="with --random: draw no recording with a fogged lens (the draw before it was added: "
+                        "the random suites of docs/accuracy.md up to round 39); every other draw is the same")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="processes: for --suite and --random one recording each (default: the number of CPUs); "
                         "for one recording, its frames (default 1); the files do not depend on it")
@@ -57,6 +60,8 @@ def _run(args: argparse.Namespace) -> int:
         raise UsageError(f"synth: --random must be at least 1, got {args.random}")
     if not args.lamps and args.random is None:
         raise UsageError("synth: --no-lamps is for --random (the named scenarios draw no lamps)")
+    if not args.fog and args.random is None:
+        raise UsageError("synth: --no-fog is for --random (the named scenarios draw no fogged lens)")
     if args.random is not None and (args.suite or args.layout):
         raise UsageError("synth: --random draws the layout of each recording; it takes no --suite or --layout")
     from kinect_nav.synth.suite import generate, generate_random, generate_suite
@@ -64,7 +69,7 @@ def _run(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     if args.random is not None:
         entries = generate_random(args.outdir, args.random, seed=args.seed, frames=args.frames, workers=args.workers,
-                                  lamps=args.lamps)
+                                  lamps=args.lamps, fog=args.fog)
         n = sum(e["frames"] for e in entries)
         neg = sum(not e["positive"] for e in entries)
         print(f"{args.outdir}: {len(entries)} random recordings ({neg} negative), {n} frames in "

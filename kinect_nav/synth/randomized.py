@@ -41,6 +41,9 @@ LIGHTS = ("overcast", "evening", "diffuse", "low_sun", "noon", "lamps")
 LAMPS_SHARE = 0.12
 LAMPS = ("hps", "led")
 LAMP_RGB = {"hps": np.array([1.0, 0.62, 0.2]), "led": np.array([1.0, 0.3, 0.85])}
+#: condensation on the lens and the sensor's windows (a humid house, a cold camera): its share of
+#: the recordings of every family but hard sun
+FOG_SHARE = 0.1
 NEGATIVES = ("row_end", "obstacle", "open_floor", "facing_row")
 #: frames per random recording
 FRAMES = 8
@@ -48,12 +51,12 @@ FRAMES = 8
 _TS_EPOCH = 1_800_000_000.0
 
 
-def random_scenario(seed: int, index: int, lamps: bool = True) -> Scenario:
+def random_scenario(seed: int, index: int, lamps: bool = True, fog: bool = True) -> Scenario:
     """The ``index``-th scenario of the random suite of ``seed`` (see :func:`random_draw`)."""
-    return random_draw(seed, index, lamps)[0]
+    return random_draw(seed, index, lamps, fog)[0]
 
 
-def random_draw(seed: int, index: int, lamps: bool = True) -> tuple[Scenario, dict]:
+def random_draw(seed: int, index: int, lamps: bool = True, fog: bool = True) -> tuple[Scenario, dict]:
     """(scenario, what was drawn): the scenario of recording ``index`` of random suite ``seed``.
 
     The scenario's ``suite_layout`` is the drawn layout and ``frames`` = ``suite_frames`` =
@@ -63,6 +66,8 @@ def random_draw(seed: int, index: int, lamps: bool = True) -> tuple[Scenario, di
     ``lamps`` False: no recording is drawn at night under the lamps (:data:`LAMPS_SHARE`), which
     is the draw of the generator before the lamps were added (commit ``9208950`` and earlier);
     every other draw is the same either way (the lamps have a random stream of their own).
+    ``fog`` False: no recording is drawn with a fogged lens (:data:`FOG_SHARE`), the draw before
+    the fog was added (rounds up to 39); likewise every other draw is the same.
     """
     rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, int(index), zlib.crc32(b"random-greenhouse")])
     fams = list(FAMILY_WEIGHTS)
@@ -162,6 +167,15 @@ def random_draw(seed: int, index: int, lamps: bool = True) -> tuple[Scenario, di
                              read_noise=0.012, shot_noise=0.016)
         if lamps == "hps":
             depth = dataclasses.replace(depth, sun_washout=round(float(lrng.uniform(0.1, 0.5)), 3))
+    # ---- condensation on the lens (a stream of its own, as the lamps): the image blurred and veiled,
+    # the projector's pattern scattered (depth lost in blotches and specks)
+    frng = np.random.default_rng([int(seed) & 0xFFFFFFFF, int(index), zlib.crc32(b"random-greenhouse-fog")])
+    fogged = frng.random() < FOG_SHARE and fog and family != "hard_sun"
+    if fogged:
+        colour = dataclasses.replace(colour, blur_sigma=round(float(frng.uniform(1.8, 4.0)), 2),
+                                     veil=round(float(frng.uniform(0.15, 0.4)), 3))
+        depth = dataclasses.replace(depth, blob_drop=round(float(frng.uniform(0.05, 0.25)), 3),
+                                    random_drop=round(float(frng.uniform(0.01, 0.05)), 3))
     # ---- the mount
     height = round(float(u(0.3, 1.2)), 3)
     if family == "tilt_roll":
@@ -220,9 +234,11 @@ def random_draw(seed: int, index: int, lamps: bool = True) -> tuple[Scenario, di
              layout=layout)
     if lamps:
         d["lamps"] = lamps
+    if fogged:
+        d["fog"] = True
     desc = (f"random #{index} of seed {seed}: {family}; {floor} path, {beside} beside, {rows} ({plant}), "
             f"{width:.2f} m, {light if not lamps else lamps + ' lamps'}, mount {height:.2f} m / {tilt:.1f} deg / {roll:.1f} deg"
-            + (f", negative: {negative}" if negative else ""))
+            + (", fogged lens" if fogged else "") + (f", negative: {negative}" if negative else ""))
     sc = Scenario(name, family, desc, scene, mount=mount, poses=poses, depth=depth, colour=colour,
                   positive=negative is None, frames=FRAMES, suite_frames=FRAMES, suite_layout=layout,
                   exposure_jitter=0.02 if frame_mode == "drive" else 0.08,

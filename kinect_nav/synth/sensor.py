@@ -131,6 +131,7 @@ class ColourModel:
     shot_noise: float = 0.012
     target_grey: float = 0.20      # auto-exposure target (mean linear luminance)
     bayer: bool = True             # simulate the RGGB mosaic and its demosaicing
+    veil: float = 0.0              # condensation on the lens: this share of the light spread evenly over the frame
 
 
 def auto_exposure(rgb: np.ndarray, target: float) -> float:
@@ -166,7 +167,7 @@ def colour_noise_shape(model: ColourModel, h: int, w: int) -> tuple:
 def colour_image(rgb_lin: np.ndarray, model: ColourModel, gain: float, rng: np.random.Generator,
                  noise: np.ndarray | None = None) -> np.ndarray:
     """Linear radiance (H, W, 3) to an 8-bit RGB image: gain and white balance, vignetting,
-    lens blur, then (with ``model.bayer``, as the Kinect's sensor) an RGGB Bayer mosaic with
+    lens blur, the veil of a fogged lens, then (with ``model.bayer``, as the Kinect's sensor) an RGGB Bayer mosaic with
     shot + read noise per photosite, clipping (over-exposure), an sRGB-like transfer curve
     and bilinear demosaicing to RGB (what libfreenect does on the host).  ``noise`` is the
     standard-normal field of shape :func:`colour_noise_shape` (drawn from ``rng`` when None)."""
@@ -176,6 +177,10 @@ def colour_image(rgb_lin: np.ndarray, model: ColourModel, gain: float, rng: np.r
     x = cv2.transform(x, np.diag(g).astype(np.float32))
     if model.blur_sigma > 0:
         x = cv2.GaussianBlur(x, (0, 0), model.blur_sigma)
+    if model.veil > 0:
+        # droplets on the lens scatter a share of the light over the whole frame: less contrast
+        v = np.float32(model.veil)
+        x = x * (np.float32(1.0) - v) + v * np.asarray(cv2.mean(x)[:3], np.float32)
     if len(colour_noise_shape(model, H, W)) == 2:
         m = np.empty((H, W), np.float32)
         m[0::2, 0::2] = x[0::2, 0::2, 0]

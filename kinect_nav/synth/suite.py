@@ -222,7 +222,7 @@ def generate(outdir: str | Path, name: str, frames: Optional[int] = None, seed: 
 
 
 def _scenario_of(spec: tuple) -> SC.Scenario:
-    """A scenario from a picklable spec: ("suite", name) or ("random", seed, index[, lamps])."""
+    """A scenario from a picklable spec: ("suite", name) or ("random", seed, index[, lamps[, fog]])."""
     if spec[0] == "random":
         from kinect_nav.synth.randomized import random_scenario
 
@@ -369,19 +369,20 @@ def _run_jobs(fn, jobs: list, sizes: list, workers: Optional[int]) -> list:
 
 
 def _random_job(args):
-    outdir, seed, index, frames, lamps = args
+    outdir, seed, index, frames, lamps, fog = args
     from kinect_nav.synth.randomized import random_draw
 
-    sc, drawn = random_draw(seed, index, lamps)
+    sc, drawn = random_draw(seed, index, lamps, fog)
     return generate_scenario(Path(outdir) / sc.name, sc, frames, seed, sc.suite_layout, extra={"drawn": drawn},
-                             spec=("random", seed, index, lamps))
+                             spec=("random", seed, index, lamps, fog))
 
 
 def generate_random(outdir: str | Path, count: int, seed: int = 0, frames: Optional[int] = None,
-                    workers: Optional[int] = None, lamps: bool = True) -> list[dict]:
-    """``count`` random recordings (``randomized.random_draw(seed, index, lamps)`` for index
+                    workers: Optional[int] = None, lamps: bool = True, fog: bool = True) -> list[dict]:
+    """``count`` random recordings (``randomized.random_draw(seed, index, lamps, fog)`` for index
     0..count-1) into OUTDIR/<name>/, plus OUTDIR/suite.json in the format of :func:`generate_suite`
-    (``lamps`` False: the draw before the lamps were added, as the rounds up to 37 were made)."""
+    (``lamps`` False: the draw before the lamps were added, as the rounds up to 37 were made;
+    ``fog`` False: before the fogged lens, rounds up to 39)."""
     if count < 1:
         raise UsageError(f"--random must be at least 1, got {count}")
     out = Path(outdir)
@@ -389,7 +390,8 @@ def generate_random(outdir: str | Path, count: int, seed: int = 0, frames: Optio
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise RecordingError(f"{out}: cannot create ({exc})") from exc
-    jobs = [(str(out), int(seed), i, frames, bool(lamps)) for i in range(int(count))]
+    jobs = [(str(out), int(seed), i, frames, bool(lamps), bool(fog)) for i in range(int(count))]
     entries = _run_jobs(_random_job, jobs, [1] * len(jobs), workers)
-    _write_json(out / "suite.json", {"seed": int(seed), **({} if lamps else {"lamps": False}), "scenarios": entries})
+    _write_json(out / "suite.json", {"seed": int(seed), **({} if lamps else {"lamps": False}),
+                                     **({} if fog else {"fog": False}), "scenarios": entries})
     return entries

@@ -18,8 +18,8 @@ from kinect_nav.recordings import open_recording
 @pytest.fixture(scope="module")
 def bench_recording(random_recording):
     # random seed 6, index 64: a benches recording of the tuning data (docs/accuracy.md), drawn
-    # before the lamps were added (the draw now puts it at night under LED lamps)
-    return random_recording(6, 64, "benches", lamps=False)
+    # before the lamps and the fogged lens were added (the draw now has both)
+    return random_recording(6, 64, "benches", lamps=False, fog=False)
 
 
 def test_bench_front_without_canny_pixels_is_steered_by(bench_recording):

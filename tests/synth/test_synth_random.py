@@ -258,3 +258,43 @@ def test_cli_no_lamps_is_for_the_random_mode(tmp_path, capsys):
     assert main(["synth", str(tmp_path / "a"), "--no-lamps"]) == 2
     err = capsys.readouterr().err
     assert "--no-lamps" in err and "Traceback" not in err
+
+
+def test_some_recordings_have_a_fogged_lens(draws):
+    """A share of every family but hard sun is drawn with condensation on the lens: the image
+    blurred and veiled, depth lost in blotches; ``fog=False`` gives the draw before the fog (the
+    fog has a random stream of its own)."""
+    fogged = [(sc, d) for sc, d in draws if d.get("fog")]
+    assert 0.05 < len(fogged) / sum(d["family"] != "hard_sun" for _, d in draws) < 0.16
+    assert all(sc.colour.veil > 0 and sc.colour.blur_sigma >= 1.8 and sc.depth.blob_drop > 0 and
+               d["family"] != "hard_sun" for sc, d in fogged)
+    for i, (sc, d) in enumerate(draws[:150]):
+        sc0, d0 = RZ.random_draw(11, i, fog=False)
+        assert "fog" not in d0 and sc0.colour.veil == 0.0
+        if d.get("fog"):
+            assert {k: v for k, v in d.items() if k != "fog"} == d0
+            assert sc.scene == sc0.scene and sc.mount == sc0.mount
+        else:
+            assert sc0.parameters() == sc.parameters() and d0 == d
+
+
+def test_a_fogged_lens_lowers_the_contrast_and_loses_depth(draws):
+    """The fogged frame of a draw against the same draw with a clear lens: less contrast in the
+    colour image (its grey standard deviation), fewer depth readings."""
+    i = next(i for i, (sc, d) in enumerate(draws) if d.get("fog") and sc.positive)
+    got = {}
+    for name, s in (("fog", RZ.random_scenario(11, i)), ("clear", RZ.random_scenario(11, i, fog=False))):
+        fr = FrameRenderer(s, 11, "tum", 1, SMALL)
+        f = fr.render_pose(fr.poses[0], 0)
+        grey = f["color"].astype(np.float64).mean(axis=2)
+        got[name] = (float(grey.std()), float(np.mean(np.asarray(f["depth"]) > 0)))
+    assert got["fog"][0] < 0.9 * got["clear"][0]
+    assert got["fog"][1] < got["clear"][1]
+
+
+def test_cli_no_fog_is_for_the_random_mode(tmp_path, capsys):
+    from kinect_nav.cli import main
+
+    assert main(["synth", str(tmp_path / "a"), "--no-fog"]) == 2
+    err = capsys.readouterr().err
+    assert "--no-fog" in err and "Traceback" not in err

@@ -34,10 +34,10 @@ bench: $(STAMP) $(SUITE)/suite.json
 
 # accuracy protocol (docs/accuracy.md): the detector is tuned only on the named tuning seeds there;
 # it is reported on randomised suites whose seeds were drawn after the last detector change
-HELDOUT_SEEDS ?= 9151 9152 9153 9154 9155 9156
+HELDOUT_SEEDS ?= 9161 9162 9163 9164 9165 9166
 # synth flags of the held-out suites: rounds up to 37 were drawn before the lamps and the fogged
 # lens (--no-lamps --no-fog makes them again), rounds 38-39 before the fog (--no-fog)
-HELDOUT_SYNTH_FLAGS ?= --no-fog
+HELDOUT_SYNTH_FLAGS ?=
 HELDOUT_N     ?= 30
 HELDOUT       := $(foreach s,$(HELDOUT_SEEDS),out/heldout/random-$(s))
 

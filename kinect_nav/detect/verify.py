@@ -187,7 +187,7 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
     blind = (n_depth < MIN_LINE_DEPTH) & (canny >= BLIND_CANNY) & ((Ymax - Ymin) >= BLIND_SPAN_M)
     out = []
     for k, (line, source, pixels) in enumerate(proposals):
-        if cnt[k] < 4:
+        if cnt[k] < MIN_LINE_SAMPLES:
             out.append(None)
             continue
         onk = (BLIND_ON, BLIND_ON) if blind[k] else (float(on[0][k]), float(on[1][k]))
@@ -199,6 +199,10 @@ def _measure_lines(proposals, lo: np.ndarray, maps: FloorMaps, line_height_m: fl
 #: a line's on-floor share is its measure where at least this many of its samples (at it or
 #: inward) have a depth reading
 MIN_LINE_DEPTH = 4
+
+#: a proposal is measured on the floor where at least this many of its samples project there, in
+#: view (ahead of the sensor, within MAX_Y_M); fewer: it is no floor line (None)
+MIN_LINE_SAMPLES = 4
 
 #: a line with fewer depth readings is a *blind* edge where a Canny pixel lies on this share of it,
 #: over at least BLIND_SPAN_M of the floor: noon sun on a bright floor (white foil, a pale path) is

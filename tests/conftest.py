@@ -20,9 +20,10 @@ def real_data() -> Path:
 
 @pytest.fixture(scope="session")
 def random_recording(tmp_path_factory):
-    """A factory: ``random_recording(seed, index, family, frames, lamps)`` writes recording
-    ``index`` of ``kinect-nav synth --random ... --seed seed`` (``--no-lamps`` where ``lamps`` is
-    False; it must be of ``family``) with ``frames`` frames and returns its directory."""
+    """A factory: ``random_recording(seed, index, family, frames, lamps, fog)`` writes recording
+    ``index`` of ``kinect-nav synth --random ... --seed seed`` (``--no-lamps`` / ``--no-fog``
+    where ``lamps`` / ``fog`` is False; it must be of ``family``) with ``frames`` frames and returns
+    its directory."""
     from kinect_nav.synth.randomized import random_draw
     from kinect_nav.synth.suite import generate_scenario
 

@@ -24,7 +24,3 @@ class Source(str, enum.Enum):
 
     def __str__(self) -> str:  # "paper", as the debug output writes it
         return self.value
-
-
-#: the order the proposals are made in, the cheap ones first (the paper's edges win repeats)
-SOURCES = tuple(Source)

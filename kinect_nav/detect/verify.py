@@ -386,12 +386,17 @@ SHADOW_EVIDENCE = 0.1
 #: unbroken boundary) is a boundary of materials: a plant row's shadow has a ragged border
 STRAIGHT_STEP_CANNY = 0.8
 
+def _is_straight_step(rel: str, canny: float) -> bool:
+    """A shadow-like step ('shadow') across a line with an image edge along STRAIGHT_STEP_CANNY of
+    it: a straight, unbroken boundary (a plant row's shadow has a ragged border)."""
+    return rel == "shadow" and canny >= STRAIGHT_STEP_CANNY
+
+
 def _straight_step(rel: str, canny: float) -> str:
-    """The straight-step rule, wherever a line's two sides are compared (at a pair's edge, and
-    across a line inside a pair): a shadow-like step ('shadow') across a line with an image edge
-    along STRAIGHT_STEP_CANNY of it (a straight, unbroken boundary) is a boundary of materials,
-    'different' (a dark cover beside or inside the path); a plant row's shadow has a ragged border."""
-    return "different" if rel == "shadow" and canny >= STRAIGHT_STEP_CANNY else rel
+    """The straight-step rule at a pair's edge: a straight step (:func:`_is_straight_step`) is a
+    boundary of materials, 'different' (a dark cover beside the path).  Inside a pair the same
+    step is weighed by INNER_STRAIGHT_STEP (:func:`_inner_relation`)."""
+    return "different" if _is_straight_step(rel, canny) else rel
 
 
 #: what a step beyond an edge is worth where the sun clipped one side and not the other (see
@@ -451,12 +456,12 @@ def _strip(edge: FloorEdge, sign: float, y_lo: float, y_hi: float, near: float =
 #: the strip (near, far, m) just beyond an edge read for what lies there, OUTSIDE_ACROSS points
 #: across in each of its rows along the edge
 OUTSIDE_M = (0.03, 0.15)
+OUTSIDE_ACROSS = 4
 
 #: a floor sample more than this above the floor (m) has something standing there (a face, foliage,
 #: an object's top); below it are the floor's own relief and the depth's noise, and what lies flat
 #: on the floor (moss, a hose)
 STANDS_M = 0.03
-OUTSIDE_ACROSS = 4
 
 #: the strip (near, far, m) beyond an edge read for the corridor's own floor coming back
 BEYOND_M = (0.2, 0.4)
@@ -481,6 +486,11 @@ def depth_agrees(depth: np.ndarray, u: np.ndarray, v: np.ndarray, zc: np.ndarray
     in_view, d = depth_at(depth, u, v, zc)
     seen = in_view & (d > 0)
     return in_view, seen, seen & (np.abs(d - zc) <= tol_m + 0.03 * zc)
+
+
+#: a surface is at a point probed above the floor where the depth reading there is within this
+#: (m, plus 3 % of the point's depth) of the point's own depth (the overhead points, the row probe)
+PROBE_TOL_M = 0.06
 
 
 def depth_at(depth: np.ndarray, u: np.ndarray, v: np.ndarray, zc: np.ndarray):
@@ -539,7 +549,7 @@ def _read(maps: FloorMaps, floor_sets, over_sets, floor_z: float):
     if maps.depth is None:
         seen = occ = np.zeros(zo.size, bool)
     else:
-        _, seen, occ = depth_agrees(maps.depth, u[n_floor:], v[n_floor:], zo, 0.06)
+        _, seen, occ = depth_agrees(maps.depth, u[n_floor:], v[n_floor:], zo, PROBE_TOL_M)
     over_out, k = [], 0
     for x, _ in over_sets:
         sl = slice(k, k + x.size * n_over)
@@ -675,7 +685,7 @@ def _inner_relation(far, near, canny: float) -> Optional[str]:
     if a_in.sum() < 4 or a_out.sum() < 4:
         return None
     rel = appearance_relation(c_in[a_in], c_out[a_out], edge=True)
-    return "straight_step" if _straight_step(rel, canny) != rel else rel
+    return "straight_step" if _is_straight_step(rel, canny) else rel
 
 
 #: an edge within this of a front of flat structure over the floor (a bench's top, from depth:
@@ -731,8 +741,8 @@ def _low_top(ins: np.ndarray, dv: np.ndarray, h: np.ndarray) -> bool:
 def row_beyond(maps: "FloorMaps", edge: FloorEdge, sign: float, y_lo: float, y_hi: float, floor_z: float):
     """The share of points ROW_PROBE_M above the floor ROW_REACH_M beyond ``edge`` (side ``sign``)
     with a surface at or in front of them, among those in view with a reading; None where fewer
-    than 8 are.  "At" is within 6 cm + 3 % of the point's depth beyond it (the tolerance the
-    overhead points are read with, :func:`depth_agrees`)."""
+    than 8 are.  "At" is within PROBE_TOL_M + 3 % of the point's depth beyond it (the tolerance
+    the overhead points are read with, :func:`depth_agrees`)."""
     if maps.depth is None:
         return None
     X, Y = _strip(edge, sign, y_lo, y_hi, ROW_REACH_M[0], ROW_REACH_M[1], n_y=8, n_across=4)
@@ -742,7 +752,7 @@ def row_beyond(maps: "FloorMaps", edge: FloorEdge, sign: float, y_lo: float, y_h
     n = int(seen.sum())
     if n < 8:
         return None
-    return float(np.sum(seen & (got <= zc + 0.06 + 0.03 * zc))) / n
+    return float(np.sum(seen & (got <= zc + PROBE_TOL_M + 0.03 * zc))) / n
 
 
 def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: float, block_height_m: float,

@@ -51,6 +51,12 @@ FRAMES = 8
 _TS_EPOCH = 1_800_000_000.0
 
 
+def _stream(seed: int, index: int, name: bytes = b"") -> np.random.Generator:
+    """The random stream of recording ``index`` of seed ``seed`` (``name``: a condition drawn from
+    a stream of its own, so that adding it changes no other draw)."""
+    return np.random.default_rng([int(seed) & 0xFFFFFFFF, int(index), zlib.crc32(b"random-greenhouse" + name)])
+
+
 def random_scenario(seed: int, index: int, lamps: bool = True, fog: bool = True) -> Scenario:
     """The ``index``-th scenario of the random suite of ``seed`` (see :func:`random_draw`)."""
     return random_draw(seed, index, lamps, fog)[0]
@@ -69,7 +75,7 @@ def random_draw(seed: int, index: int, lamps: bool = True, fog: bool = True) -> 
     ``fog`` False: no recording is drawn with a fogged lens (:data:`FOG_SHARE`), the draw before
     the fog was added (rounds up to 39); likewise every other draw is the same.
     """
-    rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, int(index), zlib.crc32(b"random-greenhouse")])
+    rng = _stream(seed, index)
     fams = list(FAMILY_WEIGHTS)
     w = np.array([FAMILY_WEIGHTS[f] for f in fams])
     family = fams[int(rng.choice(len(fams), p=w / w.sum()))]
@@ -153,23 +159,23 @@ def random_draw(seed: int, index: int, lamps: bool = True, fog: bool = True) -> 
         colour = ColourModel(exposure=round(float(u(1.8, 2.6)), 3), target_grey=0.26)
     # ---- night under the assimilation lamps (drawn from a stream of its own: the other draws of a
     # (seed, index) are the same with or without it)
-    lrng = np.random.default_rng([int(seed) & 0xFFFFFFFF, int(index), zlib.crc32(b"random-greenhouse-lamps")])
-    lamps = LAMPS[int(lrng.integers(len(LAMPS)))] if lrng.random() < LAMPS_SHARE and lamps and \
+    lrng = _stream(seed, index, b"-lamps")
+    lamp = LAMPS[int(lrng.integers(len(LAMPS)))] if lrng.random() < LAMPS_SHARE and lamps and \
         family != "hard_sun" else None
-    if lamps:
+    if lamp:
         light, warm = "lamps", 0.0
         elev, azim = float(lrng.uniform(78, 88)), float(lrng.uniform(-180, 180))
-        lamp_rgb = LAMP_RGB[lamps] * np.exp(lrng.normal(0, 0.05, 3))
+        lamp_rgb = LAMP_RGB[lamp] * np.exp(lrng.normal(0, 0.05, 3))
         # the camera's automatic white balance takes part of the cast out; sodium lamps' near
         # infrared washes some of the pattern out where they shine straight down
         awb = (lamp_rgb / lamp_rgb[1]) ** -float(lrng.uniform(0.1, 0.45))
         colour = ColourModel(wb=tuple(round(float(x), 3) for x in awb), target_grey=round(float(lrng.uniform(0.15, 0.22)), 3),
                              read_noise=0.012, shot_noise=0.016)
-        if lamps == "hps":
+        if lamp == "hps":
             depth = dataclasses.replace(depth, sun_washout=round(float(lrng.uniform(0.1, 0.5)), 3))
     # ---- condensation on the lens (a stream of its own, as the lamps): the image blurred and veiled,
     # the projector's pattern scattered (depth lost in blotches and specks)
-    frng = np.random.default_rng([int(seed) & 0xFFFFFFFF, int(index), zlib.crc32(b"random-greenhouse-fog")])
+    frng = _stream(seed, index, b"-fog")
     fogged = frng.random() < FOG_SHARE and fog and family != "hard_sun"
     if fogged:
         colour = dataclasses.replace(colour, blur_sigma=round(float(frng.uniform(1.8, 4.0)), 2),
@@ -219,7 +225,7 @@ def random_draw(seed: int, index: int, lamps: bool = True, fog: bool = True) -> 
         big_leaves=big_leaves, weeds=weeds, debris=debris, side_path=side_path,
         bench_side=int(rng.choice([1, -1])) if rows == "bench" else 0,
         light="sun" if light in ("low_sun", "noon") else (light if light in ("overcast", "lamps") else "diffuse"),
-        lamp_rgb=tuple(round(float(x), 4) for x in lamp_rgb) if lamps else SceneParams.lamp_rgb,
+        lamp_rgb=tuple(round(float(x), 4) for x in lamp_rgb) if lamp else SceneParams.lamp_rgb,
         sun_elev_deg=round(elev, 2), sun_azim_deg=round(azim, 2), warmth=round(warm, 3), obstacle=obstacle,
         obstacle_y=obstacle_y, wet_patches=wet, row_setback=setback, floor_tint=tint, moss=moss, trays=trays)
     if scene.bench_side:
@@ -232,12 +238,12 @@ def random_draw(seed: int, index: int, lamps: bool = True, fog: bool = True) -> 
              row_setback=setback, corridor_width=width, gaps=len(gaps), overhang=overhang, light=light,
              clutter=clutter, mount=dataclasses.asdict(mount), negative=negative, frames=frame_mode,
              layout=layout)
-    if lamps:
-        d["lamps"] = lamps
+    if lamp:
+        d["lamps"] = lamp
     if fogged:
         d["fog"] = True
     desc = (f"random #{index} of seed {seed}: {family}; {floor} path, {beside} beside, {rows} ({plant}), "
-            f"{width:.2f} m, {light if not lamps else lamps + ' lamps'}, mount {height:.2f} m / {tilt:.1f} deg / {roll:.1f} deg"
+            f"{width:.2f} m, {light if not lamp else lamp + ' lamps'}, mount {height:.2f} m / {tilt:.1f} deg / {roll:.1f} deg"
             + (", fogged lens" if fogged else "") + (f", negative: {negative}" if negative else ""))
     sc = Scenario(name, family, desc, scene, mount=mount, poses=poses, depth=depth, colour=colour,
                   positive=negative is None, frames=FRAMES, suite_frames=FRAMES, suite_layout=layout,

@@ -16,8 +16,8 @@ in the image for a planar polygon.  The nearer of the two wins per pixel.
 from __future__ import annotations
 
 import math
-from typing import Optional
 from dataclasses import dataclass, field
+from typing import Optional
 
 import cv2
 import numpy as np

@@ -15,7 +15,7 @@ from kinect_nav.detect.verify import (MIXED_FLOOR_CAP, FloorEdge, FloorMaps, Mat
                                       appearance_relation, choose_pair, effective_mount, floor_edge, local_texture,
                                       mount_drift, rival_margin, same_material, score_pair, UNCLEAR_EVIDENCE,
                                       HEIGHT_STEP_TRUST, INNER_MATERIAL, INNER_STRAIGHT_STEP)
-from kinect_nav.detect.sources import SOURCES, Source
+from kinect_nav.detect.sources import Source
 from kinect_nav.evaluate import edge_match_counts
 from kinect_nav.geometry import Mount, pixels_to_floor, world_to_pixel
 from kinect_nav.recordings import default_calibration
@@ -681,5 +681,5 @@ def test_every_proposal_names_its_stage_from_one_vocabulary():
     sources = [p[0] for p in det.debug["proposals"]]
     assert sources and all(isinstance(s, Source) for s in sources)
     assert sources[0] is Source.PAPER
-    assert set(SOURCE_COLOURS) == set(SOURCES)
+    assert set(SOURCE_COLOURS) == set(Source)
     assert str(Source.HEIGHT_STEP) == "height_step" and json.dumps([Source.PAPER]) == '["paper"]'

@@ -1191,6 +1191,9 @@ def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tup
     # shadow or leaf line beside it, two proposals of one edge) is the same corridor with its
     # edges uncertain, not another corridor: the innermost edges of that group are steered by,
     # which keeps clear of every line, and the steer is off by at most half their spread
+    # a pair whose edges are the best's own edge lines fitted over other pieces of them (crossing
+    # them, or within SAME_LINE_M, where both are seen) is no rival either: its steer differs only by
+    # the fit's extrapolation to the sensor
     s1 = best[2].score
     margin = s1
     rival = None
@@ -1203,7 +1206,7 @@ def choose_pair(edges: Sequence[FloorEdge], maps: FloorMaps, *, width_range: tup
             if s2 >= 0.5 * s1:
                 group.append(p)
             continue
-        if not _steers_differently(best, p):
+        if not _steers_differently(best, p) or _refits_of_its_edges(best, p):
             continue
         m = rival_margin(s1, s2, _nested(best, p))
         if m < margin:
@@ -1253,6 +1256,36 @@ def _same_corridor(a, b, dangle_deg: float = 2.0) -> bool:
         if abs(math.degrees(ea.angle - eb.angle)) > dangle_deg:
             return False
     return True
+
+
+def _refits_of_its_edges(a, b) -> bool:
+    """Pair ``b``'s left and right edges are fits of pair ``a``'s own edge lines over other pieces
+    of them. Over the span where both lines of a side are seen (at least REFIT_OVERLAP_M), they
+    run within AMBIGUOUS_EDGE_M of each other and within REFIT_DANGLE_DEG in direction, and either
+    cross there or stay within SAME_LINE_M. Two boundaries along the corridor (a bag's foot and its
+    top, a path's edge and a foil strip's far side) run side by side without crossing; one
+    boundary fitted twice, by a short foot-point line and a long region line, crosses itself at a
+    small angle, and extrapolated to the sensor the two fits can part by more than a steer's tolerance."""
+    for ea, eb in ((a[0], b[0]), (a[1], b[1])):
+        lo, hi = max(ea.y_lo, eb.y_lo), min(ea.y_hi, eb.y_hi)
+        if hi - lo < REFIT_OVERLAP_M:
+            return False
+        d_lo, d_hi = ea.x(lo) - eb.x(lo), ea.x(hi) - eb.x(hi)
+        if not (abs(d_lo) <= AMBIGUOUS_EDGE_M and abs(d_hi) <= AMBIGUOUS_EDGE_M):
+            return False
+        if d_lo * d_hi > 0.0 and max(abs(d_lo), abs(d_hi)) > SAME_LINE_M:
+            return False
+        if abs(math.degrees(ea.angle - eb.angle)) > REFIT_DANGLE_DEG:
+            return False
+    return True
+
+
+#: two fits of one edge line compare over at least this much of the floor where both are seen (m)
+REFIT_OVERLAP_M = 0.5
+#: and differ in direction by at most this (degrees; the pair's heading then by half of it)
+REFIT_DANGLE_DEG = 5.0
+#: two lines within this of each other all over their common span are one line fitted twice (m)
+SAME_LINE_M = 0.04
 
 
 #: at most this many pairs, the most promising by their geometric bound, are read from the image

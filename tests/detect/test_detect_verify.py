@@ -220,6 +220,39 @@ def test_proposals_of_one_edge_each_are_one_corridor_steered_by_the_inner_edges(
     assert far is not None and "ambiguous" not in far[2].terms and "rival" in far[2].terms
 
 
+def _short_fit(x_at, y_at, dangle_deg, y_lo, y_hi):
+    """An edge line through (x_at, y_at) on the floor, turned dangle_deg, seen from y_lo to y_hi."""
+    slope = math.tan(math.radians(dangle_deg))
+    return dataclasses.replace(_edge(x_at - slope * y_at, slope), y_lo=y_lo, y_hi=y_hi)
+
+
+def test_a_second_fit_of_the_same_edge_line_is_no_rival():
+    """A short line of foot points along one row's foot, 3 degrees off the long line of the same
+    foot and crossing it, pairs with the other edge too. Extrapolated to the sensor the two fits
+    part by 16 cm, so their centre lines differ by 8 cm: a rival by the centre lines alone, which
+    took away the margin of frames of the easiest rows. Over the floor where both are seen they
+    are one line, so the pair keeps its score. A line running beside the edge 9 cm off all along,
+    without crossing it, is another boundary, and still rivals."""
+    from kinect_nav.detect.verify import _refits_of_its_edges, _steers_differently
+
+    left, right = _edge(0.45), _edge(-0.45)
+    refit = _short_fit(-0.45, 3.0, 3.0, 2.5, 3.5)            # crosses the right edge 3 m ahead
+    beside = _short_fit(-0.54, 3.0, 1.0, 1.5, 4.0)           # 9 cm out along all of it
+    assert _steers_differently((left, right), (left, refit))
+    assert _refits_of_its_edges((left, right), (left, refit))
+    assert not _refits_of_its_edges((left, right), (left, beside))
+    assert not _refits_of_its_edges((left, right), (left, _short_fit(-0.45, 3.0, 3.0, 2.8, 3.2)))  # 0.4 m: too short
+    assert not _refits_of_its_edges((left, right), (left, _short_fit(-0.45, 3.0, 8.0, 2.5, 3.5)))  # 8 degrees off
+    maps, _ = _maps(SimpleScene(width_m=0.9))
+    kw = dict(width_range=WIDTHS, max_angle_deg=5.0, block_height_m=0.05, min_on_floor=0.5)
+    alone = choose_pair([left, right], maps, **kw)
+    both = choose_pair([left, right, refit], maps, **kw)
+    assert alone is not None and both is not None
+    assert "rival" not in both[2].terms
+    assert both[2].score == pytest.approx(alone[2].score)
+    assert (both[0], both[1]) == (left, right)
+
+
 def test_a_thin_line_lying_on_the_path_is_not_its_edge():
     """A painted strip (or a hose) along the path: just beyond its near side the material
     differs, as beyond an edge, but 20-40 cm out the corridor's own floor comes back with

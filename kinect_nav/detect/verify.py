@@ -313,7 +313,33 @@ def _relation(a: np.ndarray, b: np.ndarray, texture: bool) -> str:
         return "same"
     if dc < 0.05 and 0.25 <= q < 0.8:
         return "shadow"
+    if 0.25 <= q < 0.8 and _sky_shift(a[1:4], b[1:4], dc):
+        return "sky_shadow"
     return "different"
+
+
+def _sky_shift(c_lit, c_shade, dc) -> bool:
+    """Whether chromaticity ``c_shade`` (a darker floor's) is the coloured floor of chromaticity
+    ``c_lit`` in a cast shadow under the sun: lit by the sky alone, it is bluer and less red than
+    in the sun and sky together, by at most SKY_SHADOW_DC in all (``dc``, the L1 distance), and it
+    keeps at least half of the floor's colour (its distance from grey). Only a coloured floor (more
+    than SKY_COLOURED from grey: red or ochre brick) is read so: beside a grey path, a darker,
+    slightly bluer strip is as often a black mat or foil. :func:`same_material` reads its samples by
+    the same model, column by column."""
+    if not (dc < SKY_SHADOW_DC and float(c_shade[2]) >= float(c_lit[2]) and float(c_shade[0]) <= float(c_lit[0])):
+        return False
+    dev_lit = sum(abs(float(c) - 1.0 / 3.0) for c in c_lit)
+    dev_shade = sum(abs(float(c) - 1.0 / 3.0) for c in c_shade)
+    return dev_lit > SKY_COLOURED and dev_shade >= 0.5 * dev_lit
+
+
+#: the chromaticity shift (L1) a sky-lit shadow may have on a coloured floor: the shadow of a low
+#: crop's row on a red brick path under a low sun shifts it by 0.076 (round 41, rand9173_003), a
+#: black mat beside that path differs by 0.157
+SKY_SHADOW_DC = 0.12
+#: a floor this far from grey (L1 of its chromaticity from 1/3 each) is coloured: red brick 0.21,
+#: ochre brick about 0.14, soil about 0.1, concrete and asphalt under 0.05
+SKY_COLOURED = 0.12
 
 
 #: the floor beyond a line along the corridor brighter than this times the corridor's floor (one
@@ -340,7 +366,9 @@ def appearance_relation(inner: np.ndarray, outer: np.ndarray, edge: bool = False
 
     'same': one chromaticity and brightness within 20 %; 'shadow': the shadow model,
     the outer side *darker* by a cast shadow's drop (25-80 % of the brightness, the
-    chromaticity kept: a row's shadow falls on the corridor beside it); 'different'
+    chromaticity kept: a row's shadow falls on the corridor beside it); 'sky_shadow': the same
+    drop on a coloured floor with the sky-lit shadow's bluer chromaticity (:func:`_sky_shift`),
+    which the straight-step rule does not read as a cover; 'different'
     otherwise: another chromaticity, an outer side brighter by more than 20 %
     (white foil beside grey concrete), darker than any shadow (black foil), or a texture
     contrast TEXTURE_RATIO times the other's; 'unclear' where the sun clipped one side's median
@@ -353,7 +381,8 @@ def appearance_relation(inner: np.ndarray, outer: np.ndarray, edge: bool = False
 
 def same_material(samples: np.ndarray, ref: np.ndarray, with_colour: bool = False):
     """Samples (N, 3 or 4) of the reference material: its chromaticity, its brightness or darker by
-    a shadow (25-125 % of it), and (4th column) a texture contrast within TEXTURE_RATIO of it.
+    a shadow (25-125 % of it; on a coloured floor a sky-lit shadow's bluer chromaticity too,
+    :func:`_sky_shift`), and (4th column) a texture contrast within TEXTURE_RATIO of it.
 
     ``with_colour``: (that mask, the mask of the colour tests alone), the second being what the
     samples' first 3 columns against ``ref[:3]`` give.  The 3-long axes are written out column by
@@ -370,6 +399,11 @@ def same_material(samples: np.ndarray, ref: np.ndarray, with_colour: bool = Fals
     dc += np.abs(x2 / L - cr[0, 2])
     q = L / Lr[0]
     same = (dc < 0.06) & (q > 0.25) & (q < 1.25)
+    # a coloured floor in a sky-lit cast shadow (:func:`_sky_shift`): darker, bluer, less red
+    dev_ref = float(np.abs(cr[0] - 1.0 / 3.0).sum())
+    if dev_ref > SKY_COLOURED:
+        dev = np.abs(x0 / L - 1.0 / 3.0) + np.abs(x1 / L - 1.0 / 3.0) + np.abs(x2 / L - 1.0 / 3.0)
+        same |= (dc < SKY_SHADOW_DC) & (q > 0.25) & (q < 0.8) & (x2 / L >= cr[0, 2]) & (x0 / L <= cr[0, 0]) & (dev >= 0.5 * dev_ref)
     colour = same.copy() if with_colour else None
     if samples.shape[1] >= 4 and not _saturated(ref[:3]):
         t = (samples[:, 3] + 0.01) / (float(ref[3]) + 0.01)
@@ -408,7 +442,8 @@ def _straight_step(rel: str, canny: float) -> str:
 UNCLEAR_EVIDENCE = 0.05
 
 #: the evidence that the floor ends at an edge, by how the floor beyond it relates to the corridor's
-_EVIDENCE = {"different": 1.0, "unclear": UNCLEAR_EVIDENCE, "shadow": SHADOW_EVIDENCE, "same": 0.0}
+_EVIDENCE = {"different": 1.0, "unclear": UNCLEAR_EVIDENCE, "shadow": SHADOW_EVIDENCE, "sky_shadow": SHADOW_EVIDENCE,
+             "same": 0.0}
 
 #: a colour channel at or above this (of 255) is clipped: its texture and chromaticity are lost
 SATURATED = 245

@@ -253,6 +253,30 @@ def test_a_second_fit_of_the_same_edge_line_is_no_rival():
     assert (both[0], both[1]) == (left, right)
 
 
+def _patch(rgb, n=40, seed=0):
+    rng = np.random.default_rng(seed)
+    return np.clip(np.array(rgb, np.float64) + rng.normal(0.0, 2.0, (n, 3)), 0, 255).astype(np.uint8)
+
+
+def test_a_sky_lit_shadow_on_a_coloured_path_is_a_shadow_not_a_cover():
+    """Under a low sun a row's shadow on a red brick path is lit by the sky alone: 30-40 % darker
+    and bluer (the colours of round 41's rand9173_003). The straight border of that shadow is not
+    where the path ends. A black mat beside the same path is darker still and grey, so it is another
+    material. Beside a grey path, a darker, slightly bluer strip (black foil) is still 'different':
+    there the sky's shift cannot tell a shadow from a dark cover."""
+    from kinect_nav.detect.verify import appearance_relation, same_material
+
+    brick, brick_shade, mat = _patch((161, 112, 95)), _patch((100, 77, 73), seed=1), _patch((53, 50, 55), seed=2)
+    assert appearance_relation(brick, brick_shade, edge=True) == "sky_shadow"
+    assert appearance_relation(brick, mat, edge=True) == "different"
+    ref = np.median(brick.astype(np.float32), axis=0)
+    assert same_material(brick_shade, ref).mean() > 0.9
+    assert same_material(mat, ref).mean() < 0.1
+    concrete, foil = _patch((150, 148, 140), seed=3), _patch((66, 68, 76), seed=4)
+    assert appearance_relation(concrete, foil, edge=True) == "different"
+    assert same_material(foil, np.median(concrete.astype(np.float32), axis=0)).mean() < 0.1
+
+
 def test_a_thin_line_lying_on_the_path_is_not_its_edge():
     """A painted strip (or a hose) along the path: just beyond its near side the material
     differs, as beyond an edge, but 20-40 cm out the corridor's own floor comes back with

@@ -9,7 +9,7 @@ from kinect_nav.detect.arrays import gather, linspace
 from kinect_nav.detect.bridge import ImageLine
 from kinect_nav.detect.edges import canny_on_line
 from kinect_nav.detect.proposals import _FloorPixels, _fit_pixels
-from kinect_nav.detect.verify import (SATURATED, TEXTURE_RATIO, FloorEdge, FloorMaps, _appearance, canny_shares,
+from kinect_nav.detect.verify import (SATURATED, SKY_COLOURED, SKY_SHADOW_DC, TEXTURE_RATIO, FloorEdge, FloorMaps, _appearance, canny_shares,
                                       _relation, _saturated, _stats, appearance_relation, floor_edges,
                                       same_floor_line, same_material)
 from kinect_nav.geometry import Mount
@@ -119,6 +119,11 @@ def _same_direct(samples, ref):
     dc = np.abs(c - cr).sum(axis=1)
     q = L / Lr[0]
     same = (dc < 0.06) & (q > 0.25) & (q < 1.25)
+    # a coloured floor's sky-lit shadow (verify._sky_shift)
+    dev_ref = float(np.abs(cr[0] - 1.0 / 3.0).sum())
+    if dev_ref > SKY_COLOURED:
+        sky = (dc < SKY_SHADOW_DC) & (q > 0.25) & (q < 0.8) & (c[:, 2] >= cr[0, 2]) & (c[:, 0] <= cr[0, 0])
+        same |= sky & (np.abs(c - 1.0 / 3.0).sum(axis=1) >= 0.5 * dev_ref)
     if samples.shape[1] >= 4 and not _saturated(ref[:3]):
         t = (samples[:, 3] + 0.01) / (float(ref[3]) + 0.01)
         same &= ((t < TEXTURE_RATIO * 1.5) & (t > 1.0 / (TEXTURE_RATIO * 1.5))) | \

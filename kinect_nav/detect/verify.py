@@ -38,6 +38,7 @@ import numpy as np
 
 from kinect_nav.detect.arrays import gather, linspace
 from kinect_nav.detect.bridge import ImageLine
+from kinect_nav.detect.relations import Relation
 from kinect_nav.detect.sources import Source
 from kinect_nav.geometry import Intrinsics, Mount, pixels_to_floor, world_to_pixel
 
@@ -292,7 +293,7 @@ def _stats(samples: np.ndarray) -> np.ndarray:
     return np.partition(cols, k, axis=0)[k]
 
 
-def _relation(a: np.ndarray, b: np.ndarray, texture: bool) -> str:
+def _relation(a: np.ndarray, b: np.ndarray, texture: bool) -> Relation:
     """:func:`appearance_relation` from the two sets' :func:`_stats` (``texture``: both have it)."""
     la, lb = float(a[0]), float(b[0])
     dc = float(np.abs(a[1:4] - b[1:4]).sum())
@@ -302,20 +303,20 @@ def _relation(a: np.ndarray, b: np.ndarray, texture: bool) -> str:
     # brightness is only a lower bound: the same floor in sun beside its own shade, or another
     # material, cannot be told apart
     if clip_a != clip_b:
-        return "unclear"
+        return Relation.UNCLEAR
     # how many times more textured one set is than the other (not where the sun clipped either:
     # no texture left to compare); another surface: a shadow keeps the texture's contrast
     if texture and not (clip_a or clip_b):
         ta, tb = float(a[7]) + 0.01, float(b[7]) + 0.01
         if max(ta, tb) / min(ta, tb) > TEXTURE_RATIO:
-            return "different"
+            return Relation.DIFFERENT
     if dc < 0.035 and 0.8 <= q <= 1.25:
-        return "same"
+        return Relation.SAME
     if dc < 0.05 and 0.25 <= q < 0.8:
-        return "shadow"
+        return Relation.SHADOW
     if 0.25 <= q < 0.8 and _sky_shift(a[1:4], b[1:4], dc):
-        return "sky_shadow"
-    return "different"
+        return Relation.SKY_SHADOW
+    return Relation.DIFFERENT
 
 
 def _sky_shift(c_lit, c_shade, dc) -> bool:
@@ -347,7 +348,7 @@ SKY_COLOURED = 0.12
 BRIGHTER_BEYOND = 1.12
 
 
-def _edge_relation(a: np.ndarray, b: np.ndarray, texture: bool) -> str:
+def _edge_relation(a: np.ndarray, b: np.ndarray, texture: bool) -> Relation:
     """:func:`_relation` of the corridor's floor (``a``) and the floor beyond a line along it
     (``b``), where the line may be the corridor's edge: a floor brighter beyond it by more than
     BRIGHTER_BEYOND is 'different'.  A shadow only ever darkens the floor beyond an edge, and light
@@ -355,12 +356,12 @@ def _edge_relation(a: np.ndarray, b: np.ndarray, texture: bool) -> str:
     for that change, which a light cover beside a darker path (a white mat beside grey concrete in
     diffuse light, 12-25 % brighter) must not pass as."""
     rel = _relation(a, b, texture)
-    if rel == "same" and float(b[0]) > BRIGHTER_BEYOND * float(a[0]):
-        return "different"
+    if rel == Relation.SAME and float(b[0]) > BRIGHTER_BEYOND * float(a[0]):
+        return Relation.DIFFERENT
     return rel
 
 
-def appearance_relation(inner: np.ndarray, outer: np.ndarray, edge: bool = False) -> str:
+def appearance_relation(inner: np.ndarray, outer: np.ndarray, edge: bool = False) -> Relation:
     """How the floor beyond a line (``outer`` samples, N x 3, or 4 with the texture) compares with
     the floor before it (``edge``: the line may be the corridor's edge, :func:`_edge_relation`).
 
@@ -420,17 +421,17 @@ SHADOW_EVIDENCE = 0.1
 #: unbroken boundary) is a boundary of materials: a plant row's shadow has a ragged border
 STRAIGHT_STEP_CANNY = 0.8
 
-def _is_straight_step(rel: str, canny: float) -> bool:
+def _is_straight_step(rel: Relation, canny: float) -> bool:
     """A shadow-like step ('shadow') across a line with an image edge along STRAIGHT_STEP_CANNY of
     it: a straight, unbroken boundary (a plant row's shadow has a ragged border)."""
-    return rel == "shadow" and canny >= STRAIGHT_STEP_CANNY
+    return rel == Relation.SHADOW and canny >= STRAIGHT_STEP_CANNY
 
 
-def _straight_step(rel: str, canny: float) -> str:
+def _straight_step(rel: Relation, canny: float) -> Relation:
     """The straight-step rule at a pair's edge: a straight step (:func:`_is_straight_step`) is a
     boundary of materials, 'different' (a dark cover beside the path).  Inside a pair the same
     step is weighed by INNER_STRAIGHT_STEP (:func:`_inner_relation`)."""
-    return "different" if _is_straight_step(rel, canny) else rel
+    return Relation.DIFFERENT if _is_straight_step(rel, canny) else rel
 
 
 #: what a step beyond an edge is worth where the sun clipped one side and not the other (see
@@ -442,8 +443,8 @@ def _straight_step(rel: str, canny: float) -> str:
 UNCLEAR_EVIDENCE = 0.05
 
 #: the evidence that the floor ends at an edge, by how the floor beyond it relates to the corridor's
-_EVIDENCE = {"different": 1.0, "unclear": UNCLEAR_EVIDENCE, "shadow": SHADOW_EVIDENCE, "sky_shadow": SHADOW_EVIDENCE,
-             "same": 0.0}
+_EVIDENCE = {Relation.DIFFERENT: 1.0, Relation.UNCLEAR: UNCLEAR_EVIDENCE, Relation.SHADOW: SHADOW_EVIDENCE, Relation.SKY_SHADOW: SHADOW_EVIDENCE,
+             Relation.SAME: 0.0}
 
 #: a colour channel at or above this (of 255) is clipped: its texture and chromaticity are lost
 SATURATED = 245
@@ -704,10 +705,10 @@ INNER_STRAIGHT_STEP = 0.6
 
 #: the inner line's relation -> what the pair keeps of its score ('same', a mark, is weighed by
 #: the one-material term instead)
-_INNER_KEEPS = {"different": INNER_MATERIAL, "straight_step": INNER_STRAIGHT_STEP}
+_INNER_KEEPS = {Relation.DIFFERENT: INNER_MATERIAL, Relation.STRAIGHT_STEP: INNER_STRAIGHT_STEP}
 
 
-def _inner_relation(far, near, canny: float) -> Optional[str]:
+def _inner_relation(far, near, canny: float) -> Optional[Relation]:
     """How the floor compares across an inner line (:func:`appearance_relation` of its two strips,
     read as at an edge), or None where either strip has fewer than 4 samples in view.  'different':
     a material boundary (the inner-line rule); 'straight_step': a shadow-like step across a line
@@ -720,7 +721,7 @@ def _inner_relation(far, near, canny: float) -> Optional[str]:
     if a_in.sum() < 4 or a_out.sum() < 4:
         return None
     rel = appearance_relation(c_in[a_in], c_out[a_out], edge=True)
-    return "straight_step" if _is_straight_step(rel, canny) else rel
+    return Relation.STRAIGHT_STEP if _is_straight_step(rel, canny) else rel
 
 
 #: an edge within this of a front of flat structure over the floor (a bench's top, from depth:
@@ -863,7 +864,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         insb, dvb, hb, colb = far
         if ev > 0.0 and stands < 0.1 and insb.sum() >= 6 and not np.any((dvb & (hb > np.float32(STANDS_M)))[insb]):
             colb = colb[insb]
-            if _beyond_relation(st_in, _stats(colb), texture, trend, sign) == "same":
+            if _beyond_relation(st_in, _stats(colb), texture, trend, sign) == Relation.SAME:
                 ev *= 0.2
         outside.append(max(ev, min(1.0, stands / 0.4)))
     return in_floor, overhead, uniform, outside, material
@@ -905,7 +906,7 @@ def _brightness_trend(col: np.ndarray, inside: np.ndarray):
 
 
 def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend, sign: float,
-                     canny: float = 0.0) -> str:
+                     canny: float = 0.0) -> Relation:
     """:func:`_edge_relation` of the corridor's floor and a strip beyond an edge (side ``sign``: +1
     left, -1 right), with the light's trend across the path read at the edge (``trend()``:
     :func:`_brightness_trend`, read only where needed).
@@ -922,7 +923,7 @@ def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend
     material (a bench row's brick path: a wrong steer 10 cm off).  The edge itself is the least it is
     carried; the 12 % rule covers the rest."""
     rel = _straight_step(_edge_relation(st_in, st_out, texture), canny)
-    if rel != "same" or _saturated(st_out[4:7]):
+    if rel != Relation.SAME or _saturated(st_out[4:7]):
         return rel
     fit = trend()
     if fit is None:
@@ -930,7 +931,7 @@ def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend
     (c0, c1, c2), m = fit
     f = 1.0 if sign > 0 else 0.0
     at = min(max(c0 + c1 * f + c2 * f * f, (1.0 - TREND_RANGE) * m), (1.0 + TREND_RANGE) * m)
-    return "different" if float(st_out[0]) > BRIGHTER_BEYOND * at else rel
+    return Relation.DIFFERENT if float(st_out[0]) > BRIGHTER_BEYOND * at else rel
 
 
 @dataclass(frozen=True)
@@ -1166,7 +1167,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         rel = bounds[(id(left), id(right), id(o))][1]
         if rel in _INNER_KEEPS:
             inner = min(inner, _INNER_KEEPS[rel])
-        elif rel == "same":
+        elif rel == Relation.SAME:
             marks.append(o)
     if marks and material.col.shape[1] >= 4:
         marked = maps.cache.setdefault("marks", {})

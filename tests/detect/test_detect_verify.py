@@ -277,6 +277,18 @@ def test_a_sky_lit_shadow_on_a_coloured_path_is_a_shadow_not_a_cover():
     assert same_material(foil, np.median(concrete.astype(np.float32), axis=0)).mean() < 0.1
 
 
+def test_every_relation_beyond_an_edge_has_its_evidence():
+    """The relations are one vocabulary (detect/relations.py): every one that the floor beyond an
+    edge can be read as has an evidence weight, and the straight step exists only inside a pair."""
+    from kinect_nav.detect.relations import Relation
+    from kinect_nav.detect.verify import _EVIDENCE, _INNER_KEEPS, appearance_relation
+
+    assert set(_EVIDENCE) == set(Relation) - {Relation.STRAIGHT_STEP}
+    assert set(_INNER_KEEPS) <= set(Relation)
+    rel = appearance_relation(_patch((150, 148, 140)), _patch((150, 148, 140), seed=5), edge=True)
+    assert rel is Relation.SAME and rel == "same" and str(rel) == "same"
+
+
 def test_a_thin_line_lying_on_the_path_is_not_its_edge():
     """A painted strip (or a hose) along the path: just beyond its near side the material
     differs, as beyond an edge, but 20-40 cm out the corridor's own floor comes back with

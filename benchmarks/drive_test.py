@@ -31,7 +31,7 @@ from machine import describe  # benchmarks/machine.py (this script's folder is o
 
 from kinect_nav.config import load_config
 from kinect_nav.errors import KinectNavError
-from kinect_nav.sim.report import Footprint, clear_start_pose
+from kinect_nav.sim.report import Footprint, RunEnd, clear_start_pose
 
 #: (scenario, start offset m, start yaw deg, row end): off-centre and turned, both ways
 ROWS = [
@@ -145,6 +145,10 @@ def verdict(results: list[dict]) -> list[str]:
             out.append(f"{name}: stuck {r['stuck_s']:.1f} s")
         if r.get("row_end") and not r["stopped_before_wall"]:
             out.append(f"{name}: did not stop before the wall")
+        if not r.get("row_end") and r.get("end") == RunEnd.TIME_LIMIT.value:
+            # every stop short of 2 s, yet the row not driven: as much a miss as one long stop
+            out.append(f"{name}: did not reach the goal in the time limit "
+                       f"({r['distance_made_good_m']:.2f} m made good)")
     return out
 
 

@@ -314,24 +314,32 @@ def _relation(a: np.ndarray, b: np.ndarray, texture: bool) -> Relation:
         return Relation.SAME
     if dc < 0.05 and 0.25 <= q < 0.8:
         return Relation.SHADOW
-    if 0.25 <= q < 0.8 and _sky_shift(a[1:4], b[1:4], dc):
+    if 0.25 <= q < 0.8 and _sky_shift(a[1:4], float(b[1]), float(b[2]), float(b[3]), dc):
         return Relation.SKY_SHADOW
     return Relation.DIFFERENT
 
 
-def _sky_shift(c_lit, c_shade, dc) -> bool:
-    """Whether chromaticity ``c_shade`` (a darker floor's) is the coloured floor of chromaticity
-    ``c_lit`` in a cast shadow under the sun: lit by the sky alone, it is bluer and less red than
-    in the sun and sky together, by at most SKY_SHADOW_DC in all (``dc``, the L1 distance), and it
-    keeps at least half of the floor's colour (its distance from grey). Only a coloured floor (more
-    than SKY_COLOURED from grey: red or ochre brick) is read so: beside a grey path, a darker,
-    slightly bluer strip is as often a black mat or foil. :func:`same_material` reads its samples by
-    the same model, column by column."""
-    if not (dc < SKY_SHADOW_DC and float(c_shade[2]) >= float(c_lit[2]) and float(c_shade[0]) <= float(c_lit[0])):
+def _sky_shift(c_lit, c0, c1, c2, dc):
+    """Whether chromaticity (``c0``, ``c1``, ``c2``) of a darker floor is the coloured floor of
+    chromaticity ``c_lit`` in a cast shadow under the sun: lit by the sky alone, it is bluer and
+    less red than in the sun and sky together, by at most SKY_SHADOW_DC in all (``dc``, the L1
+    distance), and it keeps at least half of the floor's colour (its distance from grey). Only a
+    coloured floor (more than SKY_COLOURED from grey: red or ochre brick) is read so: beside a grey
+    path, a darker, slightly bluer strip is as often a black mat or foil.
+
+    The one model for a median (:func:`_relation`: Python floats, a bool) and for samples
+    (:func:`same_material`: arrays, a mask); the caller checks the brightness drop."""
+    dev_lit = _grey_distance(c_lit)
+    if dev_lit <= SKY_COLOURED:
         return False
-    dev_lit = sum(abs(float(c) - 1.0 / 3.0) for c in c_lit)
-    dev_shade = sum(abs(float(c) - 1.0 / 3.0) for c in c_shade)
-    return dev_lit > SKY_COLOURED and dev_shade >= 0.5 * dev_lit
+    third = 1.0 / 3.0
+    dev = abs(c0 - third) + abs(c1 - third) + abs(c2 - third)
+    return (dc < SKY_SHADOW_DC) & (c2 >= float(c_lit[2])) & (c0 <= float(c_lit[0])) & (dev >= 0.5 * dev_lit)
+
+
+def _grey_distance(c) -> float:
+    """The L1 distance of chromaticity ``c`` (3) from grey (1/3 each)."""
+    return sum(abs(float(x) - 1.0 / 3.0) for x in c)
 
 
 #: the chromaticity shift (L1) a sky-lit shadow may have on a coloured floor: the shadow of a low
@@ -400,11 +408,8 @@ def same_material(samples: np.ndarray, ref: np.ndarray, with_colour: bool = Fals
     dc += np.abs(x2 / L - cr[0, 2])
     q = L / Lr[0]
     same = (dc < 0.06) & (q > 0.25) & (q < 1.25)
-    # a coloured floor in a sky-lit cast shadow (:func:`_sky_shift`): darker, bluer, less red
-    dev_ref = float(np.abs(cr[0] - 1.0 / 3.0).sum())
-    if dev_ref > SKY_COLOURED:
-        dev = np.abs(x0 / L - 1.0 / 3.0) + np.abs(x1 / L - 1.0 / 3.0) + np.abs(x2 / L - 1.0 / 3.0)
-        same |= (dc < SKY_SHADOW_DC) & (q > 0.25) & (q < 0.8) & (x2 / L >= cr[0, 2]) & (x0 / L <= cr[0, 0]) & (dev >= 0.5 * dev_ref)
+    if _grey_distance(cr[0]) > SKY_COLOURED:     # a coloured floor in a sky-lit cast shadow
+        same |= (q > 0.25) & (q < 0.8) & _sky_shift(cr[0], x0 / L, x1 / L, x2 / L, dc)
     colour = same.copy() if with_colour else None
     if samples.shape[1] >= 4 and not _saturated(ref[:3]):
         t = (samples[:, 3] + 0.01) / (float(ref[3]) + 0.01)
@@ -443,8 +448,8 @@ def _straight_step(rel: Relation, canny: float) -> Relation:
 UNCLEAR_EVIDENCE = 0.05
 
 #: the evidence that the floor ends at an edge, by how the floor beyond it relates to the corridor's
-_EVIDENCE = {Relation.DIFFERENT: 1.0, Relation.UNCLEAR: UNCLEAR_EVIDENCE, Relation.SHADOW: SHADOW_EVIDENCE, Relation.SKY_SHADOW: SHADOW_EVIDENCE,
-             Relation.SAME: 0.0}
+_EVIDENCE = {Relation.DIFFERENT: 1.0, Relation.UNCLEAR: UNCLEAR_EVIDENCE, Relation.SHADOW: SHADOW_EVIDENCE,
+             Relation.SKY_SHADOW: SHADOW_EVIDENCE, Relation.SAME: 0.0}
 
 #: a colour channel at or above this (of 255) is clipped: its texture and chromaticity are lost
 SATURATED = 245

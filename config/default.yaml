@@ -237,6 +237,8 @@ detect:
   mount_drift_deg: 1.0
   # full mode: the same for the mount height [m; range 0.0..1.0]
   mount_drift_m: 0.03
+  # full mode: a colour cast of the light or the camera (read from the brightest near-neutral surfaces above the horizon: a channel this share off their mean) up to this is left alone; beyond it the cast is taken out of the frame before any colour is read; 0 turns it off [range 0.0..0.5]
+  colour_cast_deadband: 0.06
 
 # heading/offset estimate, confidence, temporal filter
 steering:

@@ -267,6 +267,11 @@ class DetectConfig:
                                       "more than this in tilt or roll, this frame's floor is used", unit="deg",
                                  min=0.0, max=45.0)
     mount_drift_m: float = opt(0.03, "full mode: the same for the mount height", unit="m", min=0.0, max=1.0)
+    colour_cast_deadband: float = opt(0.06, "full mode: a colour cast of the light or the camera (read from the "
+                                            "brightest near-neutral surfaces above the horizon: a channel this "
+                                            "share off their mean) up to this is left alone; beyond it the cast is taken "
+                                            "out of the frame before any colour is read; 0 turns it off",
+                                      min=0.0, max=0.5)
 
 
 @dataclass(frozen=True)

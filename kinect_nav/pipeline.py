@@ -164,6 +164,8 @@ class Pipeline:
                 extras["score"] = round(float(det.score), 3)
                 extras["mount_drift"] = [round(float(det.mount_drift[0]), 2), round(float(det.mount_drift[1]), 2),
                                          round(float(det.mount_drift[2]), 3)]
+            if det.colour_gains is not None:
+                extras["colour_gains"] = [round(x, 3) for x in det.colour_gains]
             stage_ms = dict(det.stage_ms)
             stage_ms["steering"] = (time.perf_counter() - t1) * 1e3
             dbg = None

@@ -19,6 +19,7 @@ state into the edge map and lines.
 from __future__ import annotations
 
 from kinect_nav.config import DetectConfig
+from kinect_nav.detect.stages.balance import ColourBalance
 from kinect_nav.detect.stages.bridge import Bridge
 from kinect_nav.detect.stages.canny import Canny
 from kinect_nav.detect.stages.depth_edges import DepthRegionEdges
@@ -36,6 +37,7 @@ def full(cfg: DetectConfig, width_range: tuple):
     lookahead = ObstacleLookahead(cfg)
     fit = cfg.floor_fit
     stages = [
+        ColourBalance(cfg),
         Prepare(),
         FloorPoints(cfg, fit=fit, keep_height=fit and (cfg.foot_points or cfg.verify)),
         Palette(cfg),

@@ -62,6 +62,7 @@ class Detection:
     obstacle_m: Optional[float] = None     # distance of something filling the corridor within the look-ahead
     score: float = 1.0                     # the pair's verification score in [0, 1] (1.0: not verified)
     mount_drift: Optional[tuple] = None    # this frame's floor minus the calibrated mount: (tilt deg, roll deg, m)
+    colour_gains: Optional[tuple] = None   # the colour cast taken out of the frame: (R, G, B) gains, or None
     mount: Optional[Mount] = None          # the mount the edges were measured with (None: the calibrated one)
     pair_terms: Optional[dict] = None      # the verification's terms of the chosen pair
 
@@ -148,6 +149,7 @@ class Detector:
         edges, sides, blocked, obstacle = self.finish(st)
         left, right = (EdgeSide(rows, cols, line, n_root) for rows, cols, n_root, line in sides)
         det = Detection(edges, left, right, g.horizon, st.n_cand, st.stage_ms, st.debug, blocked, obstacle)
+        det.colour_gains = st.colour_gains
         if st.mount_drift is not None:
             det.score, det.mount_drift, det.mount, det.pair_terms = \
                 st.score, st.mount_drift, st.mount_used, st.pair_terms

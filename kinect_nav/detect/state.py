@@ -126,6 +126,7 @@ class FrameState:
     in_full_rows: bool = False              # sides' rows are full-image rows (after the bridge stage)
     score: float = 1.0
     mount_drift: Optional[tuple] = None
+    colour_gains: Optional[tuple] = None     # the colour cast taken out of ``color`` (R, G, B gains), if any
     mount_used: Optional[Mount] = None
     pair_terms: Optional[dict] = None
     _t: float = field(default_factory=time.perf_counter)

@@ -54,17 +54,23 @@ def colour_cast(rgb: np.ndarray, rows: int | None = None) -> np.ndarray | None:
     (3 floats, (1, 1, 1) for neutral light), or None where too few pixels qualify.  Near-neutral:
     no channel more than GREY_WINDOW off the pixel's mean (a moderate cast keeps white and grey
     surfaces inside it; leaves, brick and soil lie outside it and say nothing of the light)."""
-    sub = rgb[:rows:STEP, ::STEP].reshape(-1, 3)
-    px = sub[sub.max(axis=1) < CLIPPED].astype(np.float32)
-    m = px.mean(axis=1, keepdims=True) + 1.0
-    px = px[(np.abs(px / m - 1.0).max(axis=1) <= GREY_WINDOW) & (m[:, 0] >= 40.0)]
-    n = px.shape[0]
+    # per-channel planes: elementwise work on each (reductions over an (N, 3) array's short rows
+    # cost more than the whole estimate)
+    sub = rgb[:rows:STEP, ::STEP]
+    r, g, b = (sub[..., c].astype(np.float32) for c in range(3))
+    m = (r + g + b) / np.float32(3.0) + np.float32(1.0)
+    tol = np.float32(GREY_WINDOW) * m
+    ok = (np.maximum(np.maximum(r, g), b) < CLIPPED) & (m >= 40.0)
+    for c in (r, g, b):
+        ok &= np.abs(c - m) <= tol
+    n = int(np.count_nonzero(ok))
     if n < 40:
         return None
-    lum = px.sum(axis=1)
+    r, g, b = r[ok], g[ok], b[ok]
+    lum = r + g + b
     k = max(int(n * BRIGHT_SHARE), 20)
     top = np.argpartition(lum, n - k)[n - k:]
-    s = px[top].mean(axis=0)
+    s = np.array([r[top].mean(), g[top].mean(), b[top].mean()])
     return s / float(s.mean())
 
 

@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench accuracy soak drive-test clean distclean config-template
+.PHONY: run test bench accuracy casts soak drive-test clean distclean config-template
 
 # the synthetic suite the benchmarks and the accuracy report run on (generated once)
 SUITE      := out/suite
@@ -34,7 +34,7 @@ bench: $(STAMP) $(SUITE)/suite.json
 
 # accuracy protocol (docs/accuracy.md): the detector is tuned only on the named tuning seeds there;
 # it is reported on randomised suites whose seeds were drawn after the last detector change
-HELDOUT_SEEDS ?= 9181 9182 9183 9184 9185 9186
+HELDOUT_SEEDS ?= 9191 9192 9193 9194 9195 9196
 # synth flags of the held-out suites: rounds up to 37 were drawn before the lamps and the fogged
 # lens (--no-lamps --no-fog makes them again), rounds 38-39 before the fog (--no-fog)
 HELDOUT_SYNTH_FLAGS ?=
@@ -49,6 +49,10 @@ out/heldout/random-%/suite.json: | $(STAMP)
 accuracy: $(STAMP) $(SUITE)/suite.json $(foreach d,$(HELDOUT),$(d)/suite.json)
 	$(VENV)/bin/kinect-nav eval $(HELDOUT) --compare --out out/accuracy-heldout.json --plot out/reliability.png
 	$(VENV)/bin/kinect-nav eval $(SUITE) --out out/accuracy-named.json
+
+## The held-out suites under colour casts of the light or the camera (docs/accuracy.md, round 21).
+casts: $(STAMP) $(foreach d,$(HELDOUT),$(d)/suite.json)
+	$(PY) benchmarks/colour_casts.py $(HELDOUT) --work out/casts --json out/casts-heldout.json
 
 ## An hour of simulated driving: memory growth, watchdog pings, latency (docs/performance.md).
 soak: $(STAMP)

@@ -329,9 +329,11 @@ class SteeringConfig:
 
 @dataclass(frozen=True)
 class DaemonConfig:
-    min_confidence: float = opt(0.5, "below this the robot is sent STOP(low confidence); chosen from the "
-                                     "reliability table of docs/accuracy.md (wrong steers within 1 % above it "
-                                     "on the held-out suites)", min=0.0, max=1.0)
+    min_confidence: float = opt(0.5, "below this the robot is sent STOP(low confidence); the reliability "
+                                     "table of docs/accuracy.md gives the wrong-steer rate above each threshold "
+                                     "on the held-out suites (at 0.5: 2.0 and 3.2 % on rounds 42 and 43; 1 % "
+                                     "takes about 0.7, which keeps two thirds of the detected frames)",
+                                min=0.0, max=1.0)
     lost_after_frames: int = opt(15, "frames without a detection before STOP(corridor lost)", min=1, max=10000)
     speed_max_mm_s: int = opt(400, "forward speed limit at full confidence", unit="mm/s", min=0, max=65535)
     speed_min_mm_s: int = opt(100, "forward speed limit at min_confidence", unit="mm/s", min=0, max=65535)

@@ -72,6 +72,7 @@ def test_the_cast_is_read_from_the_bright_near_neutral_surfaces():
     np.testing.assert_allclose(cast, want, atol=0.01)
     # only the rows asked for are read (the stage reads above the horizon: sky and leaves here)
     assert colour_cast(img, rows=60) is None
+    assert colour_cast(img, rows=0) is None                # no row above the horizon in view
     # leaves and clipped sky alone: nothing to read the light from
     img[60:, :80] = (50, 110, 40)
     assert colour_cast(img) is None

@@ -95,7 +95,7 @@ class ColourBalance:
         if self.deadband > 0.0:
             gains = balance_gains(colour_cast(st.color, st.geom.r0), self.deadband)
             if gains is not None:
-                st.color = cv2.transform(st.color, np.diag(gains).astype(np.float32))
+                st.color = cv2.transform(np.ascontiguousarray(st.color), np.diag(gains).astype(np.float32))
                 st.colour_gains = tuple(float(x) for x in gains)
         st.lap(self.name)
         return True

@@ -32,6 +32,7 @@ import numpy as np
 
 from kinect_nav.config import DetectConfig
 from kinect_nav.detect.state import FrameState
+from kinect_nav.detect.verify import SATURATED   # a channel this high is clipped: it says nothing of the light
 
 #: beyond the dead band the correction grows over this much more cast to the whole cast
 CAST_BLEND = 0.03
@@ -41,9 +42,6 @@ BRIGHT_SHARE = 0.1
 
 #: a pixel is near-neutral where no channel is more than this off its mean
 GREY_WINDOW = 0.2
-
-#: a channel at or above this (of 255) is clipped: its colour says nothing of the light
-CLIPPED = 245
 
 #: the frame is read on every STEP-th row and column
 STEP = 4
@@ -60,7 +58,7 @@ def colour_cast(rgb: np.ndarray, rows: int | None = None) -> np.ndarray | None:
     r, g, b = (sub[..., c].astype(np.float32) for c in range(3))
     m = (r + g + b) / np.float32(3.0) + np.float32(1.0)
     tol = np.float32(GREY_WINDOW) * m
-    ok = (np.maximum(np.maximum(r, g), b) < CLIPPED) & (m >= 40.0)
+    ok = (np.maximum(np.maximum(r, g), b) < SATURATED) & (m >= 40.0)
     for c in (r, g, b):
         ok &= np.abs(c - m) <= tol
     n = int(np.count_nonzero(ok))

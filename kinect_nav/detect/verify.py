@@ -955,6 +955,11 @@ class MaterialReads:
         'same', not the strips' appearance)."""
         return _strips_alike(self)
 
+    @functools.cached_property
+    def split(self) -> Optional[int]:
+        """:func:`_material_split` of this grid, read once."""
+        return _material_split(self)
+
 
 def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -> float:
     """The one-material term: every strip along the corridor (a column of the grid) mostly of the
@@ -1001,6 +1006,54 @@ def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -
     # a floor of no one appearance (moss and soil in patches, weeds over paving, sun in bands across
     # the path): no strip is mostly the median's, yet every strip may hold the same mix
     return max(share, min(MIXED_FLOOR_CAP, m.strips_alike))
+
+
+#: a split of the inside into two materials has at least this many strips (grid columns in view,
+#: SPLIT_STRIP_SAMPLES samples each) on each side
+SPLIT_MIN_STRIPS = 2
+SPLIT_STRIP_SAMPLES = 3
+
+
+def _material_split(m: MaterialReads) -> Optional[int]:
+    """Where the inside is two materials side by side along the corridor: the strip (grid column of
+    the inside, counted from the right edge) that begins the second, or None.
+
+    The one-material term compares each sample with the inside's median, within the tolerances a
+    shadow and the floor's own variation need; where two materials of nearly one colour fill the
+    pair (a soil path and the gravel strip beside it, to the stems), their median lies between them
+    and both pass.  Their strips still differ: far more between than within (the strips are not
+    alike, :func:`_strips_alike` under 1), and across the split as materials do at an edge.  Each
+    split into a left and a right part of at least SPLIT_MIN_STRIPS strips in view is read by
+    :func:`_relation` on colour and brightness (a strip's texture window beside a pair's edge, or a
+    mark on the floor, carries that line's contrast), each part the mean of its strips' medians, the
+    brighter part first (a shadow along one side of the path is a shadow, not a material); of the splits read 'different', the
+    one of the largest chromaticity difference is returned.  Strips of one mix (moss and soil in
+    patches) are alike, and their medians are not read."""
+    n = _FRAC.size
+    ins = m.inside.reshape(-1, n)
+    n_j = ins.sum(axis=0)
+    keep = n_j >= SPLIT_STRIP_SAMPLES
+    if int(keep.sum()) < 2 * SPLIT_MIN_STRIPS or m.strips_alike >= 1.0:
+        return None
+    L, c = _appearance(m.col)
+    feats = np.concatenate([L[:, None], c, m.col.astype(np.float32)], axis=1).reshape(ins.shape[0], n, -1)
+    feats = np.where(ins[..., None], feats, np.float32(np.inf))
+    feats.sort(axis=0)
+    # each strip's upper median (as _stats takes it), the strips in view only
+    med = np.take_along_axis(feats, (n_j // 2)[None, :, None], axis=0)[0][keep].astype(np.float64)
+    k = med.shape[0]
+    csum = np.cumsum(med, axis=0)
+    best, best_dc = None, -1.0
+    for s in range(SPLIT_MIN_STRIPS, k - SPLIT_MIN_STRIPS + 1):
+        a = csum[s - 1] / s
+        b = (csum[-1] - csum[s - 1]) / (k - s)
+        if a[0] < b[0]:
+            a, b = b, a
+        if _relation(a, b, False) == Relation.DIFFERENT:
+            dc = float(np.abs(a[1:4] - b[1:4]).sum())
+            if dc > best_dc:
+                best, best_dc = int(np.flatnonzero(keep)[s]), dc
+    return best
 
 
 #: the one-material term at and above which it is full evidence (the score is not lowered by it)
@@ -1180,6 +1233,10 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         if mkey not in marked:
             marked[mkey] = _one_material(material, _beside_marks(marks, hit[3], maps, floor_z, material.inside))
         uniform = marked[mkey]
+    # two materials side by side inside the pair that no proposed line separates
+    split = material.split if material.col.shape[0] else None
+    if split is not None:
+        inner = min(inner, INNER_MATERIAL)
     trust = HEIGHT_STEP_TRUST if Source.HEIGHT_STEP in (left.source, right.source) else 1.0
     score = geo.bound * in_floor * min(1.0, uniform / UNIFORM_FULL) * out_term * inner * trust
     terms = {"geometry": round(geo.bound, 3), "inside_floor": round(in_floor, 3), "overhead": round(overhead, 3), "uniform": round(uniform, 3),
@@ -1187,6 +1244,8 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
              "angle_deg": round(dangle, 2)}
     if trust < 1.0:
         terms["trust"] = trust
+    if split is not None:
+        terms["split"] = split
     return PairScore(float(score), terms)
 
 

@@ -11,7 +11,8 @@ from kinect_nav.config import load_config
 from kinect_nav.detect import Detector
 from kinect_nav.detect.bridge import ImageLine
 from kinect_nav.detect.simple_scene import SimpleScene, render
-from kinect_nav.detect.verify import (MIXED_FLOOR_CAP, FloorEdge, FloorMaps, MaterialReads, _one_material, _strips_alike,
+from kinect_nav.detect.verify import (MIXED_FLOOR_CAP, FloorEdge, FloorMaps, MaterialReads, _material_split,
+                                      _one_material, _strips_alike,
                                       appearance_relation, choose_pair, effective_mount, floor_edge, local_texture,
                                       mount_drift, rival_margin, same_material, score_pair, UNCLEAR_EVIDENCE,
                                       HEIGHT_STEP_TRUST, INNER_MATERIAL, INNER_STRAIGHT_STEP)
@@ -142,13 +143,14 @@ def test_pairs_must_be_parallel_wide_enough_and_hold_the_sensor():
 
 
 def test_a_rival_corridor_that_steers_differently_takes_the_margin():
-    maps, _ = _maps(SimpleScene(width_m=1.3))
+    maps, _ = _maps(SimpleScene(width_m=1.8))
     kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05, min_on_floor=0.5)
     slope = math.tan(math.radians(3.0))
     alone = choose_pair([_edge(0.45), _edge(-0.45)], maps, **kw)
-    # a second, equally good pair, turned 3 degrees and 20 cm to one side, sharing no edge
-    # with the first (only the two pairs are parallel enough to be corridors)
-    both = choose_pair([_edge(0.45), _edge(-0.45), _edge(0.62, slope), _edge(-0.25, slope)], maps, **kw)
+    # a second, equally good pair, turned 3 degrees and 10 cm to one side, sharing no edge with the
+    # first (only the two pairs are parallel enough to be corridors); both lie on the open floor
+    # between the rows, so neither has a row's face inside it (which the material split would read)
+    both = choose_pair([_edge(0.45), _edge(-0.45), _edge(0.50, slope), _edge(-0.30, slope)], maps, **kw)
     assert alone is not None and both is not None
     assert both[2].score < 0.5 * alone[2].score
     assert "rival" in both[2].terms
@@ -631,6 +633,59 @@ def test_strips_of_one_mix_are_alike_and_a_strip_of_another_material_is_not():
     # the one-material term: the mix is worth MIXED_FLOOR_CAP, short of full evidence; the strip none
     assert _one_material(m_mix) == pytest.approx(MIXED_FLOOR_CAP)
     assert _one_material(m_strip) == pytest.approx(0.0)
+
+
+#: the strips' medians of the wide pair of a drive-test frame (rand9871_000_low_green, step 4): a
+#: brown soil path (the first six strips) and the grey gravel strip beside it, to the stems (the
+#: last three); R, G, B and the local texture
+_SOIL_THEN_GRAVEL = np.array([[107, 87, 71, .03], [109, 88, 74, .03], [120, 94, 77, .03], [126, 100, 82, .02],
+                              [125, 96, 79, .02], [116, 92, 77, .02], [111, 99, 87, .06], [118, 105, 93, .05],
+                              [119.5, 107.5, 95, .05]])
+
+
+def _strip_grid(strips, rng, rows=8):
+    """An inside grid of ``rows`` x 9 samples, strip j of appearance ``strips[j]`` plus a little noise."""
+    col = np.broadcast_to(strips, (rows, 9, 4)).reshape(-1, 4) + rng.normal(0, [2, 2, 2, 0.003], (rows * 9, 4))
+    return _reads(col.astype(np.float32))
+
+
+def test_two_materials_side_by_side_inside_a_pair_are_split_where_they_meet():
+    """The inside of a pair that runs over a soil path and the gravel strip beside it: their median
+    lies between them, so the one-material term could pass both, yet the strips split into two
+    materials where the gravel begins (strip 6, counted from the pair's right edge).  A shadow along one side of one floor, a brightness
+    trend across it and a mosaic of two materials in every strip are no split; a dark cover along
+    one side is."""
+    rng = np.random.default_rng(1)
+    assert _material_split(_strip_grid(_SOIL_THEN_GRAVEL, rng)) == 6
+    soil = _SOIL_THEN_GRAVEL[4]
+    shade = np.where(np.arange(9)[:, None] >= 5, soil * [0.5, 0.5, 0.5, 1.0], soil)
+    assert _material_split(_strip_grid(shade, rng)) is None
+    trend = np.concatenate([soil[:3] * np.linspace(0.8, 1.1, 9)[:, None], np.full((9, 1), soil[3])], axis=1)
+    assert _material_split(_strip_grid(trend, rng)) is None
+    cover = np.where(np.arange(9)[:, None] >= 7, np.array([25.0, 25.0, 28.0, 0.02]), soil)
+    assert _material_split(_strip_grid(cover, rng)) == 7
+    moss = np.array([70.0, 110.0, 45.0, 0.09])
+    pick = rng.random((8, 9)) < 0.5
+    mosaic = np.where(pick[..., None], moss, soil).reshape(-1, 4) + rng.normal(0, [3, 3, 3, 0.005], (72, 4))
+    assert _material_split(_reads(mosaic.astype(np.float32))) is None
+
+
+def test_a_pair_over_the_path_and_the_strip_beside_it_keeps_what_an_inner_boundary_leaves():
+    """A brown path with a strip of another material of nearly its colour along the right of the
+    pair's inside (gravel between the path and the row, chromaticity 0.05 off the path's) and no
+    line proposed where it begins: every sample passes the one-material term (within 0.06 of the
+    median), but the strips split where the gravel ends (strip 3, counted from the right edge), and
+    the pair keeps INNER_MATERIAL of its score, as beside a proposed inner line of that boundary."""
+    maps, _ = _maps(SimpleScene(width_m=1.2, noise=2.0, floor_rgb=(125, 96, 79)))
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
+    left, right = _edge(0.6), _edge(-0.6)
+    plain = score_pair(left, right, maps, [], **kw)
+    spots = [(x, y) for x in np.arange(-0.6, -0.15, 0.04) for y in np.arange(0.8, 4.5, 0.04)]
+    gravel = score_pair(left, right, _paint_floor(maps, spots, (120, 99, 86), 0.03), [], **kw)
+    assert plain is not None and "split" not in plain.terms and plain.terms["inner_line"] == 1.0
+    assert gravel is not None and gravel.terms["uniform"] >= 0.6
+    assert gravel.terms["inner_line"] == INNER_MATERIAL and gravel.terms["split"] == 3
+    assert gravel.score <= INNER_MATERIAL * plain.score + 1e-9
 
 
 def test_a_floor_of_patches_is_one_floor_short_of_full_evidence():

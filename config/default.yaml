@@ -229,6 +229,8 @@ detect:
   verify_min_score: 0.2
   # full mode: long straight Canny segments on the floor are edge proposals (material changes at floor height)
   floor_segments: true
+  # full mode: where the lines found so far leave the corridor weak, long straight edges of the chromaticity (Lab a and b) on the floor are proposals too (two materials of one brightness)
+  chroma_segments: true
   # full mode: the side boundaries of the floor of the corridor's own material, read where the robot stands, are edge proposals
   material_lines: true
   # full mode: where no pair verifies and the steering remembers the corridor's width, the floor lines parallel to the strongest edges that far away (within this) with an image edge along them are proposals; 0 turns it off [m; range 0.0..0.5]

@@ -324,7 +324,7 @@ def _caption(tile: np.ndarray, text: str, colour: tuple, scale: float) -> None:
 def pair_terms_text(terms: Optional[dict]) -> str:
     """One line of the verified pair's terms for the montage (docs/algorithm.md, "The decision"):
     what the floor says (on the floor, one material, each side's difference), the inner-line
-    rule, what the pair's proposal sources keep of its score (a height step's trust), and what
+    rule (and where the inside splits into two materials), what the pair's proposal sources keep of its score (a height step's trust), and what
     took the margin (a rival's score, a group of one corridor's edges)."""
     if not terms:
         return ""
@@ -335,6 +335,8 @@ def pair_terms_text(terms: Optional[dict]) -> str:
         out.append("outside " + "/".join(f"{x:.2f}" for x in side))
     if terms.get("inner_line", 1.0) < 1.0:
         out.append(f"inner {terms['inner_line']:.1f}")
+    if "split" in terms:
+        out.append(f"split at strip {terms['split']}")
     if "trust" in terms:
         out.append(f"trust {terms['trust']:.1f}")
     if "rival" in terms:

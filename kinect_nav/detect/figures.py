@@ -57,7 +57,7 @@ def _process(rec, frame, sets=(), debug=True):
 #: proposal sources and their colours (RGB) in :func:`proposals_over`
 SOURCE_COLOURS = {Source.PAPER: (255, 220, 0), Source.SEGMENT: (255, 0, 255), Source.HEIGHT_STEP: (0, 230, 0),
                   Source.FOOT: (0, 220, 255), Source.MATERIAL: (255, 140, 0), Source.OVERHEAD: (0, 255, 160),
-                  Source.PARALLEL: (255, 255, 255)}
+                  Source.PARALLEL: (255, 255, 255), Source.CHROMA: (120, 120, 255)}
 
 
 def proposals_over(color: np.ndarray, det) -> np.ndarray:

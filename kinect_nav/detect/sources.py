@@ -19,6 +19,7 @@ class Source(str, enum.Enum):
     HEIGHT_STEP = "height_step"  # a side boundary of the floor-height region (depth)
     OVERHEAD = "overhead"        # the floor under the front of flat structure over it (a bench's top)
     SEGMENT = "segment"          # a long Canny segment on the floor (a Hough transform)
+    CHROMA = "chroma"            # a long segment of the chromaticity's Canny edges on the floor
     PARALLEL = "parallel"        # a floor line at the remembered width from a clear edge
     MATERIAL = "material"        # a side boundary of the robot's own floor material
 

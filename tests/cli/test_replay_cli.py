@@ -117,6 +117,7 @@ def test_the_montage_names_the_verified_pairs_terms(recording):
     assert f"one material {terms['uniform']:.2f}" in text and "outside " in text
     assert "rival 0.47" in pair_terms_text(dict(terms, rival=0.47))
     assert "inner 0.3" in pair_terms_text(dict(terms, inner_line=0.3))
+    assert "split at strip 6" in pair_terms_text(dict(terms, inner_line=0.3, split=6))
     assert "trust 0.6" in pair_terms_text(dict(terms, trust=0.6))
     assert pair_terms_text(None) == ""
     # the longest line (a rival and the width too) fits the tile: shrunk, not cut off at its edge

@@ -807,3 +807,25 @@ def test_every_proposal_names_its_stage_from_one_vocabulary():
     assert sources[0] is Source.PAPER
     assert set(SOURCE_COLOURS) == set(Source)
     assert str(Source.HEIGHT_STEP) == "height_step" and json.dumps([Source.PAPER]) == '["paper"]'
+
+
+def test_a_path_beside_a_cover_of_its_own_brightness_is_found_by_the_chromaticity():
+    """A brown soil path between strips of a greyer cover of the same grey level (gravel beside the
+    path, grey 103 against 103): the grey image has no edge where the path ends.  With the material
+    boundaries off, so that no other colour-reading source proposes it, the path is found only with
+    the chromaticity's edges as proposals, and then it is steered right."""
+    scene = SimpleScene(width_m=0.8, foil_m=0.4, floor_rgb=(125, 96, 79), foil_rgb=(112, 100, 96), offset_m=0.05,
+                        heading_rad=0.04, noise=2.0)
+    rgb, depth, _ = render(scene, CAL.color, Mount())
+    results = {}
+    for on in (True, False):
+        cfg = load_config(None, [f"detect.chroma_segments={str(on).lower()}", "detect.material_lines=false"])
+        det = Detector(cfg.detect, CAL, WIDTHS).detect(rgb, depth, debug=True)
+        results[on] = (Steering(cfg.steering, CAL).measure(det), det)
+    blind, _ = results[False]
+    est, det = results[True]
+    assert not blind.detected
+    assert est.detected, est.reason
+    assert abs(est.offset_m - scene.offset_m) < 0.02
+    assert abs(math.degrees(est.heading_rad - scene.heading_rad)) < 1.0
+    assert Source.CHROMA in {src for src, _, _ in det.debug["proposals"]}

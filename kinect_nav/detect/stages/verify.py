@@ -66,6 +66,14 @@ CLEAR_SCORE = 0.75
 #: below this best score the material boundaries are proposed too
 WEAK_SCORE = 0.4
 
+#: below this best score the chromaticity's edges are proposed too
+CHROMA_SCORE = WEAK_SCORE
+
+#: the chromaticity channels (Lab a, b: 8 bits, neutral at 128) are stretched this many times about
+#: neutral before their Canny: a soil path beside grey gravel differs by about 5 in each
+CHROMA_GAIN = 8.0
+_CHROMA_LUT = np.clip((np.arange(256, dtype=np.float32) - 128.0) * CHROMA_GAIN + 128.0, 0, 255).astype(np.uint8)
+
 #: the widths looked at around the remembered one are this far apart (m)
 PARALLEL_WIDTH_STEP_M = 0.01
 
@@ -131,6 +139,13 @@ class Verify:
         # one is looked for where that width puts it (a broken or faint edge no source proposed)
         if cfg.width_search_m > 0 and st.width_hint is not None and not self._verified(best):
             more = self._parallel(edges, maps, st.width_hint)
+            if more:
+                props = props + more
+                edges, best = decide(props)
+        # the edges of the chromaticity where the lines found so far leave the corridor weak: two
+        # materials of one brightness (a soil path beside gravel) have no edge in the grey image
+        if cfg.chroma_segments and (best is None or best[2].score < CHROMA_SCORE):
+            more = self._chroma(st)
             if more:
                 props = props + more
                 edges, best = decide(props)
@@ -252,6 +267,21 @@ class Verify:
                     if half_h <= rc < g.hs - half_h and half_w <= cc < g.ws - half_w:
                         self._seed_win = (slice(rc - half_h, g.hs), slice(cc - half_w, cc + half_w + 1))
         return self._seed_win
+
+    def _chroma(self, st: FrameState):
+        """The long segments of the chromaticity's edges on the floor as proposals: Canny of each of
+        the Lab a and b channels, stretched CHROMA_GAIN times about neutral and median-filtered as
+        the grey image is (full-image coordinates)."""
+        g, cfg = st.geom, self.cfg
+        lab = cv2.cvtColor(np.ascontiguousarray(st.color_roi), cv2.COLOR_RGB2LAB)
+        above = (st.depth_s > 0) & (st.height > np.float32(cfg.verify_line_height_m))
+        out = []
+        for ch in (1, 2):
+            c = cv2.medianBlur(cv2.LUT(np.ascontiguousarray(lab[..., ch]), _CHROMA_LUT), cfg.median_ksize)
+            edges = cv2.Canny(c, cfg.canny_low, cfg.canny_high)
+            c_s = cv2.resize(c, (g.ws, g.hs), interpolation=cv2.INTER_AREA) if g.s > 1 else c
+            out += [(line, Source.CHROMA, None) for line in floor_segments(edges, above, c_s, g.s, g.r0)]
+        return out
 
     def _segments(self, st: FrameState, grey: np.ndarray):
         """The long Canny segments on the floor as proposals (full-image coordinates; ``grey``: the

@@ -1028,12 +1028,17 @@ def _material_split(m: MaterialReads) -> Optional[int]:
     mark on the floor, carries that line's contrast), each part the mean of its strips' medians, the
     brighter part first (a shadow along one side of the path is a shadow, not a material); of the splits read 'different', the
     one of the largest chromaticity difference is returned.  Strips of one mix (moss and soil in
-    patches) are alike, and their medians are not read."""
+    patches) are alike, and their medians are not read; plant matter on the floor is left out of
+    the strips (GREEN_EXCESS), as the one-material term weighs it."""
     n = _FRAC.size
-    ins = m.inside.reshape(-1, n)
+    if m.strips_alike >= 1.0:
+        return None
+    # plant matter on the floor (leaves, weeds, moss) is weighed by the one-material term (scattered,
+    # it is clutter; a strip of it along the corridor empties that strip): the split reads the rest
+    ins = (m.inside & ~_plant_green(m.col)).reshape(-1, n)
     n_j = ins.sum(axis=0)
     keep = n_j >= SPLIT_STRIP_SAMPLES
-    if int(keep.sum()) < 2 * SPLIT_MIN_STRIPS or m.strips_alike >= 1.0:
+    if int(keep.sum()) < 2 * SPLIT_MIN_STRIPS:
         return None
     L, c = _appearance(m.col)
     feats = np.concatenate([L[:, None], c, m.col.astype(np.float32)], axis=1).reshape(ins.shape[0], n, -1)

@@ -653,8 +653,8 @@ def test_two_materials_side_by_side_inside_a_pair_are_split_where_they_meet():
     """The inside of a pair that runs over a soil path and the gravel strip beside it: their median
     lies between them, so the one-material term could pass both, yet the strips split into two
     materials where the gravel begins (strip 6, counted from the pair's right edge).  A shadow along one side of one floor, a brightness
-    trend across it and a mosaic of two materials in every strip are no split; a dark cover along
-    one side is."""
+    trend across it, leaves lying along one side (plant matter, which the one-material term weighs)
+    and a mosaic of two materials in every strip are no split; a dark cover along one side is."""
     rng = np.random.default_rng(1)
     assert _material_split(_strip_grid(_SOIL_THEN_GRAVEL, rng)) == 6
     soil = _SOIL_THEN_GRAVEL[4]
@@ -665,6 +665,9 @@ def test_two_materials_side_by_side_inside_a_pair_are_split_where_they_meet():
     cover = np.where(np.arange(9)[:, None] >= 7, np.array([25.0, 25.0, 28.0, 0.02]), soil)
     assert _material_split(_strip_grid(cover, rng)) == 7
     moss = np.array([70.0, 110.0, 45.0, 0.09])
+    # leaves lying along one side of the path are plant matter, weighed by the one-material term
+    leaves = np.where(np.arange(9)[:, None] >= 6, moss, soil)
+    assert _material_split(_strip_grid(leaves, rng)) is None
     pick = rng.random((8, 9)) < 0.5
     mosaic = np.where(pick[..., None], moss, soil).reshape(-1, 4) + rng.normal(0, [3, 3, 3, 0.005], (72, 4))
     assert _material_split(_reads(mosaic.astype(np.float32))) is None

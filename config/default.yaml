@@ -229,7 +229,7 @@ detect:
   verify_min_score: 0.2
   # full mode: long straight Canny segments on the floor are edge proposals (material changes at floor height)
   floor_segments: true
-  # full mode: where the lines found so far leave the corridor weak, long straight edges of the chromaticity (Lab a and b) on the floor are proposals too (two materials of one brightness)
+  # full mode: where no pair of the lines found so far verifies, long straight edges of the chromaticity (Lab a and b) on the floor are proposals too (two materials of one brightness)
   chroma_segments: true
   # full mode: the side boundaries of the floor of the corridor's own material, read where the robot stands, are edge proposals
   material_lines: true

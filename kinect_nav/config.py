@@ -257,7 +257,7 @@ class DetectConfig:
                                   min=0.0, max=1.0)
     floor_segments: bool = opt(True, "full mode: long straight Canny segments on the floor are edge proposals "
                                      "(material changes at floor height)")
-    chroma_segments: bool = opt(True, "full mode: where the lines found so far leave the corridor weak, long "
+    chroma_segments: bool = opt(True, "full mode: where no pair of the lines found so far verifies, long "
                                       "straight edges of the chromaticity (Lab a and b) on the floor are "
                                       "proposals too (two materials of one brightness)")
     material_lines: bool = opt(True, "full mode: the side boundaries of the floor of the corridor's own material, "

@@ -104,7 +104,26 @@ ORIENTATION_BINS = 8
 SEGMENT_VOTES = 25
 
 
-def oriented_lines(voters: np.ndarray, grey_s: np.ndarray, keep: int, votes: int = SEGMENT_VOTES) -> list:
+def _gradient(images):
+    """The Sobel gradient (gx, gy) of an image (float32), or, for a tuple of images (the channels
+    of one edge map: the chromaticity's a and b), at each cell the gradient of the one whose
+    gradient there is strongest (L1)."""
+    if isinstance(images, np.ndarray):
+        images = (images,)
+    gx = gy = None
+    for im in images:
+        g = im.astype(np.float32)
+        x = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
+        y = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
+        if gx is None:
+            gx, gy = x, y
+        else:
+            stronger = (np.abs(x) + np.abs(y)) > (np.abs(gx) + np.abs(gy))
+            gx, gy = np.where(stronger, x, gx), np.where(stronger, y, gy)
+    return gx, gy
+
+
+def oriented_lines(voters: np.ndarray, grey_s, keep: int, votes: int = SEGMENT_VOTES) -> list:
     """The strongest straight lines of the reduced grid's voting cells, (a, b) with col = a * row + b
     (reduced-grid coordinates), strongest first, at most ``keep``, none within 2 cells of a stronger
     one at a quarter and three quarters of the rows.
@@ -116,10 +135,9 @@ def oriented_lines(voters: np.ndarray, grey_s: np.ndarray, keep: int, votes: int
     every direction, random lines across the texture outvote the straight edge beside it, and a
     probabilistic transform takes its cells into those lines first; a straight edge's cells all
     share its direction.  Near-horizontal lines (cross lines, never a corridor's edge) are not
-    looked for."""
-    g = grey_s.astype(np.float32)
-    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
-    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
+    looked for.  ``grey_s``: the image the edges are of, or a tuple of its channels
+    (:func:`_gradient`)."""
+    gx, gy = _gradient(grey_s)
     # the angle of the line's normal in [0, pi) (OpenCV's x cos(theta) + y sin(theta) = rho) is the
     # gradient's, read at the voting cells only
     flat = np.flatnonzero(voters)

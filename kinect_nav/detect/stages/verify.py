@@ -66,12 +66,11 @@ CLEAR_SCORE = 0.75
 #: below this best score the material boundaries are proposed too
 WEAK_SCORE = 0.4
 
-#: below this best score the chromaticity's edges are proposed too
-CHROMA_SCORE = WEAK_SCORE
-
 #: the chromaticity channels (Lab a, b: 8 bits, neutral at 128) are stretched this many times about
 #: neutral before their Canny: a soil path beside grey gravel differs by about 5 in each
 CHROMA_GAIN = 8.0
+#: the Canny thresholds of the stretched chromaticity: its noise is stretched too
+CHROMA_CANNY = (30.0, 90.0)
 _CHROMA_LUT = np.clip((np.arange(256, dtype=np.float32) - 128.0) * CHROMA_GAIN + 128.0, 0, 255).astype(np.uint8)
 
 #: the widths looked at around the remembered one are this far apart (m)
@@ -142,9 +141,9 @@ class Verify:
             if more:
                 props = props + more
                 edges, best = decide(props)
-        # the edges of the chromaticity where the lines found so far leave the corridor weak: two
+        # the edges of the chromaticity where no pair of the lines found so far verifies: two
         # materials of one brightness (a soil path beside gravel) have no edge in the grey image
-        if cfg.chroma_segments and (best is None or best[2].score < CHROMA_SCORE):
+        if cfg.chroma_segments and not self._verified(best):
             more = self._chroma(st)
             if more:
                 props = props + more
@@ -269,19 +268,20 @@ class Verify:
         return self._seed_win
 
     def _chroma(self, st: FrameState):
-        """The long segments of the chromaticity's edges on the floor as proposals: Canny of each of
-        the Lab a and b channels, stretched CHROMA_GAIN times about neutral and median-filtered as
-        the grey image is (full-image coordinates)."""
+        """The long segments of the chromaticity's edges on the floor as proposals: Canny
+        (CHROMA_CANNY) of each of the Lab a and b channels, stretched CHROMA_GAIN times about neutral
+        and median-filtered as the grey image is, the two edge maps as one, each cell voting in the
+        direction of the channel whose gradient is the stronger there (full-image coordinates)."""
         g, cfg = st.geom, self.cfg
         lab = cv2.cvtColor(np.ascontiguousarray(st.color_roi), cv2.COLOR_RGB2LAB)
         above = (st.depth_s > 0) & (st.height > np.float32(cfg.verify_line_height_m))
-        out = []
+        edges, reduced = None, []
         for ch in (1, 2):
             c = cv2.medianBlur(cv2.LUT(np.ascontiguousarray(lab[..., ch]), _CHROMA_LUT), cfg.median_ksize)
-            edges = cv2.Canny(c, cfg.canny_low, cfg.canny_high)
-            c_s = cv2.resize(c, (g.ws, g.hs), interpolation=cv2.INTER_AREA) if g.s > 1 else c
-            out += [(line, Source.CHROMA, None) for line in floor_segments(edges, above, c_s, g.s, g.r0)]
-        return out
+            e = cv2.Canny(c, CHROMA_CANNY[0], CHROMA_CANNY[1])
+            edges = e if edges is None else cv2.bitwise_or(edges, e)
+            reduced.append(cv2.resize(c, (g.ws, g.hs), interpolation=cv2.INTER_AREA) if g.s > 1 else c)
+        return [(line, Source.CHROMA, None) for line in floor_segments(edges, above, tuple(reduced), g.s, g.r0)]
 
     def _segments(self, st: FrameState, grey: np.ndarray):
         """The long Canny segments on the floor as proposals (full-image coordinates; ``grey``: the

@@ -3,7 +3,8 @@
 Proposals come from every source: the paper's edges (the bridge stage's lines,
 with their grown pixels), long Canny segments on the floor, the height steps of
 the floor-height region, and the lines of the rows' foot points
-(:mod:`kinect_nav.detect.proposals`).  Each is measured on this frame's floor
+(:mod:`kinect_nav.detect.proposals`); where no pair of those verifies, the long
+segments of the chromaticity's edges too (two materials of one brightness).  Each is measured on this frame's floor
 and the best verified pair is the corridor (:mod:`kinect_nav.detect.verify`).
 Where none verifies and the steering remembers the corridor's width, the floor
 lines parallel to a clear edge at that width are proposed too (the other edge,
@@ -274,7 +275,7 @@ class Verify:
         direction of the channel whose gradient is the stronger there (full-image coordinates)."""
         g, cfg = st.geom, self.cfg
         lab = cv2.cvtColor(np.ascontiguousarray(st.color_roi), cv2.COLOR_RGB2LAB)
-        above = (st.depth_s > 0) & (st.height > np.float32(cfg.verify_line_height_m))
+        above = self._structure(st)
         edges, reduced = None, []
         for ch in (1, 2):
             c = cv2.medianBlur(cv2.LUT(np.ascontiguousarray(lab[..., ch]), _CHROMA_LUT), cfg.median_ksize)
@@ -287,6 +288,10 @@ class Verify:
         """The long Canny segments on the floor as proposals (full-image coordinates; ``grey``: the
         reduced grey image)."""
         g = st.geom
-        # structure: any depth reading (nearer than the depth range too) standing above the floor
-        above = (st.depth_s > 0) & (st.height > np.float32(self.cfg.verify_line_height_m))
-        return [(line, Source.SEGMENT, None) for line in floor_segments(st.canny, above, grey, g.s, g.r0)]
+        return [(line, Source.SEGMENT, None) for line in floor_segments(st.canny, self._structure(st), grey, g.s,
+                                                                         g.r0)]
+
+    def _structure(self, st: FrameState) -> np.ndarray:
+        """The reduced grid's cells of structure, whose edges are not the floor's: any depth reading
+        (nearer than the depth range too) standing above the floor."""
+        return (st.depth_s > 0) & (st.height > np.float32(self.cfg.verify_line_height_m))

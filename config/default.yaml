@@ -289,7 +289,7 @@ steering:
 
 # the navigation loop's safety policy
 daemon:
-  # below this the robot is sent STOP(low confidence); the reliability table of docs/accuracy.md gives the wrong-steer rate above each threshold on the held-out suites (at 0.5: 2.0 and 3.2 % on rounds 42 and 43; 1 % takes about 0.7, which keeps two thirds of the detected frames) [range 0.0..1.0]
+  # below this the robot is sent STOP(low confidence); the reliability table of docs/accuracy.md gives the wrong-steer rate above each threshold on each held-out round [range 0.0..1.0]
   min_confidence: 0.5
   # frames without a detection before STOP(corridor lost) [range 1..10000]
   lost_after_frames: 15

@@ -272,8 +272,8 @@ class DetectConfig:
     mount_drift_m: float = opt(0.03, "full mode: the same for the mount height", unit="m", min=0.0, max=1.0)
     colour_cast_deadband: float = opt(0.06, "full mode: a colour cast of the light or the camera (read from the "
                                             "brightest near-neutral surfaces above the horizon: a channel this "
-                                            "share off their mean) up to this is left alone; beyond it the cast is taken "
-                                            "out of the frame before any colour is read; 0 turns it off",
+                                            "share off their mean) up to this is left alone; beyond it the cast "
+                                            "is taken out of the frame before any colour is read; 0 turns it off",
                                       min=0.0, max=0.5)
 
 
@@ -334,9 +334,7 @@ class SteeringConfig:
 class DaemonConfig:
     min_confidence: float = opt(0.5, "below this the robot is sent STOP(low confidence); the reliability "
                                      "table of docs/accuracy.md gives the wrong-steer rate above each threshold "
-                                     "on the held-out suites (at 0.5: 2.0 and 3.2 % on rounds 42 and 43; 1 % "
-                                     "takes about 0.7, which keeps two thirds of the detected frames)",
-                                min=0.0, max=1.0)
+                                     "on each held-out round", min=0.0, max=1.0)
     lost_after_frames: int = opt(15, "frames without a detection before STOP(corridor lost)", min=1, max=10000)
     speed_max_mm_s: int = opt(400, "forward speed limit at full confidence", unit="mm/s", min=0, max=65535)
     speed_min_mm_s: int = opt(100, "forward speed limit at min_confidence", unit="mm/s", min=0, max=65535)

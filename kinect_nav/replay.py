@@ -324,8 +324,9 @@ def _caption(tile: np.ndarray, text: str, colour: tuple, scale: float) -> None:
 def pair_terms_text(terms: Optional[dict]) -> str:
     """One line of the verified pair's terms for the montage (docs/algorithm.md, "The decision"):
     what the floor says (on the floor, one material, each side's difference), the inner-line
-    rule (and where the inside splits into two materials), what the pair's proposal sources keep of its score (a height step's trust), and what
-    took the margin (a rival's score, a group of one corridor's edges)."""
+    rule (and where the inside splits into two materials), what the pair's proposal sources keep
+    of its score (a height step's trust), and what took the margin (a rival's score, a group of
+    one corridor's edges)."""
     if not terms:
         return ""
     out = [f"geo {terms.get('geometry', 0):.2f}", f"floor {terms.get('inside_floor', 0):.2f}",

@@ -882,6 +882,14 @@ TREND_FIT = 0.04
 TREND_RANGE = 0.15
 
 
+def _sorted_by_strip(values: np.ndarray, ins: np.ndarray) -> np.ndarray:
+    """``values`` of the inside grid ((rows, strips) or (rows, strips, k)) sorted along each strip,
+    the samples not in view (``ins`` False) sorted past those in view (as +inf): a strip's
+    order statistics over its ``ins.sum(axis=0)`` samples in view are its first rows."""
+    mask = ins if values.ndim == 2 else ins[..., None]
+    return np.sort(np.where(mask, values, np.float32(np.inf)), axis=0)
+
+
 def _brightness_trend(col: np.ndarray, inside: np.ndarray):
     """The floor's brightness across a pair: a parabola over the inside grid's strips' median
     brightness, against the fraction across (0 at the right edge, 1 at the left).  Light falls off
@@ -897,8 +905,8 @@ def _brightness_trend(col: np.ndarray, inside: np.ndarray):
     if keep.sum() < 5 or float(np.max(col[:, :3][inside], initial=0)) >= SATURATED:
         return None
     L = (col[:, :3].astype(np.float32).sum(axis=1) + 3.0).reshape(ins.shape)
-    # each strip's median over its samples in view: the rest sorted past them
-    srt = np.sort(np.where(ins, L, np.inf)[:, keep], axis=0)
+    # each strip's median over its samples in view
+    srt = _sorted_by_strip(L, ins)[:, keep]
     n, j = n_in[keep], np.arange(int(keep.sum()))
     med = 0.5 * (srt[(n - 1) // 2, j] + srt[n // 2, j]).astype(np.float64)
     f = _FRAC[keep]
@@ -960,6 +968,16 @@ class MaterialReads:
         """:func:`_material_split` of this grid, read once."""
         return _material_split(self)
 
+    @functools.cached_property
+    def appearance(self) -> tuple:
+        """:func:`_appearance` of the samples (brightness, chromaticity), read once."""
+        return _appearance(self.col)
+
+    @functools.cached_property
+    def plants(self) -> np.ndarray:
+        """:func:`_plant_green` of the samples, read once."""
+        return _plant_green(self.col)
+
 
 def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -> float:
     """The one-material term: every strip along the corridor (a column of the grid) mostly of the
@@ -989,8 +1007,7 @@ def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -
     # the green samples of another appearance along a strip make no run longer than SCATTERED_RUN
     # (of the strip's samples in view, in order along the corridor), they are left out of its share;
     # a strip of plants along the corridor (a row's leaves leaning in, a verge) still empties it
-    green = _plant_green(m.col)
-    plants = ins & ~same & green.reshape(ins.shape)
+    plants = ins & ~same & m.plants.reshape(ins.shape)
     if plants.any():
         run = np.zeros(_FRAC.size, np.int64)
         longest = np.zeros(_FRAC.size, np.int64)
@@ -1025,9 +1042,9 @@ def _material_split(m: MaterialReads) -> Optional[int]:
     alike, :func:`_strips_alike` under 1), and across the split as materials do at an edge.  Each
     split into a left and a right part of at least SPLIT_MIN_STRIPS strips in view is read by
     :func:`_relation` on colour and brightness (a strip's texture window beside a pair's edge, or a
-    mark on the floor, carries that line's contrast), each part the mean of its strips' medians, the
-    brighter part first (a shadow along one side of the path is a shadow, not a material); of the splits read 'different', the
-    one of the largest chromaticity difference is returned.  Strips of one mix (moss and soil in
+    mark on the floor, carries that line's contrast), each part the mean of its strips' medians,
+    the brighter part first (a shadow along one side of the path is a shadow, not a material); of
+    the splits read 'different', the one of the largest chromaticity difference is returned.  Strips of one mix (moss and soil in
     patches) are alike, and their medians are not read; plant matter on the floor is left out of
     the strips (GREEN_EXCESS), as the one-material term weighs it."""
     n = _FRAC.size
@@ -1035,17 +1052,16 @@ def _material_split(m: MaterialReads) -> Optional[int]:
         return None
     # plant matter on the floor (leaves, weeds, moss) is weighed by the one-material term (scattered,
     # it is clutter; a strip of it along the corridor empties that strip): the split reads the rest
-    ins = (m.inside & ~_plant_green(m.col)).reshape(-1, n)
+    ins = (m.inside & ~m.plants).reshape(-1, n)
     n_j = ins.sum(axis=0)
     keep = n_j >= SPLIT_STRIP_SAMPLES
     if int(keep.sum()) < 2 * SPLIT_MIN_STRIPS:
         return None
-    L, c = _appearance(m.col)
+    L, c = m.appearance
     feats = np.concatenate([L[:, None], c, m.col.astype(np.float32)], axis=1).reshape(ins.shape[0], n, -1)
-    feats = np.where(ins[..., None], feats, np.float32(np.inf))
-    feats.sort(axis=0)
+    srt = _sorted_by_strip(feats, ins)
     # each strip's upper median (as _stats takes it), the strips in view only
-    med = np.take_along_axis(feats, (n_j // 2)[None, :, None], axis=0)[0][keep].astype(np.float64)
+    med = np.take_along_axis(srt, (n_j // 2)[None, :, None], axis=0)[0][keep].astype(np.float64)
     k = med.shape[0]
     csum = np.cumsum(med, axis=0)
     best, best_dc = None, -1.0
@@ -1095,7 +1111,7 @@ def _strips_alike(m: MaterialReads) -> float:
     k = int(keep.sum())
     if k < 4:
         return 0.0
-    L, c = _appearance(m.col)
+    L, c = m.appearance
     feats = [np.log(L.astype(np.float64)), c[:, 0].astype(np.float64), c[:, 2].astype(np.float64)]
     if m.col.shape[1] >= 4:
         feats.append(np.log(m.col[:, 3].astype(np.float64) + 0.01))
@@ -1239,7 +1255,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
             marked[mkey] = _one_material(material, _beside_marks(marks, hit[3], maps, floor_z, material.inside))
         uniform = marked[mkey]
     # two materials side by side inside the pair that no proposed line separates
-    split = material.split if material.col.shape[0] else None
+    split = material.split
     if split is not None:
         inner = min(inner, INNER_MATERIAL)
     trust = HEIGHT_STEP_TRUST if Source.HEIGHT_STEP in (left.source, right.source) else 1.0

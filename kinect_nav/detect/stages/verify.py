@@ -4,8 +4,9 @@ Proposals come from every source: the paper's edges (the bridge stage's lines,
 with their grown pixels), long Canny segments on the floor, the height steps of
 the floor-height region, and the lines of the rows' foot points
 (:mod:`kinect_nav.detect.proposals`); where no pair of those verifies, the long
-segments of the chromaticity's edges too (two materials of one brightness).  Each is measured on this frame's floor
-and the best verified pair is the corridor (:mod:`kinect_nav.detect.verify`).
+segments of the chromaticity's edges too (two materials of one brightness).  Each
+is measured on this frame's floor and the best verified pair is the corridor
+(:mod:`kinect_nav.detect.verify`).
 Where none verifies and the steering remembers the corridor's width, the floor
 lines parallel to a clear edge at that width are proposed too (the other edge,
 broken or faint).
@@ -20,6 +21,7 @@ reported.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import cv2
@@ -72,7 +74,12 @@ WEAK_SCORE = 0.4
 CHROMA_GAIN = 8.0
 #: the Canny thresholds of the stretched chromaticity: its noise is stretched too
 CHROMA_CANNY = (30.0, 90.0)
-_CHROMA_LUT = np.clip((np.arange(256, dtype=np.float32) - 128.0) * CHROMA_GAIN + 128.0, 0, 255).astype(np.uint8)
+
+
+@functools.cache
+def _chroma_lut(gain: float) -> np.ndarray:
+    """The 8-bit lookup table that stretches a Lab chromaticity channel ``gain`` times about neutral."""
+    return np.clip((np.arange(256, dtype=np.float32) - 128.0) * gain + 128.0, 0, 255).astype(np.uint8)
 
 #: the widths looked at around the remembered one are this far apart (m)
 PARALLEL_WIDTH_STEP_M = 0.01
@@ -278,7 +285,8 @@ class Verify:
         above = self._structure(st)
         edges, reduced = None, []
         for ch in (1, 2):
-            c = cv2.medianBlur(cv2.LUT(np.ascontiguousarray(lab[..., ch]), _CHROMA_LUT), cfg.median_ksize)
+            c = cv2.medianBlur(cv2.LUT(np.ascontiguousarray(lab[..., ch]), _chroma_lut(CHROMA_GAIN)),
+                               cfg.median_ksize)
             e = cv2.Canny(c, CHROMA_CANNY[0], CHROMA_CANNY[1])
             edges = e if edges is None else cv2.bitwise_or(edges, e)
             reduced.append(cv2.resize(c, (g.ws, g.hs), interpolation=cv2.INTER_AREA) if g.s > 1 else c)

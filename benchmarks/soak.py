@@ -120,6 +120,8 @@ def main(argv=None) -> int:
     ap.add_argument("--fps", type=float, default=None,
                     help="pace the recording as a camera at this rate (default: not paced, as fast as possible)")
     ap.add_argument("--json", help="also write the figures to this JSON file")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="a configuration override for the daemon (repeatable), e.g. daemon.gc_freeze=false")
     args = ap.parse_args(argv)
 
     duration = args.minutes * 60.0
@@ -179,6 +181,8 @@ def main(argv=None) -> int:
                "--set", f"serial.port={port}",
            "--set", f"capture.realtime={'true' if args.fps is not None else 'false'}", "--set", "capture.loop=true",
                "--set", "daemon.status_interval_s=10")
+    for kv in args.overrides:
+        cmd += ["--set", kv]
     daemon = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
     status_lines: list[tuple[float, str]] = []
 
@@ -243,7 +247,8 @@ def main(argv=None) -> int:
     missed = sum(1 for g in gaps if g > WATCHDOG_S)
     late = [(round((pings[i] - t0) / 60.0, 2), round(g, 3)) for i, g in enumerate(gaps) if g > 0.75 * WATCHDOG_S]
     fps, p50, p99, a50, a99, amax, periods = [], [], [], [], [], [], []
-    frames = drive = late_drives = drops = 0
+    frames = drive = late_drives = drops = gc_full = 0
+    gc_max: list[float] = []
     for _, ln in status_lines:
         kv = dict(re.findall(r"(\w+)=([^\s]+)", ln))
         try:
@@ -261,6 +266,9 @@ def main(argv=None) -> int:
             drive = int(kv["drive"])
             late_drives = int(kv.get("late", 0))
             drops = int(kv.get("drops", 0))
+            if kv.get("gc_max_ms", "na") != "na":
+                gc_full += int(kv["gc_full"])
+                gc_max.append(float(kv["gc_max_ms"]))
         except (KeyError, ValueError):
             pass
     # the first window holds the start-up (imports done, first frames): reported, not excluded
@@ -285,6 +293,8 @@ def main(argv=None) -> int:
         "age_max_ms": max(amax) if amax else None,
         "drives_late": late_drives, "drives_within_1_5_periods_pct": in_time_pct,
         "frames_dropped": drops, "dropped_pct": drop_pct,
+        "gc_full_collections": gc_full, "gc_max_pause_ms": max(gc_max) if gc_max else None,
+        "overrides": args.overrides,
         "daemon_exit": rc,
     }
 
@@ -306,6 +316,8 @@ def main(argv=None) -> int:
           f"max {f(res['age_max_ms'])} ms; frame period {f(res['frame_period_ms_median'])} ms")
     print(f"  DRIVEs within 1.5 frame periods: {f(in_time_pct, 2)} % ({late_drives} late of {drive}); "
           f"frames dropped: {drops} of {frames + drops} ({f(drop_pct, 2)} %)")
+    print(f"  garbage collector: {gc_full} full collections, longest pause {f(res['gc_max_pause_ms'])} ms"
+          + (f"; overrides {' '.join(args.overrides)}" if args.overrides else ""))
     print(f"  daemon exit status after SIGTERM: {rc}")
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=2) + "\n")

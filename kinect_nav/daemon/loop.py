@@ -62,6 +62,7 @@ from firmware_io.errors import FirmwareIOError
 from firmware_io.protocol import StopReason
 from kinect_nav.daemon.camera import CameraDown, CameraSupervisor, CameraUp, Event, StreamEnded
 from kinect_nav.daemon.contracts import FramePipeline, FrameSource, Link, ProcessedFrame
+from kinect_nav.daemon.gcwatch import GcWatch
 from kinect_nav.daemon.policy import Command, DriveCommand, SafetyPolicy, StopCommand
 from kinect_nav.daemon.reporter import StatusReporter
 from kinect_nav.daemon.sdnotify import Notifier
@@ -135,8 +136,9 @@ class Daemon:
         self.stats = LoopStats()
         self.camera = CameraSupervisor(config, capture_factory)
         self.link = LinkWatchdog(link_factory, config.serial)
+        self.gcwatch = GcWatch()
         self.reporter = StatusReporter(self.stats, self.camera, self.link, self.notifier,
-                                       config.daemon.status_interval_s)
+                                       config.daemon.status_interval_s, self.gcwatch)
         self.pipeline: Optional[FramePipeline] = None
         self._calibration: Optional[Calibration] = None
         self._stop_requested = threading.Event()
@@ -175,6 +177,7 @@ class Daemon:
         log.info("starting: capture %s %s, motor link %s", self.config.capture.backend,
                  self.config.capture.path or self.config.capture.device or "", self.config.serial.port)
         _warn_thresholds(self.config)
+        self.gcwatch.install()
         self.telemetry = open_telemetry(self.config.telemetry, daemon=True)  # UsageError: exit 2
         self.link.start()
         try:
@@ -393,5 +396,6 @@ class Daemon:
             self.link.close()
         self.camera.stop()  # after the link: STOP(shutdown) does not wait for the capture thread's read
         self.telemetry.close()  # flush the queue, close the MCAP file, stop the server
+        self.gcwatch.remove()
         log.info("stopped: %d frames, %d DRIVE, STOP %s", self.stats.frames, self.stats.drives,
                  ", ".join(f"{k} {v}" for k, v in sorted(self.stats.stops.items())) or "none")

@@ -12,7 +12,10 @@ from __future__ import annotations
 import logging
 import time
 
+from typing import Optional
+
 from kinect_nav.daemon.camera import CameraSupervisor
+from kinect_nav.daemon.gcwatch import GcWatch
 from kinect_nav.daemon.sdnotify import Notifier
 from kinect_nav.daemon.stats import LoopStats
 from kinect_nav.daemon.watchdog import LinkWatchdog
@@ -24,8 +27,9 @@ class StatusReporter:
     """Renders what the loop, the camera and the link count (see the module docstring)."""
 
     def __init__(self, stats: LoopStats, camera: CameraSupervisor, link: LinkWatchdog, notifier: Notifier,
-                 interval_s: float):
+                 interval_s: float, gcwatch: Optional[GcWatch] = None):
         self.stats = stats
+        self.gcwatch = gcwatch
         self.camera = camera
         self.link = link
         self.notifier = notifier
@@ -57,7 +61,8 @@ class StatusReporter:
         """Log the status line and send STATUS=; returns the line."""
         link_stats = self.link.link.stats() if self.link.link is not None else None
         line = self.stats.status_line(link_stats, self.link.up, self.dropped(), self.camera_text(), now,
-                                      self.camera.frame_period_s())
+                                      self.camera.frame_period_s(),
+                                      gc_window=self.gcwatch.window() if self.gcwatch is not None else None)
         status_log.info("%s", line)
         self.notifier.status(self.stats.short_status(bool(self.link.up), self.camera_text()))
         self._next = now + self.interval_s

@@ -7,7 +7,7 @@ status line) of per-frame latencies; :meth:`LoopStats.status_line` renders one
     status fps=29.9 frames=150 detected=97.3% drive=146 stop_low=4 stop_lost=0 stop_fault=0
     latency_p50_ms=18.2 latency_p99_ms=31.0 age_p50_ms=18.0 age_p99_ms=30.2 age_max_ms=33.9
     late=0 period_ms=33.3 rtt_p50_ms=0.41 rtt_p99_ms=1.20 link=up
-    reconnects=0 drops=12 bad=0 camera=ok rss_mb=91.4   (all on one line)
+    reconnects=0 drops=12 bad=0 camera=ok rss_mb=91.4 gc_full=0 gc_max_ms=0.4   (all on one line)
 
 * ``latency_*``: from a frame's capture (``Frame.arrival``) to its command
   (DRIVE or STOP) queued on the motor link, over the window;
@@ -22,6 +22,9 @@ status line) of per-frame latencies; :meth:`LoopStats.status_line` renders one
   the floor on every frame), medians over the window: tilt and roll in degrees,
   height in cm.  A bumped camera shows here; beyond ``detect.mount_drift_deg`` /
   ``mount_drift_m`` the detector already measures on the frame's own floor.
+* ``gc_full``, ``gc_max_ms``: the garbage collector's full collections and its
+  longest pause (any generation) over the window (:mod:`.gcwatch`): a pause
+  stops every thread, so a frame that meets a long one is late.
 """
 
 from __future__ import annotations
@@ -130,7 +133,9 @@ class LoopStats:
 
     def status_line(self, link_stats: Optional[LinkStats] = None, link_up: Optional[bool] = None,
                     dropped: int = 0, camera: str = "ok", now: Optional[float] = None,
-                    period_s: Optional[float] = None, reset: bool = True) -> str:
+                    period_s: Optional[float] = None, reset: bool = True,
+                    gc_window: Optional[tuple] = None) -> str:
+        """``gc_window``: (full collections, longest pause in s) of the window (:mod:`.gcwatch`)."""
         w = self.window(now)
         self.last_window = w
         parts = [
@@ -165,6 +170,8 @@ class LoopStats:
         parts.append(f"camera={camera}")
         rss = rss_bytes()
         parts.append(f"rss_mb={_fmt(None if rss is None else rss / 1048576.0)}")
+        if gc_window is not None:
+            parts += [f"gc_full={gc_window[0]}", f"gc_max_ms={_fmt(1000.0 * gc_window[1])}"]
         if reset:
             self.reset_window(now)
         return " ".join(parts)

@@ -115,7 +115,7 @@ def test_daemon_e2e_rate_and_sigterm(tmp_path, drive):
     assert "\x1b" not in err
     for key in ("fps=", "detected=", "latency_p50_ms=", "latency_p99_ms=", "rtt_p50_ms=", "reconnects=",
                 "drops=", "age_p50_ms=", "age_p99_ms=", "age_max_ms=", "late=", "period_ms=",
-                "drift_tilt_deg=", "drift_roll_deg=", "drift_height_cm="):
+                "drift_tilt_deg=", "drift_roll_deg=", "drift_height_cm=", "gc_full=", "gc_max_ms="):
         assert key in status[-1]
     # one command per processed frame, and those commands reached the controller (the link may
     # supersede an unsent one by a newer one, so allow a few)

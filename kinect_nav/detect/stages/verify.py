@@ -72,8 +72,10 @@ WEAK_SCORE = 0.4
 #: the chromaticity channels (Lab a, b: 8 bits, neutral at 128) are stretched this many times about
 #: neutral before their Canny: a soil path beside grey gravel differs by about 5 in each
 CHROMA_GAIN = 8.0
-#: the Canny thresholds of the stretched chromaticity: its noise is stretched too
-CHROMA_CANNY = (30.0, 90.0)
+#: the Canny thresholds of the stretched chromaticity: its noise is stretched too.  At (30, 90) a
+#: third of the reduced cells voted in its Hough transform (the stretched noise); at (45, 135) a
+#: fifth, and its lines cost a third less, with the same totals on the tuning sets
+CHROMA_CANNY = (45.0, 135.0)
 
 
 @functools.cache

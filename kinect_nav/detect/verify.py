@@ -356,16 +356,57 @@ SKY_COLOURED = 0.12
 BRIGHTER_BEYOND = 1.12
 
 
+#: the floor beyond a line at most this many times brighter than the corridor's side of it, of one
+#: chromaticity and texture, may be the same floor in the sun beside its own shade (the shadow
+#: model read the other way round: :func:`_sunlit_beyond`)
+SUNLIT_BEYOND_MAX = 4.0
+
+#: how many times more (or less) textured the sunlit side of a shadow's edge may be than its shaded
+#: side: the sun raises a rough floor's contrast (its grain's own small shadows), so the sample
+#: tolerance of :func:`same_material` (TEXTURE_RATIO x 1.5), not the medians' TEXTURE_RATIO
+SUNLIT_TEXTURE_RATIO = 2.7
+
+
+def _sunlit_beyond(a: np.ndarray, b: np.ndarray, texture: bool) -> bool:
+    """Whether the floor beyond a line (``b``, :func:`_stats`) may be the corridor's floor (``a``)
+    in the sun while the corridor's side of the line is in a shadow: 1.25 to SUNLIT_BEYOND_MAX times
+    as bright, of one chromaticity (as the shadow model's, under 0.05), its texture within
+    SUNLIT_TEXTURE_RATIO of it, neither side clipped (a clipped side is 'unclear' already)."""
+    q = float(b[0]) / max(float(a[0]), 1e-6)
+    if not 1.25 < q <= SUNLIT_BEYOND_MAX or _saturated(a[4:7]) or _saturated(b[4:7]):
+        return False
+    if float(np.abs(a[1:4] - b[1:4]).sum()) >= 0.05:
+        return False
+    if texture:
+        ta, tb = float(a[7]) + 0.01, float(b[7]) + 0.01
+        if max(ta, tb) / min(ta, tb) > SUNLIT_TEXTURE_RATIO:
+            return False
+    return True
+
+
 def _edge_relation(a: np.ndarray, b: np.ndarray, texture: bool) -> Relation:
     """:func:`_relation` of the corridor's floor (``a``) and the floor beyond a line along it
-    (``b``), where the line may be the corridor's edge: a floor brighter beyond it by more than
-    BRIGHTER_BEYOND is 'different'.  A shadow only ever darkens the floor beyond an edge, and light
-    changes smoothly across a path, not at a straight line along it; the 20 % of 'same' allow
-    for that change, which a light cover beside a darker path (a white mat beside grey concrete in
-    diffuse light, 12-25 % brighter) must not pass as."""
+    (``b``), where the line may be the corridor's edge.
+
+    * A floor brighter beyond it by more than BRIGHTER_BEYOND, and otherwise 'same', is
+      'different'. Light changes smoothly across a path, not at a straight line along it. The 20 %
+      of 'same' allow for that change, which a light cover beside a darker path (a white mat beside
+      grey concrete in diffuse light, 12-25 % brighter) must not pass as.
+    * A floor 1.25 to SUNLIT_BEYOND_MAX times brighter beyond it, of one chromaticity and texture
+      (:func:`_sunlit_beyond`), is 'shadow': the shadow model read the other way round. A row's
+      shadow across the path leaves the path's own floor sunlit beyond the shadow's edge, and a
+      pair that takes the shaded part for the corridor has that edge for one of its own. Read as
+      'different', the sunlit floor was the strongest evidence a pair could have (round 45's
+      ``rand9216_016_hard_sun``: a gravel path at noon, steered by the shadow's edge 20-30 cm off
+      on 6 of its 8 frames).
+
+    Then, as for a darker floor beyond, the straight-step rule (:func:`_straight_step`) reads a
+    step with an unbroken image edge along it as a boundary of materials."""
     rel = _relation(a, b, texture)
     if rel == Relation.SAME and float(b[0]) > BRIGHTER_BEYOND * float(a[0]):
         return Relation.DIFFERENT
+    if rel == Relation.DIFFERENT and _sunlit_beyond(a, b, texture):
+        return Relation.SHADOW
     return rel
 
 

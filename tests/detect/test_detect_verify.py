@@ -97,6 +97,36 @@ def test_where_the_sun_clipped_one_side_only_the_relation_is_unclear():
     assert appearance_relation(soil, np.full((20, 3), 230, np.uint8)) == "different"   # white, not clipped
 
 
+def test_the_corridors_own_floor_in_the_sun_beyond_a_shadows_edge_is_a_shadow_not_another_material():
+    """The shadow model read the other way round: beyond a line along the path, the same floor 1.25-4
+    times brighter (one chromaticity, its texture within SUNLIT_TEXTURE_RATIO) is the path in the
+    sun beside its own shade, 'shadow' at an edge.  A light cover (a white mat: smooth beside
+    textured gravel), a brighter floor of another colour, a step brighter than any shadow, and one
+    read inside a pair rather than at an edge stay as they were."""
+    rng = np.random.default_rng(5)
+    grain = rng.normal(0.0, 1.0, (40, 1))
+    shade = np.clip(np.array([[70, 68, 66]]) * (1.0 + 0.2 * grain), 0, 255).astype(np.uint8)
+    sun = np.clip(np.array([[140, 136, 132]]) * (1.0 + 0.3 * grain), 0, 255).astype(np.uint8)
+
+    def tex(x, t):
+        return np.concatenate([x.astype(np.float32), np.full((x.shape[0], 1), t, np.float32)], axis=1)
+
+    # the gravel's grain: its contrast a little higher in the sun (0.3 against 0.2)
+    assert appearance_relation(tex(shade, 0.2), tex(sun, 0.3), edge=True) == "shadow"
+    assert appearance_relation(tex(shade, 0.2), tex(sun, 0.3)) == "different"      # not at an edge
+    # a smooth white mat beside the shaded gravel: its texture is another surface's
+    assert appearance_relation(tex(shade, 0.2), tex(sun, 0.02), edge=True) == "different"
+    # brighter than a shadow ever makes it, or brighter and of another colour
+    dark = np.clip(np.array([[40, 39, 38]]) * (1.0 + 0.2 * grain), 0, 255).astype(np.uint8)
+    bright = np.clip(dark.astype(np.float32) * 4.5, 0, 240).astype(np.uint8)
+    assert appearance_relation(tex(dark, 0.2), tex(bright, 0.2), edge=True) == "different"
+    assert appearance_relation(tex(dark, 0.2), tex((dark * 3).astype(np.uint8), 0.2), edge=True) == "shadow"
+    ochre = np.clip(np.array([[170, 135, 90]]) * (1.0 + 0.3 * grain), 0, 255).astype(np.uint8)
+    assert appearance_relation(tex(shade, 0.2), tex(ochre, 0.3), edge=True) == "different"
+    # the darker side beyond (the ordinary shadow) is read as before
+    assert appearance_relation(tex(sun, 0.3), tex(shade, 0.2), edge=True) == "shadow"
+
+
 def _maps(scene=SimpleScene(), mount=Mount()):
     rgb, depth, _ = render(scene, CAL.color, mount)
     height = np.zeros(depth.shape, np.float32)

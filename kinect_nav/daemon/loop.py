@@ -149,6 +149,7 @@ class Daemon:
         self._progress = False
         self._bad_logged = 0
         self._last_index: Optional[int] = None
+        self._frame_started = 0.0           # when the detection thread took the current frame (monotonic)
         self.telemetry = NullTelemetry()   # MCAP/live outputs, started in run()
 
     # ------------------------------------------------------------------ control (signal-safe)
@@ -228,7 +229,7 @@ class Daemon:
             self.pipeline.reset()
             self.policy.reset()
         self._last_index = frame.index
-        t0 = time.monotonic()
+        t0 = self._frame_started = time.monotonic()
         result: Optional[ProcessedFrame]
         try:
             # bad frames go through the detector too (it reports them as not detected and
@@ -294,8 +295,13 @@ class Daemon:
         late = age is not None and age > LATE_PERIODS * period
         self.stats.count_command(kind, age, late=late)
         if late and kind == "drive" and (self.stats.late_drives <= 3 or self.stats.late_drives % 100 == 0):
-            log.warning("late DRIVE %d: sent %.1f ms after its frame's capture (%.1f frame periods of %.1f ms)",
-                        self.stats.late_drives, 1000.0 * age, age / period, 1000.0 * period)
+            # where the time went: before the detection thread took the frame (the capture thread's
+            # decoding, the hand-off) and from then to the send (detection, steering, policy)
+            waited = max(0.0, self._frame_started - arrival)
+            log.warning("late DRIVE %d: sent %.1f ms after its frame's capture (%.1f frame periods of %.1f ms): "
+                        "%.1f ms before the detection thread took it, %.1f ms from then to the send",
+                        self.stats.late_drives, 1000.0 * age, age / period, 1000.0 * period,
+                        1000.0 * waited, 1000.0 * (age - waited))
         self.telemetry.command(command)   # every DRIVE/STOP queued on the link
 
     def _fault_stop(self, now: float) -> None:

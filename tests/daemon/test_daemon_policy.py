@@ -254,3 +254,30 @@ def test_daemon_says_when_replay_and_the_robot_use_different_thresholds(caplog):
             _run([_frame(0)], overrides=overrides)
         said = [r.getMessage() for r in caplog.records if "differs from daemon.min_confidence" in r.getMessage()]
         assert bool(said) is warned, said
+
+
+class SlowPipeline(FakePipeline):
+    def process(self, frame):
+        import time as _time
+
+        _time.sleep(0.08)        # 2.4 periods of the Kinect's 30 fps: every DRIVE is late
+        return super().process(frame)
+
+
+def test_a_late_drive_is_logged_with_where_its_time_went(caplog):
+    """A DRIVE older than 1.5 frame periods is counted and logged, and the log line splits its age
+    into the wait before the detection thread took the frame and the time from then to the send."""
+    import logging
+    import re
+
+    with caplog.at_level(logging.WARNING, logger="kinect_nav.daemon.loop"):
+        d, link, _ = _run([_frame(0), _frame(1)], pipeline_factory=SlowPipeline)
+    assert d.stats.late_drives == 2
+    said = [r.getMessage() for r in caplog.records if r.getMessage().startswith("late DRIVE")]
+    assert len(said) == 2, said
+    m = re.search(r"sent ([\d.]+) ms .*: ([\d.]+) ms before the detection thread took it, ([\d.]+) ms from then "
+                  r"to the send", said[0])
+    assert m, said[0]
+    age, waited, detecting = (float(g) for g in m.groups())
+    assert detecting >= 75.0 and waited >= 0.0
+    assert age == pytest.approx(waited + detecting, abs=0.2)

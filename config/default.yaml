@@ -65,6 +65,8 @@ capture:
     footprint_width_m: 0.5
     # the camera ahead of the footprint's front edge (negative: behind it) [m; range -5.0..5.0]
     camera_ahead_m: 0.0
+    # motion model: the point the robot turns about (a differential drive's axle midpoint) this far behind the camera, along the heading; 0: it turns about the camera, its body trailing [m; range 0.0..5.0]
+    pivot_behind_camera_m: 0.0
     # a run ends once the robot has stood still this long (simulated time) [s; range 0.1..600.0]
     end_after_stop_s: 3.0
     # lock-step: longest wait (wall clock) for the command of a frame before the simulated clock goes on without it [s; range 0.05..600.0]

@@ -72,6 +72,10 @@ class SimConfig:
     footprint_width_m: float = opt(0.5, "robot footprint across (collision check)", unit="m", min=0.05, max=5.0)
     camera_ahead_m: float = opt(0.0, "the camera ahead of the footprint's front edge (negative: behind it)",
                                 unit="m", min=-5.0, max=5.0)
+    pivot_behind_camera_m: float = opt(0.0, "motion model: the point the robot turns about (a differential "
+                                            "drive's axle midpoint) this far behind the camera, along the "
+                                            "heading; 0: it turns about the camera, its body trailing",
+                                       unit="m", min=0.0, max=5.0)
     end_after_stop_s: float = opt(3.0, "a run ends once the robot has stood still this long (simulated time)",
                                   unit="s", min=0.1, max=600.0)
     step_timeout_s: float = opt(10.0, "lock-step: longest wait (wall clock) for the command of a frame before "

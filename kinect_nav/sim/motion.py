@@ -15,8 +15,12 @@ DRIVE; so does the failsafe (no DRIVE for ``FAILSAFE_S`` = 0.3 s).
 
 The pose (:class:`RobotPose`) is the colour camera's position on the floor and the
 robot's heading in the greenhouse frame (X left, Y along the corridor; yaw turned
-left of +Y; forward = (sin yaw, cos yaw)).  Over an interval with constant
-(v, omega) it moves on the exact arc.
+left of +Y; forward = (sin yaw, cos yaw)).  The robot turns about a point
+``pivot_behind_m`` behind the camera along its heading (``capture.sim.pivot_behind_camera_m``:
+a differential drive's axle midpoint; 0, the default, turns it about the camera
+itself, its body trailing behind).  Over an interval with constant (v, omega) that
+point moves on the exact arc at forward speed v, and the camera stays
+``pivot_behind_m`` ahead of it (:func:`arc_about`).
 
 Clocks (:class:`Unicycle`): in ``lockstep`` mode the model has its own simulated
 clock, advanced only by :meth:`Unicycle.advance_to` (the lock-step clock,
@@ -74,6 +78,17 @@ def arc(pose: RobotPose, v: float, omega: float, dt: float) -> RobotPose:
     return RobotPose(pose.x + r * (math.cos(y0) - math.cos(y1)), pose.y + r * (math.sin(y1) - math.sin(y0)), y1)
 
 
+def arc_about(pose: RobotPose, v: float, omega: float, dt: float, pivot_behind_m: float = 0.0) -> RobotPose:
+    """The camera's pose after ``dt`` seconds where the robot turns about a point ``pivot_behind_m``
+    behind the camera (that point on the arc of :func:`arc`, the camera ahead of it)."""
+    if pivot_behind_m == 0.0:
+        return arc(pose, v, omega, dt)
+    d = pivot_behind_m
+    s0, c0 = math.sin(pose.yaw_rad), math.cos(pose.yaw_rad)
+    p = arc(RobotPose(pose.x - d * s0, pose.y - d * c0, pose.yaw_rad), v, omega, dt)
+    return RobotPose(p.x + d * math.sin(p.yaw_rad), p.y + d * math.cos(p.yaw_rad), p.yaw_rad)
+
+
 class Unicycle:
     """The robot under the mock controller (a ``firmware_io.mock.MotionModel``; see the module docstring).
 
@@ -81,9 +96,10 @@ class Unicycle:
     frame); :meth:`wait_for_commands` lets the lock-step clock wait for a frame's command.
     """
 
-    def __init__(self, law: SteeringLaw, start: RobotPose, lockstep: bool = True):
+    def __init__(self, law: SteeringLaw, start: RobotPose, lockstep: bool = True, pivot_behind_m: float = 0.0):
         self.law = law
         self.lockstep = lockstep
+        self.pivot_behind_m = float(pivot_behind_m)
         self._cond = threading.Condition()
         self.pose = start
         self.t = 0.0
@@ -163,11 +179,11 @@ class Unicycle:
             return
         if self.driving and t - self._last_drive_t >= FAILSAFE_S:
             trip = max(self.t, self._last_drive_t + FAILSAFE_S)
-            self.pose = arc(self.pose, self.v, self.omega, trip - self.t)
+            self.pose = arc_about(self.pose, self.v, self.omega, trip - self.t, self.pivot_behind_m)
             self.t = trip
             self.failsafe_trips += 1
             self._halt()
             self.last_command = "failsafe"
         if self.driving:
-            self.pose = arc(self.pose, self.v, self.omega, t - self.t)
+            self.pose = arc_about(self.pose, self.v, self.omega, t - self.t, self.pivot_behind_m)
         self.t = t

@@ -68,7 +68,8 @@ def run_sim(config: Config, outdir: str | Path, world: Optional[SimWorld] = None
     world.save(out / "world.json")
     law = SteeringLaw.from_config(sim)
     footprint = Footprint.from_config(sim)
-    model = Unicycle(law, RobotPose(world.start_x, world.start_y, world.start_yaw_rad), lockstep=True)
+    model = Unicycle(law, RobotPose(world.start_x, world.start_y, world.start_yaw_rad), lockstep=True,
+                     pivot_behind_m=sim.pivot_behind_camera_m)
     length = max(0.1, world.goal_y - world.start_y)
     time_limit = max(10.0, 2.0 * length / max(law.speed_m_s, 0.05) + 10.0)
     sockdir = tempfile.mkdtemp(prefix="kinect-nav-sim-")   # a short path: Unix socket names are limited

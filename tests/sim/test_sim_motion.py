@@ -7,7 +7,8 @@ import math
 import pytest
 
 from firmware_io import protocol as P
-from kinect_nav.sim.motion import RobotPose, SteeringLaw, Unicycle, arc
+from kinect_nav.sim.motion import RobotPose, SteeringLaw, Unicycle, arc, arc_about
+from kinect_nav.sim.report import Footprint
 
 LAW = SteeringLaw(speed_m_s=0.4, gain_heading=1.5, gain_offset=2.0, max_yaw_rate_rad_s=math.radians(30))
 
@@ -94,3 +95,39 @@ def test_the_law_closes_a_damped_loop_from_an_offset_and_turned_start():
         xs.append(m.advance_to(k * 0.1).x)
     assert abs(xs[-1]) < 0.002                                   # converged after 8 m
     assert min(xs) > -0.03                                       # well damped: a small overshoot only
+
+
+def test_a_robot_turning_about_its_axle_swings_the_camera_not_about_it():
+    """With the pivot (a differential drive's axle midpoint) d behind the camera, a turn on the spot
+    moves the camera on a circle of radius d about the pivot; with d = 0 the camera stays where it
+    is; driving straight, the two are the same."""
+    start = RobotPose(0.1, 2.0, 0.0)
+    turned = arc_about(start, 0.0, 1.0, math.pi / 2, pivot_behind_m=0.35)   # a quarter turn left, on the spot
+    assert (turned.x, turned.y, turned.yaw_rad) == pytest.approx((0.1 + 0.35, 2.0 - 0.35, math.pi / 2))
+    assert arc_about(start, 0.0, 1.0, 0.5) == arc(start, 0.0, 1.0, 0.5)
+    assert arc_about(start, 0.4, 0.0, 1.0, 0.35) == RobotPose(0.1, pytest.approx(2.4), 0.0)
+    # the model integrates about the pivot it is given
+    m = Unicycle(LAW, start, pivot_behind_m=0.35)
+    m.on_drive(drive(heading_rad=0.2), 0.0)
+    p = m.advance_to(0.25)                                       # within the failsafe's 0.3 s
+    want = arc_about(start, 0.4, 0.3, 0.25, 0.35)                # omega = 1.5 * 0.2
+    assert (p.x, p.y, p.yaw_rad) == pytest.approx((want.x, want.y, want.yaw_rad))
+    assert abs(p.x - arc(start, 0.4, 0.3, 0.25).x) > 0.02        # the camera swings out: d * omega * t
+
+
+def test_the_trailing_body_swings_less_about_a_mid_body_axle():
+    """The same turn back toward the centre line from 7 cm off and turned 5 degrees: about the
+    camera, the footprint's rear corner on the outside of the turn swings out toward the row;
+    about the footprint's middle it swings out less."""
+    fp = Footprint(0.7, 0.5, 0.0)
+    worst = {}
+    for d in (0.0, 0.35):
+        m = Unicycle(LAW, RobotPose(-0.07, 0.0, math.radians(-5)), pivot_behind_m=d)
+        xs = []
+        for k in range(1, 41):
+            p = m.pose
+            m.on_drive(drive(-p.yaw_rad, -p.x / math.cos(p.yaw_rad)), 0.0)
+            p = m.advance_to(k * 0.1)
+            xs.append(min(c[0] for c in fp.corners(p.x, p.y, p.yaw_rad)))
+        worst[d] = min(xs)
+    assert worst[0.35] > worst[0.0] + 0.01

@@ -73,9 +73,11 @@ WEAK_SCORE = 0.4
 #: neutral before their Canny: a soil path beside grey gravel differs by about 5 in each
 CHROMA_GAIN = 8.0
 #: the Canny thresholds of the stretched chromaticity: its noise is stretched too.  At (30, 90) a
-#: third of the reduced cells voted in its Hough transform (the stretched noise); at (45, 135) a
-#: fifth, and its lines cost a third less, with the same totals on the tuning sets
-CHROMA_CANNY = (45.0, 135.0)
+#: third of the reduced cells vote in its Hough transform (the stretched noise).  (45, 135) was tried
+#: (twenty-second session): a fifth voted, the pass cost a fifth less, the tuning sets' and a
+#: held-out round's totals were the same, but in the closed loop two of seed 9881's rows stood still
+#: 1.6 m and 0.8 m sooner (docs/sim.md); not kept
+CHROMA_CANNY = (30.0, 90.0)
 
 
 @functools.cache

@@ -93,6 +93,13 @@ class CaptureSource:
     def calibration(self) -> Calibration:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    @property
+    def nominal_period_s(self) -> Optional[float]:
+        """The frame period the source declares before any frame is read (a recording's
+        timestamps), or None where it does not know it (a camera: the daemon assumes the
+        Kinect's 30 fps until it has measured the period).  Never raises."""
+        return None
+
     def open(self) -> None:
         if self._is_open:
             return

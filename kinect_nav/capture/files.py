@@ -40,6 +40,13 @@ log = logging.getLogger(__name__)
 DEFAULT_INTERVAL_S = 1.0 / 30.0
 
 
+def _interval(rel: list) -> float:
+    """The frame interval of a recording from its timestamps (relative to the first): the median
+    gap between them, DEFAULT_INTERVAL_S for a one-frame recording."""
+    gaps = [b - a for a, b in zip(rel, rel[1:]) if b > a]
+    return statistics.median(gaps) if gaps else DEFAULT_INTERVAL_S
+
+
 class FilesSource(CaptureSource):
     backend = "files"
 
@@ -53,6 +60,7 @@ class FilesSource(CaptureSource):
         self.loop = loop
         self.keep_all = keep_all
         self._rec: Optional[Recording] = None
+        self._nominal: Optional[float] = None
         self._iter: Optional[Iterator[Frame]] = None
         self._thread: Optional[threading.Thread] = None
         self._stop = threading.Event()
@@ -89,6 +97,19 @@ class FilesSource(CaptureSource):
 
     def __len__(self) -> int:
         return len(self._recording())
+
+    @property
+    def nominal_period_s(self) -> Optional[float]:
+        """The recording's frame interval: the median gap between its timestamps (the rate it is
+        played at in real time), read once; None while the recording cannot be read (it never
+        raises: the daemon asks for it while it sends a STOP)."""
+        if self._nominal is None:
+            try:
+                times = self._recording().timestamps()
+            except RecordingUnavailable:
+                return None
+            self._nominal = _interval([t - times[0] for t in times]) if times else DEFAULT_INTERVAL_S
+        return self._nominal
 
     # ----------------------------------------------------------------- CaptureSource
     def _open(self) -> None:
@@ -147,8 +168,7 @@ class FilesSource(CaptureSource):
             self._slot.finish(EndOfStream(f"files capture: {self.path} has no frames"))
             return
         rel = [t - times[0] for t in times]
-        gaps = [b - a for a, b in zip(rel, rel[1:]) if b > a]
-        interval = statistics.median(gaps) if gaps else DEFAULT_INTERVAL_S
+        interval = _interval(rel)
         period = rel[-1] + interval  # one pass, including the gap before the next first frame
         base = time.monotonic()
         passes = 0

@@ -215,9 +215,14 @@ class CameraSupervisor:
         return self.source.stats() if self.source is not None else None
 
     def frame_period_s(self) -> Optional[float]:
-        """The camera's frame period: the median of the last frames' time per frame index."""
+        """The camera's frame period: the median of the last frames' time per frame index, or,
+        until five frames have come, the period the source declares (a recording's timestamps;
+        None for a camera, which the loop takes as the Kinect's 30 fps)."""
         gaps = list(self._gaps)
-        return statistics.median(gaps) if len(gaps) >= 4 else None
+        if len(gaps) >= 4:
+            return statistics.median(gaps)
+        source = self.source
+        return getattr(source, "nominal_period_s", None) if source is not None else None
 
     # ------------------------------------------------------------------ capture thread
     def _main(self) -> None:

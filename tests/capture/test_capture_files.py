@@ -166,3 +166,14 @@ def test_open_capture_files_uses_config(tmp_path):
     with cam:
         assert cam.read(1.0).index == 0
     assert cam.stats().reopens == 1
+
+
+def test_a_recording_declares_its_frame_period_from_its_timestamps(tmp_path):
+    """The files source's nominal period is the median gap of the recording's timestamps (the daemon
+    judges its first DRIVEs late against it, not against the Kinect's 30 fps); a one-frame recording
+    declares 30 fps."""
+    make_tum(tmp_path / "rec15", 6, 1.0 / 15.0)
+    make_tum(tmp_path / "one", 1, 0.033)
+    assert FilesSource(tmp_path / "rec15", realtime=True).nominal_period_s == pytest.approx(1.0 / 15.0, abs=1e-6)
+    assert FilesSource(tmp_path / "rec15", realtime=False).nominal_period_s == pytest.approx(1.0 / 15.0, abs=1e-6)
+    assert FilesSource(tmp_path / "one").nominal_period_s == pytest.approx(1.0 / 30.0)

@@ -281,3 +281,33 @@ def test_a_late_drive_is_logged_with_where_its_time_went(caplog):
     age, waited, detecting = (float(g) for g in m.groups())
     assert detecting >= 75.0 and waited >= 0.0
     assert age == pytest.approx(waited + detecting, abs=0.2)
+
+
+class Slow60Pipeline(FakePipeline):
+    def process(self, frame):
+        import time as _time
+
+        _time.sleep(0.06)        # 1.8 periods at 30 fps, 0.9 at 15 fps
+        return super().process(frame)
+
+
+class FifteenFpsCapture(FakeCapture):
+    nominal_period_s = 1.0 / 15.0
+
+
+def test_a_drive_is_late_by_the_period_the_source_declares_before_it_is_measured():
+    """Before five frames have measured the camera's period, a DRIVE is judged late against the
+    period the source declares (a recording's timestamps), and against the Kinect's 30 fps only
+    where the source declares none: 60 ms is late at 30 fps, not at 15 fps."""
+    cfg = load_config(None, ["capture.path=fake", "capture.realtime=false"])
+    late = {}
+    # one frame each: a scripted source delivers at once, so a second frame would wait for the first
+    for cap in (FakeCapture([_frame(0)]), FifteenFpsCapture([_frame(0)])):
+        d = Daemon(cfg, capture_factory=lambda c, cap=cap: cap, pipeline_factory=Slow60Pipeline,
+                   link_factory=lambda s: FakeLink())
+        t = threading.Thread(target=d.run)
+        t.start()
+        t.join(20)
+        assert not t.is_alive()
+        late[type(cap).__name__] = d.stats.late_drives
+    assert late == {"FakeCapture": 1, "FifteenFpsCapture": 0}

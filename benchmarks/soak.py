@@ -121,7 +121,7 @@ def main(argv=None) -> int:
                     help="pace the recording as a camera at this rate (default: not paced, as fast as possible)")
     ap.add_argument("--json", help="also write the figures to this JSON file")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                    help="a configuration override for the daemon (repeatable), e.g. daemon.gc_freeze=false")
+                    help="a configuration override for the daemon (repeatable), e.g. daemon.min_confidence=0.6")
     args = ap.parse_args(argv)
 
     duration = args.minutes * 60.0

@@ -40,10 +40,10 @@ log = logging.getLogger(__name__)
 DEFAULT_INTERVAL_S = 1.0 / 30.0
 
 
-def _interval(rel: list) -> float:
-    """The frame interval of a recording from its timestamps (relative to the first): the median
-    gap between them, DEFAULT_INTERVAL_S for a one-frame recording."""
-    gaps = [b - a for a, b in zip(rel, rel[1:]) if b > a]
+def _interval(times: list) -> float:
+    """The frame interval of a recording from its timestamps: the median gap between them,
+    DEFAULT_INTERVAL_S for a one-frame recording."""
+    gaps = [b - a for a, b in zip(times, times[1:]) if b > a]
     return statistics.median(gaps) if gaps else DEFAULT_INTERVAL_S
 
 
@@ -105,10 +105,9 @@ class FilesSource(CaptureSource):
         raises: the daemon asks for it while it sends a STOP)."""
         if self._nominal is None:
             try:
-                times = self._recording().timestamps()
+                self._nominal = _interval(self._recording().timestamps())
             except RecordingUnavailable:
                 return None
-            self._nominal = _interval([t - times[0] for t in times]) if times else DEFAULT_INTERVAL_S
         return self._nominal
 
     # ----------------------------------------------------------------- CaptureSource

@@ -18,7 +18,9 @@ from kinect_nav.recordings.frame import Frame
 
 
 class FrameSource(Protocol):
-    """A camera: :class:`kinect_nav.capture.base.CaptureSource`."""
+    """A camera: :class:`kinect_nav.capture.base.CaptureSource`.  Its ``nominal_period_s`` (the
+    frame period it declares before any frame, or None) is optional: the supervisor reads it with
+    a default, so a source without it is taken as the Kinect's 30 fps until the period is measured."""
 
     @property
     def calibration(self) -> Calibration: ...

@@ -16,7 +16,7 @@ Measured (``benchmarks/soak.py --minutes 3 --fps 30``, docs/daemon.md): the
 daemon made no full collection in three minutes at 30 fps, and its longest
 pause was 1.3 ms. Freezing the long-lived heap after the warm-up
 (:func:`gc.freeze`) was tried and not kept: there was nothing for it to
-shorten, and the late DRIVEs of that run were as many.
+shorten, and that run had 3 late DRIVEs against 1 without it.
 
 The callback only reads a monotonic clock and adds to counters. It runs in
 whichever thread triggered the collection, so the counters are guarded by a

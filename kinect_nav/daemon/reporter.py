@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 import time
-
 from typing import Optional
 
 from kinect_nav.daemon.camera import CameraSupervisor

@@ -293,11 +293,34 @@ def _stats(samples: np.ndarray) -> np.ndarray:
     return np.partition(cols, k, axis=0)[k]
 
 
+#: the chromaticity difference (L1 of two :func:`_stats`' medians) within which two floors are one
+#: material in a cast shadow's light
+SHADOW_DC = 0.05
+#: the brightness ratio (the second floor over the first) up to which 'same' holds
+SAME_Q_MAX = 1.25
+
+
+def _brightness_ratio(a: np.ndarray, b: np.ndarray) -> float:
+    """How many times as bright the second of two :func:`_stats` is."""
+    return float(b[0]) / max(float(a[0]), 1e-6)
+
+
+def _chroma_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """The L1 distance of two :func:`_stats`' median chromaticities."""
+    return float(np.abs(a[1:4] - b[1:4]).sum())
+
+
+def _texture_ratio(a: np.ndarray, b: np.ndarray) -> float:
+    """How many times more textured one of two :func:`_stats` (with the texture column) is than the
+    other."""
+    ta, tb = float(a[7]) + 0.01, float(b[7]) + 0.01
+    return max(ta, tb) / min(ta, tb)
+
+
 def _relation(a: np.ndarray, b: np.ndarray, texture: bool) -> Relation:
     """:func:`appearance_relation` from the two sets' :func:`_stats` (``texture``: both have it)."""
-    la, lb = float(a[0]), float(b[0])
-    dc = float(np.abs(a[1:4] - b[1:4]).sum())
-    q = lb / max(la, 1e-6)
+    dc = _chroma_distance(a, b)
+    q = _brightness_ratio(a, b)
     clip_a, clip_b = _saturated(a[4:7]), _saturated(b[4:7])
     # where the sun clipped one side and not the other, its chromaticity and texture are lost and its
     # brightness is only a lower bound: the same floor in sun beside its own shade, or another
@@ -306,13 +329,11 @@ def _relation(a: np.ndarray, b: np.ndarray, texture: bool) -> Relation:
         return Relation.UNCLEAR
     # how many times more textured one set is than the other (not where the sun clipped either:
     # no texture left to compare); another surface: a shadow keeps the texture's contrast
-    if texture and not (clip_a or clip_b):
-        ta, tb = float(a[7]) + 0.01, float(b[7]) + 0.01
-        if max(ta, tb) / min(ta, tb) > TEXTURE_RATIO:
-            return Relation.DIFFERENT
-    if dc < 0.035 and 0.8 <= q <= 1.25:
+    if texture and not (clip_a or clip_b) and _texture_ratio(a, b) > TEXTURE_RATIO:
+        return Relation.DIFFERENT
+    if dc < 0.035 and 0.8 <= q <= SAME_Q_MAX:
         return Relation.SAME
-    if dc < 0.05 and 0.25 <= q < 0.8:
+    if dc < SHADOW_DC and 0.25 <= q < 0.8:
         return Relation.SHADOW
     if 0.25 <= q < 0.8 and _sky_shift(a[1:4], float(b[1]), float(b[2]), float(b[3]), dc):
         return Relation.SKY_SHADOW
@@ -361,27 +382,18 @@ BRIGHTER_BEYOND = 1.12
 #: model read the other way round: :func:`_sunlit_beyond`)
 SUNLIT_BEYOND_MAX = 4.0
 
-#: how many times more (or less) textured the sunlit side of a shadow's edge may be than its shaded
-#: side: the sun raises a rough floor's contrast (its grain's own small shadows), so the sample
-#: tolerance of :func:`same_material` (TEXTURE_RATIO x 1.5), not the medians' TEXTURE_RATIO
-SUNLIT_TEXTURE_RATIO = 2.7
-
-
 def _sunlit_beyond(a: np.ndarray, b: np.ndarray, texture: bool) -> bool:
     """Whether the floor beyond a line (``b``, :func:`_stats`) may be the corridor's floor (``a``)
-    in the sun while the corridor's side of the line is in a shadow: 1.25 to SUNLIT_BEYOND_MAX times
-    as bright, of one chromaticity (as the shadow model's, under 0.05), its texture within
-    SUNLIT_TEXTURE_RATIO of it, neither side clipped (a clipped side is 'unclear' already)."""
-    q = float(b[0]) / max(float(a[0]), 1e-6)
-    if not 1.25 < q <= SUNLIT_BEYOND_MAX or _saturated(a[4:7]) or _saturated(b[4:7]):
+    in the sun while the corridor's side of the line is in a shadow: SAME_Q_MAX to
+    SUNLIT_BEYOND_MAX times as bright, of one chromaticity (the shadow model's SHADOW_DC), neither
+    side clipped (a clipped side is 'unclear' already), and its texture within
+    SAMPLE_TEXTURE_RATIO of it: the sun raises a rough floor's contrast (its grain's own small
+    shadows), so the samples' tolerance of :func:`same_material`, not the medians' TEXTURE_RATIO."""
+    if not SAME_Q_MAX < _brightness_ratio(a, b) <= SUNLIT_BEYOND_MAX or _saturated(a[4:7]) or _saturated(b[4:7]):
         return False
-    if float(np.abs(a[1:4] - b[1:4]).sum()) >= 0.05:
+    if _chroma_distance(a, b) >= SHADOW_DC:
         return False
-    if texture:
-        ta, tb = float(a[7]) + 0.01, float(b[7]) + 0.01
-        if max(ta, tb) / min(ta, tb) > SUNLIT_TEXTURE_RATIO:
-            return False
-    return True
+    return not texture or _texture_ratio(a, b) <= SAMPLE_TEXTURE_RATIO
 
 
 def _edge_relation(a: np.ndarray, b: np.ndarray, texture: bool) -> Relation:
@@ -392,7 +404,7 @@ def _edge_relation(a: np.ndarray, b: np.ndarray, texture: bool) -> Relation:
       'different'. Light changes smoothly across a path, not at a straight line along it. The 20 %
       of 'same' allow for that change, which a light cover beside a darker path (a white mat beside
       grey concrete in diffuse light, 12-25 % brighter) must not pass as.
-    * A floor 1.25 to SUNLIT_BEYOND_MAX times brighter beyond it, of one chromaticity and texture
+    * A floor SAME_Q_MAX to SUNLIT_BEYOND_MAX times brighter beyond it, of one chromaticity and texture
       (:func:`_sunlit_beyond`), is 'shadow': the shadow model read the other way round. A row's
       shadow across the path leaves the path's own floor sunlit beyond the shadow's edge, and a
       pair that takes the shaded part for the corridor has that edge for one of its own. Read as
@@ -455,7 +467,7 @@ def same_material(samples: np.ndarray, ref: np.ndarray, with_colour: bool = Fals
     if samples.shape[1] >= 4 and not _saturated(ref[:3]):
         t = (samples[:, 3] + 0.01) / (float(ref[3]) + 0.01)
         sat = np.maximum(np.maximum(samples[:, 0], samples[:, 1]), samples[:, 2]) >= SATURATED
-        same &= ((t < TEXTURE_RATIO * 1.5) & (t > 1.0 / (TEXTURE_RATIO * 1.5))) | sat
+        same &= ((t < SAMPLE_TEXTURE_RATIO) & (t > 1.0 / SAMPLE_TEXTURE_RATIO)) | sat
     return (same, colour) if with_colour else same
 
 
@@ -502,6 +514,9 @@ def _saturated(rgb) -> bool:
 
 #: a texture contrast this many times another's is another surface (not a shadow of it)
 TEXTURE_RATIO = 1.8
+#: the same for single samples against a reference (:func:`same_material`): their texture is noisier
+#: than a median's
+SAMPLE_TEXTURE_RATIO = TEXTURE_RATIO * 1.5
 
 
 
@@ -1085,9 +1100,9 @@ def _material_split(m: MaterialReads) -> Optional[int]:
     :func:`_relation` on colour and brightness (a strip's texture window beside a pair's edge, or a
     mark on the floor, carries that line's contrast), each part the mean of its strips' medians,
     the brighter part first (a shadow along one side of the path is a shadow, not a material); of
-    the splits read 'different', the one of the largest chromaticity difference is returned.  Strips of one mix (moss and soil in
-    patches) are alike, and their medians are not read; plant matter on the floor is left out of
-    the strips (GREEN_EXCESS), as the one-material term weighs it."""
+    the splits read 'different', the one of the largest chromaticity difference is returned.
+    Strips of one mix (moss and soil in patches) are alike, and their medians are not read; plant
+    matter on the floor is left out of the strips (GREEN_EXCESS), as the one-material term weighs it."""
     n = _FRAC.size
     if m.strips_alike >= 1.0:
         return None

@@ -99,7 +99,7 @@ def test_where_the_sun_clipped_one_side_only_the_relation_is_unclear():
 
 def test_the_corridors_own_floor_in_the_sun_beyond_a_shadows_edge_is_a_shadow_not_another_material():
     """The shadow model read the other way round: beyond a line along the path, the same floor 1.25-4
-    times brighter (one chromaticity, its texture within SUNLIT_TEXTURE_RATIO) is the path in the
+    times brighter (one chromaticity, its texture within SAMPLE_TEXTURE_RATIO) is the path in the
     sun beside its own shade, 'shadow' at an edge.  A light cover (a white mat: smooth beside
     textured gravel), a brighter floor of another colour, a step brighter than any shadow, and one
     read inside a pair rather than at an edge stay as they were."""

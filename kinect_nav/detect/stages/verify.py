@@ -85,6 +85,7 @@ def _chroma_lut(gain: float) -> np.ndarray:
     """The 8-bit lookup table that stretches a Lab chromaticity channel ``gain`` times about neutral."""
     return np.clip((np.arange(256, dtype=np.float32) - 128.0) * gain + 128.0, 0, 255).astype(np.uint8)
 
+
 #: the widths looked at around the remembered one are this far apart (m)
 PARALLEL_WIDTH_STEP_M = 0.01
 

@@ -877,16 +877,24 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         col_share = n_occ / np.maximum(n_seen, 1)
         overhead = float(np.mean((col_share >= OVERHEAD_STRIP) & (n_seen >= 3)))
     in_floor *= max(0.0, 1.0 - 2.5 * overhead)
-    cin = col[inside]
+    # the floor's material is read on the floor: a sample with something standing on it (STANDS_M:
+    # a tray, a box, a crop's leaves leaning in) shows that thing's top, which the inside-floor term above
+    # weighs (what stands over block_height_m); counted here too, one object inside the pair would
+    # empty its strip as a cover of another material does, and shift the inside's median.  Where
+    # nearly everything inside stands (an obstacle filling the pair), every sample is read
+    floor_in = inside & ~(dv & (np.abs(h) > np.float32(STANDS_M)))
+    if floor_in.sum() < 12:
+        floor_in = inside
+    cin = col[floor_in]
     st_in = _stats(cin)
     ref = st_in[4:]    # the inside's median colour (and texture)
-    material = MaterialReads(col, inside, ref, same_material(col, ref) & inside)
+    material = MaterialReads(col, floor_in, ref, same_material(col, ref) & floor_in)
     uniform = _one_material(material)
     # outside, each side: height, appearance or overhead structure differ from the corridor (every
     # set is read in one _read, so all have the texture column or none has)
     texture = cin.shape[1] >= 4
     # the light's trend across the path, read only where a side's floor reads 'same'
-    trend = functools.cache(lambda: _brightness_trend(col, inside))
+    trend = functools.cache(lambda: _brightness_trend(col, floor_in))
     outside = []
     for edge, sign, ins, dvo, ho, colo, (so, oo), far in ((left, 1.0, ins_l, dv_l, h_l, col_l, over_l, far_l),
                                                           (right, -1.0, ins_r, dv_r, h_r, col_r, over_r, far_r)):
@@ -1006,7 +1014,8 @@ def _beyond_relation(st_in: np.ndarray, st_out: np.ndarray, texture: bool, trend
 @dataclass(frozen=True)
 class MaterialReads:
     """The inside grid's appearance as the one-material test reads it: samples (N, 3 or 4, texture
-    4th), which are in view, the inside's median (``ref``), and which are of that material."""
+    4th), which are in view on the floor (nothing standing on them, :func:`_pair_terms`), the
+    inside's median (``ref``), and which are of that material."""
 
     col: np.ndarray
     inside: np.ndarray
@@ -1062,7 +1071,8 @@ def _one_material(m: MaterialReads, beside_marks: Optional[np.ndarray] = None) -
     # plant matter scattered on the path (weeds, moss, a seedling) is not another material: where
     # the green samples of another appearance along a strip make no run longer than SCATTERED_RUN
     # (of the strip's samples in view, in order along the corridor), they are left out of its share;
-    # a strip of plants along the corridor (a row's leaves leaning in, a verge) still empties it
+    # a strip of plants lying along the corridor (a verge) still empties it (leaves standing over the
+    # path are not on the floor's grid: the inside-floor term weighs them)
     plants = ins & ~same & m.plants.reshape(ins.shape)
     if plants.any():
         run = np.zeros(_FRAC.size, np.int64)

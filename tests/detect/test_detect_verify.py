@@ -862,3 +862,23 @@ def test_a_path_beside_a_cover_of_its_own_brightness_is_found_by_the_chromaticit
     assert abs(est.offset_m - scene.offset_m) < 0.02
     assert abs(math.degrees(est.heading_rad - scene.heading_rad)) < 1.0
     assert Source.CHROMA in {src for src, _, _ in det.debug["proposals"]}
+
+
+def test_what_stands_inside_the_pair_is_weighed_as_standing_not_as_another_floor_material():
+    """A dark box 10 cm high standing on the path along the pair's middle: its top is not the
+    floor's material. The inside-floor term weighs it (what stands above block_height_m), and the
+    one-material term reads the floor around it. The same dark patch at the floor's own height (a
+    cover inside the pair) is another material, and it empties its strip."""
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
+    base, depth = _maps(SimpleScene(width_m=1.5, floor_rgb=(150, 150, 150), noise=2.0))   # rows at +-0.75 m
+    plain = score_pair(_edge(0.75), _edge(-0.75), base, [], **kw)
+    box = score_pair(_edge(0.75), _edge(-0.75), _low_top(base, depth, -0.1, 0.1, 0.10, (10, 10, 12)), [], **kw)
+    cover = score_pair(_edge(0.75), _edge(-0.75), _low_top(base, depth, -0.1, 0.1, 0.0, (10, 10, 12)), [], **kw)
+    assert plain is not None and box is not None and cover is not None
+    assert plain.terms["uniform"] >= 0.85 and plain.terms["inside_floor"] == 1.0
+    # the box: standing, so the inside-floor term is lowered, and the floor around it is one material
+    assert box.terms["inside_floor"] < 0.95
+    assert box.terms["uniform"] >= 0.85
+    # the cover: on the floor, so the inside is all floor, but not of one material
+    assert cover.terms["inside_floor"] == 1.0
+    assert cover.terms["uniform"] < 0.6

@@ -859,7 +859,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
     where marks on the floor lie inside the pair), or None where too little of the inside is in view.
     ``row_probe(edge, sign)``: :func:`row_beyond` over the pair's span, asked only where a low top
     lies beyond an edge (None: never asked)."""
-    (inside, dv, h, col), (ins_l, dv_l, h_l, col_l), (ins_r, dv_r, h_r, col_r), far_l, far_r = reads[0]
+    (inside, dv, h, col), (ins_l, dv_l, h_l, col_l), (ins_r, dv_r, h_r, col_r), far_l, far_r, on_l, on_r = reads[0]
     (seen_o, occ_o), over_l, over_r = reads[1]
     if inside.sum() < 12:
         return None
@@ -896,8 +896,9 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
     # the light's trend across the path, read only where a side's floor reads 'same'
     trend = functools.cache(lambda: _brightness_trend(col, floor_in))
     outside = []
-    for edge, sign, ins, dvo, ho, colo, (so, oo), far in ((left, 1.0, ins_l, dv_l, h_l, col_l, over_l, far_l),
-                                                          (right, -1.0, ins_r, dv_r, h_r, col_r, over_r, far_r)):
+    for edge, sign, ins, dvo, ho, colo, (so, oo), far, on in ((left, 1.0, ins_l, dv_l, h_l, col_l, over_l, far_l, on_l),
+                                                              (right, -1.0, ins_r, dv_r, h_r, col_r, over_r, far_r,
+                                                               on_r)):
         if ins.sum() < 6:
             outside.append(0.5)       # out of view: no evidence either way
             continue
@@ -920,7 +921,12 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
                 outside.append(UNCLEAR_EVIDENCE)
                 continue
         colo = colo[ins]
-        ev = _EVIDENCE[_beyond_relation(st_in, _stats(colo), texture, trend, sign, canny=edge.canny)]
+        st_out = _stats(colo)
+        ev = _EVIDENCE[_beyond_relation(st_in, st_out, texture, trend, sign, canny=edge.canny)]
+        # a thin thing lying on the path along the line (a hose, a cable): the floor just beyond it is
+        # the corridor's own in colour and brightness, and the line itself another colour than both
+        if ev > 0.0 and stands < 0.1 and _thin_on_floor(st_in, st_out, on):
+            ev *= THIN_EVIDENCE
         # plant matter lying on the floor beyond the line, with nothing standing there (moss along
         # the path's side): clutter on the corridor's floor, not where it ends
         if flat_plants:
@@ -1143,6 +1149,28 @@ def _material_split(m: MaterialReads) -> Optional[int]:
     return best
 
 
+#: the floor points read on each edge line itself (for :func:`_thin_on_floor`)
+ON_LINE_SAMPLES = 16
+
+#: what the evidence beyond an edge keeps where the line is a thin thing lying on the path
+THIN_EVIDENCE = 0.2
+
+
+def _thin_on_floor(st_in: np.ndarray, st_out: np.ndarray, on) -> bool:
+    """Whether an edge line runs along a thin thing lying on the corridor's floor (a hose, a cable,
+    a strip of tape) rather than between two floors: the floor just beyond it (``st_out``) is the
+    inside's (``st_in``) in colour and brightness, and the samples on the line itself (``on``: in
+    view, depth valid, height, appearance; their median) are of another colour than both.  Texture
+    is not compared: the texture windows beside a thin line straddle it, and carry its contrast on
+    both sides.  A boundary between two floors has the one or the other on its line."""
+    seen, _, _, col = on
+    if int(seen.sum()) < 6:
+        return False
+    st_on = _stats(col[seen])
+    return (_relation(st_in, st_out, False) == Relation.SAME and _relation(st_in, st_on, False) == Relation.DIFFERENT
+            and _relation(st_out, st_on, False) == Relation.DIFFERENT)
+
+
 #: the one-material term at and above which it is full evidence (the score is not lowered by it)
 UNIFORM_FULL = 0.6
 
@@ -1285,7 +1313,9 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         out_r = _floor_grid(left, right, y_lo, y_hi, np.zeros(OUTSIDE_ACROSS), outward_m=(1,) + OUTSIDE_M)
         far_l = _floor_grid(left, right, y_lo, y_hi, np.zeros(3), outward_m=(0,) + BEYOND_M)
         far_r = _floor_grid(left, right, y_lo, y_hi, np.zeros(3), outward_m=(1,) + BEYOND_M)
-        floor_sets += [grid, out_l, out_r, far_l, far_r]
+        on_l = _floor_grid(left, right, y_lo, y_hi, np.zeros(1), outward_m=(0, 0.0, 0.0), n_y=ON_LINE_SAMPLES)
+        on_r = _floor_grid(left, right, y_lo, y_hi, np.zeros(1), outward_m=(1, 0.0, 0.0), n_y=ON_LINE_SAMPLES)
+        floor_sets += [grid, out_l, out_r, far_l, far_r, on_l, on_r]
         over_sets += [grid, out_l, out_r]
     for o, yo_lo, yo_hi, k in new:
         floor_sets += list(_inner_strips(o, yo_lo, yo_hi, k))
@@ -1294,9 +1324,9 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         if hit is None:
             probe = lambda e, sign: row_beyond(maps, e, sign, y_lo, y_hi, floor_z)  # noqa: E731
             hit = (left, right, _pair_terms(left, right, geo, floor_z, block_height_m,
-                                            (got_floor[:5], got_over), fronts=maps.fronts, row_probe=probe), grid)
+                                            (got_floor[:7], got_over), fronts=maps.fronts, row_probe=probe), grid)
             pairs[key] = hit
-            got_floor = got_floor[5:]
+            got_floor = got_floor[7:]
         for n, (o, _, _, _) in enumerate(new):
             bounds[(id(left), id(right), id(o))] = (o, _inner_relation(got_floor[2 * n], got_floor[2 * n + 1], o.canny))
     terms = hit[2]

@@ -12,6 +12,7 @@ from kinect_nav.detect import Detector
 from kinect_nav.detect.bridge import ImageLine
 from kinect_nav.detect.simple_scene import SimpleScene, render
 from kinect_nav.detect.verify import (MIXED_FLOOR_CAP, FloorEdge, FloorMaps, MaterialReads, _material_split,
+                                      THIN_EVIDENCE,
                                       _one_material, _strips_alike,
                                       appearance_relation, choose_pair, effective_mount, floor_edge, local_texture,
                                       mount_drift, rival_margin, same_material, score_pair, UNCLEAR_EVIDENCE,
@@ -882,3 +883,33 @@ def test_what_stands_inside_the_pair_is_weighed_as_standing_not_as_another_floor
     # the cover: on the floor, so the inside is all floor, but not of one material
     assert cover.terms["inside_floor"] == 1.0
     assert cover.terms["uniform"] < 0.6
+
+
+def test_a_hose_lying_along_the_path_is_not_its_edge():
+    """A garden hose (2.5 cm wide, orange) lying along the path 30 cm left of its centre line, on a
+    1.2 m path between rows. The texture windows beside it straddle it, so the floor just beyond it
+    reads 'different' by texture alone; in colour and brightness it is the path's own, and the line
+    itself is orange: a thin thing lying on the path, which keeps THIN_EVIDENCE of the evidence. The
+    path's own edges are untouched, and a boundary between two floors (foil beside the path) is
+    not a thin thing: its line has the one floor or the other on it."""
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
+    maps, _ = _maps(SimpleScene(width_m=1.2, floor_rgb=(150, 150, 150), noise=2.0))   # rows at +-0.6 m
+    h, w = maps.colour.shape[:2]
+    v, u = np.mgrid[0:h, 0:w]
+    X, Y, ok = pixels_to_floor(u.astype(np.float64), v.astype(np.float64), CAL.color, Mount())
+    colour, texture = maps.colour.copy(), maps.texture if maps.texture is not None else local_texture(maps.colour)
+    colour[ok & (np.abs(X - 0.3) <= 0.0125)] = (170, 60, 20)
+    texture = texture.copy()
+    texture[ok & (np.abs(X - 0.3) <= 0.12)] = 0.3            # the windows that straddle the hose
+    hose = dataclasses.replace(maps, colour=colour, texture=texture)
+    on_hose = score_pair(_edge(0.3), _edge(-0.6), hose, [], **kw)
+    path = score_pair(_edge(0.6), _edge(-0.6), hose, [], **kw)
+    assert on_hose is not None and path is not None
+    assert on_hose.terms["outside"][0] <= THIN_EVIDENCE
+    assert path.terms["outside"] == [1.0, 1.0]
+    # white foil beyond the line instead (the same texture band): a boundary of two floors
+    foil_col = maps.colour.copy()
+    foil_col[ok & (X > 0.3)] = (200, 200, 200)
+    foil = dataclasses.replace(maps, colour=foil_col, texture=texture)
+    at_foil = score_pair(_edge(0.3), _edge(-0.6), foil, [], **kw)
+    assert at_foil is not None and at_foil.terms["outside"][0] == 1.0

@@ -357,9 +357,12 @@ class WidthTrack:
     frame is WIDTH_OVERRIDE_MARGIN more confident than the last frame the memory took.
     Only frames steered by (at ``width_memory_confidence``, not outliers) are remembered (0.7 old,
     0.3 new).  The memory ends with the track (the hold expired, a reset), and ``reset_frames``
-    frames in a row that only their width kept from being steered by, and that agree with each
-    other within ``jump_m``, replace it (the corridor did change: a wider bay), as the outlier gate
-    restarts the filter.  ``jump_m`` 0 turns it off."""
+    frames that only their width kept from being steered by, with no frame steered by between
+    them (frames not steered by for another reason do not break the count), and that agree with
+    each other within ``jump_m``, replace it (the corridor did change: a wider bay), as the outlier
+    gate restarts the filter.  ``jump_m`` 0 turns it off.  A persistent pair on another line of
+    marginal confidence replaces it too: in drive-test seed 9901 three narrow pairs on a hose
+    (docs/sim.md) did, and the narrow pairs were then steered by."""
 
     def __init__(self, jump_m: float, reset_frames: int = 3):
         self.jump_m = jump_m

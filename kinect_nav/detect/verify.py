@@ -382,6 +382,7 @@ BRIGHTER_BEYOND = 1.12
 #: model read the other way round: :func:`_sunlit_beyond`)
 SUNLIT_BEYOND_MAX = 4.0
 
+
 def _sunlit_beyond(a: np.ndarray, b: np.ndarray, texture: bool) -> bool:
     """Whether the floor beyond a line (``b``, :func:`_stats`) may be the corridor's floor (``a``)
     in the sun while the corridor's side of the line is in a shadow: SAME_Q_MAX to
@@ -519,8 +520,6 @@ TEXTURE_RATIO = 1.8
 SAMPLE_TEXTURE_RATIO = TEXTURE_RATIO * 1.5
 
 
-
-
 # --------------------------------------------------------------------------- pairs
 
 def _floor_grid(left: FloorEdge, right: FloorEdge, y_lo: float, y_hi: float, fractions: np.ndarray,
@@ -562,6 +561,13 @@ STANDS_M = 0.03
 
 #: the strip (near, far, m) beyond an edge read for the corridor's own floor coming back
 BEYOND_M = (0.2, 0.4)
+
+#: the floor points read on each edge line itself (for :func:`_thin_on_floor`)
+ON_LINE_SAMPLES = 16
+
+#: what the evidence beyond an edge keeps where the line is a thin thing lying on the path (the
+#: path's own floor again BEYOND_M out, or a line of another colour than the floor on both sides)
+THIN_EVIDENCE = 0.2
 
 
 #: a strip along the corridor covered over this share of its overhead points is covered (a bench)
@@ -940,7 +946,7 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         if ev > 0.0 and stands < 0.1 and insb.sum() >= 6 and not np.any((dvb & (hb > np.float32(STANDS_M)))[insb]):
             colb = colb[insb]
             if _beyond_relation(st_in, _stats(colb), texture, trend, sign) == Relation.SAME:
-                ev *= 0.2
+                ev *= THIN_EVIDENCE
         outside.append(max(ev, min(1.0, stands / 0.4)))
     return in_floor, overhead, uniform, outside, material
 
@@ -1149,13 +1155,6 @@ def _material_split(m: MaterialReads) -> Optional[int]:
     return best
 
 
-#: the floor points read on each edge line itself (for :func:`_thin_on_floor`)
-ON_LINE_SAMPLES = 16
-
-#: what the evidence beyond an edge keeps where the line is a thin thing lying on the path
-THIN_EVIDENCE = 0.2
-
-
 def _thin_on_floor(st_in: np.ndarray, st_out: np.ndarray, on) -> bool:
     """Whether an edge line runs along a thin thing lying on the corridor's floor (a hose, a cable,
     a strip of tape) rather than between two floors: the floor just beyond it (``st_out``) is the
@@ -1317,6 +1316,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         on_r = _floor_grid(left, right, y_lo, y_hi, np.zeros(1), outward_m=(1, 0.0, 0.0), n_y=ON_LINE_SAMPLES)
         floor_sets += [grid, out_l, out_r, far_l, far_r, on_l, on_r]
         over_sets += [grid, out_l, out_r]
+    n_pair = len(floor_sets)      # the pair's own sets (what _pair_terms reads); the inner lines' follow
     for o, yo_lo, yo_hi, k in new:
         floor_sets += list(_inner_strips(o, yo_lo, yo_hi, k))
     if floor_sets:
@@ -1324,9 +1324,10 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
         if hit is None:
             probe = lambda e, sign: row_beyond(maps, e, sign, y_lo, y_hi, floor_z)  # noqa: E731
             hit = (left, right, _pair_terms(left, right, geo, floor_z, block_height_m,
-                                            (got_floor[:7], got_over), fronts=maps.fronts, row_probe=probe), grid)
+                                            (got_floor[:n_pair], got_over), fronts=maps.fronts, row_probe=probe),
+                   grid)
             pairs[key] = hit
-            got_floor = got_floor[7:]
+            got_floor = got_floor[n_pair:]
         for n, (o, _, _, _) in enumerate(new):
             bounds[(id(left), id(right), id(o))] = (o, _inner_relation(got_floor[2 * n], got_floor[2 * n + 1], o.canny))
     terms = hit[2]

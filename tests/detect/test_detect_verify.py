@@ -11,9 +11,8 @@ from kinect_nav.config import load_config
 from kinect_nav.detect import Detector
 from kinect_nav.detect.bridge import ImageLine
 from kinect_nav.detect.simple_scene import SimpleScene, render
-from kinect_nav.detect.verify import (MIXED_FLOOR_CAP, FloorEdge, FloorMaps, MaterialReads, _material_split,
-                                      THIN_EVIDENCE,
-                                      _one_material, _strips_alike,
+from kinect_nav.detect.verify import (MIXED_FLOOR_CAP, THIN_EVIDENCE, FloorEdge, FloorMaps, MaterialReads,
+                                      _material_split, _one_material, _strips_alike,
                                       appearance_relation, choose_pair, effective_mount, floor_edge, local_texture,
                                       mount_drift, rival_margin, same_material, score_pair, UNCLEAR_EVIDENCE,
                                       HEIGHT_STEP_TRUST, INNER_MATERIAL, INNER_STRAIGHT_STEP)
@@ -897,9 +896,8 @@ def test_a_hose_lying_along_the_path_is_not_its_edge():
     h, w = maps.colour.shape[:2]
     v, u = np.mgrid[0:h, 0:w]
     X, Y, ok = pixels_to_floor(u.astype(np.float64), v.astype(np.float64), CAL.color, Mount())
-    colour, texture = maps.colour.copy(), maps.texture if maps.texture is not None else local_texture(maps.colour)
+    colour, texture = maps.colour.copy(), local_texture(maps.colour)     # (_maps has no texture map)
     colour[ok & (np.abs(X - 0.3) <= 0.0125)] = (170, 60, 20)
-    texture = texture.copy()
     texture[ok & (np.abs(X - 0.3) <= 0.12)] = 0.3            # the windows that straddle the hose
     hose = dataclasses.replace(maps, colour=colour, texture=texture)
     on_hose = score_pair(_edge(0.3), _edge(-0.6), hose, [], **kw)

@@ -791,6 +791,38 @@ def _inner_relation(far, near, canny: float) -> Optional[Relation]:
     return Relation.STRAIGHT_STEP if _is_straight_step(rel, canny) else rel
 
 
+#: the pair's own floor is read this far (m) past an inner line, on its far side, for
+#: :func:`_inner_part_relation`
+INNER_PART_M = 0.04
+
+#: the inner relations that cost a pair its score, the costlier higher (:data:`_INNER_KEEPS`)
+_INNER_RANK = {Relation.STRAIGHT_STEP: 1, Relation.DIFFERENT: 2}
+
+
+def _inner_part_relation(line: FloorEdge, k: int, material: "MaterialReads", grid, near) -> Optional[Relation]:
+    """An inner line read as the edge of the narrower pair it makes with the far edge (the edge
+    other than ``k``): the pair's own floor past the line on that side (``material``'s samples
+    more than INNER_PART_M from it; ``grid``: their floor X, Y) against the ``near`` strip beyond
+    the line, as that narrower pair's outside is read (:func:`_edge_relation`, the straight-step
+    rule giving 'straight_step').  None with fewer than 12 samples past the line or 4 in the strip.
+
+    Asked of a line with an unbroken image edge along it (STRAIGHT_STEP_CANNY): across such a line
+    the two strips of :func:`_inner_relation`, 4-15 cm either side, straddle its blur on the reduced
+    grid, far off, and read a step weaker than the floor it bounds: concrete beside a strip of
+    grey gravel 0.82 times as bright across the line read 'same' (a mark) inside the wider pair that
+    takes the gravel in, and 0.75 times as bright ('different') at the narrower pair's edge."""
+    seen, col_near = near[0], near[3]
+    X, Y = grid
+    xo = line.x_at(Y)
+    part = material.inside & ((X > xo + INNER_PART_M) if k == 1 else (X < xo - INNER_PART_M))
+    if int(part.sum()) < 12 or int(seen.sum()) < 4:
+        return None
+    col_near = col_near[seen]
+    rel = _edge_relation(_stats(material.col[part]), _stats(col_near),
+                         material.col.shape[1] >= 4 and col_near.shape[1] >= 4)
+    return Relation.STRAIGHT_STEP if _is_straight_step(rel, line.canny) else rel
+
+
 #: an edge within this of a front of flat structure over the floor (a bench's top, from depth:
 #: proposals.overhead_lines) at both ends of a pair's span lies under that front (m)
 FRONT_MATCH_M = 0.06
@@ -1328,8 +1360,14 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
                    grid)
             pairs[key] = hit
             got_floor = got_floor[n_pair:]
-        for n, (o, _, _, _) in enumerate(new):
-            bounds[(id(left), id(right), id(o))] = (o, _inner_relation(got_floor[2 * n], got_floor[2 * n + 1], o.canny))
+        for n, (o, _, _, k) in enumerate(new):
+            rel = _inner_relation(got_floor[2 * n], got_floor[2 * n + 1], o.canny)
+            if hit[2] is not None and o.canny >= STRAIGHT_STEP_CANNY:
+                # the line read as the narrower pair's edge too: the costlier reading holds
+                part = _inner_part_relation(o, k, hit[2][4], hit[3], got_floor[2 * n + 1])
+                if _INNER_RANK.get(part, 0) > _INNER_RANK.get(rel, 0):
+                    rel = part
+            bounds[(id(left), id(right), id(o))] = (o, rel)
     terms = hit[2]
     if terms is None:
         return None

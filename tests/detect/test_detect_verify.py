@@ -12,7 +12,8 @@ from kinect_nav.detect import Detector
 from kinect_nav.detect.bridge import ImageLine
 from kinect_nav.detect.simple_scene import SimpleScene, render
 from kinect_nav.detect.verify import (MIXED_FLOOR_CAP, THIN_EVIDENCE, FloorEdge, FloorMaps, MaterialReads,
-                                      _material_split, _one_material, _strips_alike,
+                                      _inner_relation, _inner_strips, _material_split, _one_material, _read,
+                                      _strips_alike,
                                       appearance_relation, choose_pair, effective_mount, floor_edge, local_texture,
                                       mount_drift, rival_margin, same_material, score_pair, UNCLEAR_EVIDENCE,
                                       HEIGHT_STEP_TRUST, INNER_MATERIAL, INNER_STRAIGHT_STEP)
@@ -432,6 +433,49 @@ def test_a_straight_shadow_like_step_inside_a_pair_may_be_a_cover_or_a_straight_
     best = choose_pair(edges, maps, width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05, min_on_floor=0.6)
     assert best is not None and "rival" in best[2].terms
     assert best[2].score < 0.75 * max(narrow.score, straight.score)
+
+
+def _shade_floor(maps, x_from, x_to, factor):
+    """``maps`` with the floor darkened toward -X: brightness 1 at X >= ``x_from``, ``factor`` at X <=
+    ``x_to``, linear between (a step blurred over that band, as the reduced grid blurs a far one),
+    and the local texture of that colour."""
+    colour = maps.colour.astype(np.float32)
+    h, w = colour.shape[:2]
+    v, u = np.mgrid[0:h, 0:w]
+    X, _, ok = pixels_to_floor(u.astype(np.float64), v.astype(np.float64), CAL.color, Mount())
+    f = np.where(ok, np.interp(X, [x_to, x_from], [factor, 1.0]), 1.0)
+    colour = np.clip(colour * f[..., None], 0, 255).astype(np.uint8)
+    return dataclasses.replace(maps, colour=colour, texture=local_texture(colour))
+
+
+def test_an_inner_line_is_read_as_the_edge_of_the_narrower_pair_it_makes():
+    """A grey path with a strip of darker grey gravel (0.6 of its brightness, one chromaticity) along
+    its right side, the step spread over 70 cm about the line between them (the reduced grid's blur
+    far off, the light falling toward the row), and a wider pair that takes the gravel in.  Across the line its two strips,
+    4-15 cm either side, straddle the blur and differ by less than a shadow's step: read alone they
+    made the line a mark on one floor, and the wider pair kept all its score, while the narrower
+    pair that has the line for its edge read the same floor beyond it as a straight step, a
+    boundary of materials.  The line (an unbroken image edge along it) is read as that edge too,
+    the wider pair's floor past it against the strip beyond: a straight step inside the wider pair
+    (INNER_STRAIGHT_STEP).  Along a broken line the strips' reading alone holds."""
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
+    plain, _ = _maps(SimpleScene(width_m=1.4, noise=2.0, floor_rgb=(150, 150, 150)))
+    maps = _shade_floor(plain, 0.0, -0.7, 0.6)
+    line = _edge(-0.35)
+    narrow = score_pair(_edge(0.7), line, maps, [], **kw)
+    assert narrow is not None and narrow.terms["outside"][1] == 1.0         # a boundary at the narrower pair
+    wide = score_pair(_edge(0.7), _edge(-0.7), maps, [line], **kw)
+    assert wide is not None and "split" not in wide.terms
+    assert wide.terms["inner_line"] == INNER_STRAIGHT_STEP
+    # the strips either side of the line alone read the same floor: the wider pair kept its score
+    far, near = _inner_strips(line, 1.0, 4.0, 1)
+    got, _ = _read(maps, [far, near], [], -Mount().height_m)
+    assert _inner_relation(got[0], got[1], line.canny) == "same"
+    # a broken line: not asked, the strips' reading holds
+    broken = dataclasses.replace(_edge(-0.35), canny=0.7)
+    assert score_pair(_edge(0.7), _edge(-0.7), maps, [broken], **kw).terms["inner_line"] == 1.0
+    # no step (the floor plain): nothing either way
+    assert score_pair(_edge(0.7), _edge(-0.7), plain, [_edge(-0.35)], **kw).terms["inner_line"] == 1.0
 
 
 def test_moss_lying_on_the_floor_beside_the_path_is_clutter_on_it_not_where_it_ends():

@@ -795,10 +795,6 @@ def _inner_relation(far, near, canny: float) -> Optional[Relation]:
 #: :func:`_inner_part_relation`
 INNER_PART_M = 0.04
 
-#: the inner relations that cost a pair its score, the costlier higher (:data:`_INNER_KEEPS`)
-_INNER_RANK = {Relation.STRAIGHT_STEP: 1, Relation.DIFFERENT: 2}
-
-
 def _inner_part_relation(line: FloorEdge, k: int, material: "MaterialReads", grid, near) -> Optional[Relation]:
     """An inner line read as the edge of the narrower pair it makes with the far edge (the edge
     other than ``k``): the pair's own floor past the line on that side (``material``'s samples
@@ -1365,7 +1361,7 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
             if hit[2] is not None and o.canny >= STRAIGHT_STEP_CANNY:
                 # the line read as the narrower pair's edge too: the costlier reading holds
                 part = _inner_part_relation(o, k, hit[2][4], hit[3], got_floor[2 * n + 1])
-                if _INNER_RANK.get(part, 0) > _INNER_RANK.get(rel, 0):
+                if _INNER_KEEPS.get(part, 1.0) < _INNER_KEEPS.get(rel, 1.0):
                     rel = part
             bounds[(id(left), id(right), id(o))] = (o, rel)
     terms = hit[2]

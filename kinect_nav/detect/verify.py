@@ -957,6 +957,13 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         colo = colo[ins]
         st_out = _stats(colo)
         ev = _EVIDENCE[_beyond_relation(st_in, st_out, texture, trend, sign, canny=edge.canny)]
+        # a line with no unbroken image edge along it, the floor just inside it the same as the floor
+        # beyond it: the floor beyond differs from the inside's median by the light's change across
+        # the path (the rows' shade, a lamp's colour falling off), not at the line (its evidence is a
+        # shadow's); a line with one is a boundary whose step the reduced grid blurs (_inner_part_relation)
+        if ev >= 1.0 and stands < 0.1 and edge.canny < STRAIGHT_STEP_CANNY and \
+                _same_across(col, floor_in, sign, st_out, texture):
+            ev = SHADOW_EVIDENCE
         # a thin thing lying on the path along the line (a hose, a cable): the floor just beyond it is
         # the corridor's own in colour and brightness, and the line itself another colour than both
         if ev > 0.0 and stands < 0.1 and _thin_on_floor(st_in, st_out, on):
@@ -977,6 +984,20 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
                 ev *= THIN_EVIDENCE
         outside.append(max(ev, min(1.0, stands / 0.4)))
     return in_floor, overhead, uniform, outside, material
+
+
+def _same_across(col: np.ndarray, floor_in: np.ndarray, sign: float, st_out: np.ndarray, texture: bool) -> bool:
+    """Whether the floor just inside an edge (side ``sign``: +1 left, -1 right) and the floor beyond
+    it (``st_out``, :func:`_stats`) read the same floor, as at an edge (:func:`_edge_relation`): the
+    strip of the inside grid next to that edge (its samples ``col`` on the floor, ``floor_in``; at
+    least 4), against the strip beyond."""
+    n = _FRAC.size
+    j = n - 1 if sign > 0 else 0
+    near = floor_in.reshape(-1, n)[:, j]
+    if int(near.sum()) < 4:
+        return False
+    st_near = _stats(col.reshape(-1, n, col.shape[1])[:, j][near])
+    return _edge_relation(st_near, st_out, texture) == Relation.SAME
 
 
 #: the trend is used where it fits every strip's median brightness within this share of the median

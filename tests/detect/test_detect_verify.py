@@ -16,7 +16,7 @@ from kinect_nav.detect.verify import (MIXED_FLOOR_CAP, THIN_EVIDENCE, FloorEdge,
                                       _strips_alike,
                                       appearance_relation, choose_pair, effective_mount, floor_edge, local_texture,
                                       mount_drift, rival_margin, same_material, score_pair, UNCLEAR_EVIDENCE,
-                                      HEIGHT_STEP_TRUST, INNER_MATERIAL, INNER_STRAIGHT_STEP)
+                                      HEIGHT_STEP_TRUST, INNER_MATERIAL, INNER_STRAIGHT_STEP, SHADOW_EVIDENCE)
 from kinect_nav.detect.sources import Source
 from kinect_nav.evaluate import edge_match_counts
 from kinect_nav.geometry import Mount, pixels_to_floor, world_to_pixel
@@ -476,6 +476,41 @@ def test_an_inner_line_is_read_as_the_edge_of_the_narrower_pair_it_makes():
     assert score_pair(_edge(0.7), _edge(-0.7), maps, [broken], **kw).terms["inner_line"] == 1.0
     # no step (the floor plain): nothing either way
     assert score_pair(_edge(0.7), _edge(-0.7), plain, [_edge(-0.35)], **kw).terms["inner_line"] == 1.0
+
+
+def _tint_floor(maps, x_from, x_to, gain):
+    """``maps`` with the floor's colour scaled channel by channel, by 1 at X <= ``x_from`` and by
+    ``gain`` at X >= ``x_to``, linear between (a lamp's colour growing across the floor), and the
+    local texture of that colour."""
+    colour = maps.colour.astype(np.float32)
+    h, w = colour.shape[:2]
+    v, u = np.mgrid[0:h, 0:w]
+    X, _, ok = pixels_to_floor(u.astype(np.float64), v.astype(np.float64), CAL.color, Mount())
+    t = np.where(ok, np.clip((X - x_from) / (x_to - x_from), 0.0, 1.0), 0.0)[..., None]
+    colour = np.clip(colour * (1.0 + t * (np.array(gain, np.float32) - 1.0)), 0, 255).astype(np.uint8)
+    return dataclasses.replace(maps, colour=colour, texture=local_texture(colour))
+
+
+def test_the_lights_change_across_the_floor_is_not_an_edge_at_a_broken_line():
+    """One open concrete floor 2.4 m between the rows, a warm lamp's light growing across it toward
+    the left (red up to 1.1 times, blue down to 0.8), and a pair of lines 1.2 m apart on it, an
+    image edge along half of each.  Beyond each line the floor differs from the pair's median in
+    chromaticity, so each side read 'different', full evidence: the open floor verified as a
+    corridor.  The floor just inside each line (the grid's strip next to it) is the floor beyond it:
+    the difference is the light's, across the path, and each side's evidence is a shadow's.  Lines
+    with an unbroken image edge along them keep theirs (a boundary the reduced grid blurs)."""
+    kw = dict(width_range=WIDTHS, max_angle_deg=2.0, block_height_m=0.05)
+    plain, _ = _maps(SimpleScene(width_m=2.4, noise=2.0, floor_rgb=(150, 150, 150)))
+    lamp = _tint_floor(plain, -0.6, 1.2, (1.1, 1.0, 0.8))
+    broken = [dataclasses.replace(_edge(x), canny=0.5) for x in (0.6, -0.6)]
+    across = score_pair(broken[0], broken[1], lamp, [], **kw)
+    assert across is not None and across.terms["uniform"] == 1.0
+    assert across.terms["outside"] == [SHADOW_EVIDENCE, SHADOW_EVIDENCE]
+    assert across.score < 0.15
+    unbroken = score_pair(_edge(0.6), _edge(-0.6), lamp, [], **kw)
+    assert unbroken is not None and unbroken.terms["outside"] == [1.0, 1.0]
+    # the same broken lines on the evenly lit floor: no evidence either way, as before
+    assert score_pair(broken[0], broken[1], plain, [], **kw).terms["outside"] == [0.0, 0.0]
 
 
 def test_moss_lying_on_the_floor_beside_the_path_is_clutter_on_it_not_where_it_ends():

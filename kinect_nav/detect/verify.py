@@ -782,7 +782,9 @@ def _inner_relation(far, near, canny: float) -> Optional[Relation]:
     with an image edge along STRAIGHT_STEP_CANNY of it (``canny``: the line's share), a darker cover
     or a straight structure's shadow (INNER_STRAIGHT_STEP); 'same': a mark on one floor (a paving
     joint, a seam, a painted line), whose own contrast is in the texture of the samples beside it
-    (:func:`_one_material`)."""
+    (:func:`_one_material`).  :func:`score_pair` also reads a line with an unbroken image edge
+    along it as the edge of the narrower pair it makes (:func:`_inner_part_relation`); the costlier
+    reading holds."""
     a_in, c_in = far[0], far[3]
     a_out, c_out = near[0], near[3]
     if a_in.sum() < 4 or a_out.sum() < 4:
@@ -794,6 +796,7 @@ def _inner_relation(far, near, canny: float) -> Optional[Relation]:
 #: the pair's own floor is read this far (m) past an inner line, on its far side, for
 #: :func:`_inner_part_relation`
 INNER_PART_M = 0.04
+
 
 def _inner_part_relation(line: FloorEdge, k: int, material: "MaterialReads", grid, near) -> Optional[Relation]:
     """An inner line read as the edge of the narrower pair it makes with the far edge (the edge

@@ -480,6 +480,7 @@ SHADOW_EVIDENCE = 0.1
 #: unbroken boundary) is a boundary of materials: a plant row's shadow has a ragged border
 STRAIGHT_STEP_CANNY = 0.8
 
+
 def _is_straight_step(rel: Relation, canny: float) -> bool:
     """A shadow-like step ('shadow') across a line with an image edge along STRAIGHT_STEP_CANNY of
     it: a straight, unbroken boundary (a plant row's shadow has a ragged border)."""

@@ -783,9 +783,7 @@ def _inner_relation(far, near, canny: float) -> Optional[Relation]:
     with an image edge along STRAIGHT_STEP_CANNY of it (``canny``: the line's share), a darker cover
     or a straight structure's shadow (INNER_STRAIGHT_STEP); 'same': a mark on one floor (a paving
     joint, a seam, a painted line), whose own contrast is in the texture of the samples beside it
-    (:func:`_one_material`).  :func:`score_pair` also reads a line with an unbroken image edge
-    along it as the edge of the narrower pair it makes (:func:`_inner_part_relation`); the costlier
-    reading holds."""
+    (:func:`_one_material`)."""
     a_in, c_in = far[0], far[3]
     a_out, c_out = near[0], near[3]
     if a_in.sum() < 4 or a_out.sum() < 4:
@@ -809,18 +807,31 @@ def _inner_part_relation(line: FloorEdge, k: int, material: "MaterialReads", gri
     Asked of a line with an unbroken image edge along it (STRAIGHT_STEP_CANNY): across such a line
     the two strips of :func:`_inner_relation`, 4-15 cm either side, straddle its blur on the reduced
     grid, far off, and read a step weaker than the floor it bounds: concrete beside a strip of
-    grey gravel 0.82 times as bright across the line read 'same' (a mark) inside the wider pair that
-    takes the gravel in, and 0.75 times as bright ('different') at the narrower pair's edge."""
+    grey gravel read 0.82 times as bright and 1.3 times as textured across the line, 'same' (a
+    mark), inside the wider pair that takes the gravel in, and 0.75 times as bright and 2.1 times
+    as textured, 'different', at the narrower pair's edge."""
     seen, col_near = near[0], near[3]
     X, Y = grid
     xo = line.x_at(Y)
     part = material.inside & ((X > xo + INNER_PART_M) if k == 1 else (X < xo - INNER_PART_M))
     if int(part.sum()) < 12 or int(seen.sum()) < 4:
         return None
-    col_near = col_near[seen]
-    rel = _edge_relation(_stats(material.col[part]), _stats(col_near),
-                         material.col.shape[1] >= 4 and col_near.shape[1] >= 4)
+    # every set of a pair is read in one _read: all have the texture column or none has
+    rel = _edge_relation(_stats(material.col[part]), _stats(col_near[seen]), material.col.shape[1] >= 4)
     return Relation.STRAIGHT_STEP if _is_straight_step(rel, line.canny) else rel
+
+
+def _inner_line_relation(line: FloorEdge, k: int, far, near, terms, grid) -> Optional[Relation]:
+    """How the floor compares across an inner line (``k``: its nearer edge; ``far``, ``near``: the
+    strips either side of it; ``terms``, ``grid``: the pair's :func:`_pair_terms` and its inside
+    grid's floor X, Y): the strips' reading (:func:`_inner_relation`) and, for a line with an
+    unbroken image edge along it (STRAIGHT_STEP_CANNY), its reading as the edge of the narrower pair
+    it makes (:func:`_inner_part_relation`); the one that leaves the pair less (_INNER_KEEPS) holds."""
+    rel = _inner_relation(far, near, line.canny)
+    if terms is None or line.canny < STRAIGHT_STEP_CANNY:
+        return rel
+    part = _inner_part_relation(line, k, terms[4], grid, near)
+    return part if _INNER_KEEPS.get(part, 1.0) < _INNER_KEEPS.get(rel, 1.0) else rel
 
 
 #: an edge within this of a front of flat structure over the floor (a bench's top, from depth:
@@ -961,33 +972,43 @@ def _pair_terms(left: FloorEdge, right: FloorEdge, geo: PairGeometry, floor_z: f
         colo = colo[ins]
         st_out = _stats(colo)
         ev = _EVIDENCE[_beyond_relation(st_in, st_out, texture, trend, sign, canny=edge.canny)]
-        # a line with no unbroken image edge along it, the floor just inside it the same as the floor
-        # beyond it: the floor beyond differs from the inside's median by the light's change across
-        # the path (the rows' shade, a lamp's colour falling off), not at the line (its evidence is a
-        # shadow's); a line with one is a boundary whose step the reduced grid blurs (_inner_part_relation)
-        if ev >= 1.0 and stands < 0.1 and edge.canny < STRAIGHT_STEP_CANNY and \
-                _same_across(col, floor_in, sign, st_out, texture):
-            ev = SHADOW_EVIDENCE
-        # a thin thing lying on the path along the line (a hose, a cable): the floor just beyond it is
-        # the corridor's own in colour and brightness, and the line itself another colour than both
-        if ev > 0.0 and stands < 0.1 and _thin_on_floor(st_in, st_out, on):
-            ev *= THIN_EVIDENCE
-        # plant matter lying on the floor beyond the line, with nothing standing there (moss along
-        # the path's side): clutter on the corridor's floor, not where it ends
-        if flat_plants:
-            ev = min(ev, SHADOW_EVIDENCE)
-        # farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
-        # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow); read as
-        # at the edge (_edge_relation): a floor brighter there is another material, not the path's
-        # own come back (white foil 12-25 % lighter than concrete in diffuse light).  Only 'same'
-        # counts here, so the straight-step rule (a shadow's step read 'different') is not asked
-        insb, dvb, hb, colb = far
-        if ev > 0.0 and stands < 0.1 and insb.sum() >= 6 and not np.any((dvb & (hb > np.float32(STANDS_M)))[insb]):
-            colb = colb[insb]
-            if _beyond_relation(st_in, _stats(colb), texture, trend, sign) == Relation.SAME:
-                ev *= THIN_EVIDENCE
+        if stands < 0.1:      # what the floor's appearance says, where nothing stands beyond the line
+            ev = _floor_evidence(ev, edge, sign, st_in, st_out, texture, trend, col, floor_in, far, on, flat_plants)
         outside.append(max(ev, min(1.0, stands / 0.4)))
     return in_floor, overhead, uniform, outside, material
+
+
+def _floor_evidence(ev: float, edge: FloorEdge, sign: float, st_in, st_out, texture: bool, trend, col, floor_in,
+                    far, on, flat_plants: bool) -> float:
+    """The evidence ``ev`` that the floor ends at an edge (side ``sign``), read from the floor's
+    appearance alone, where nothing stands beyond it: the rules that find the floor beyond the line
+    to be the corridor's own (``st_in``, ``st_out``: the inside's and the strip's :func:`_stats`;
+    ``col``, ``floor_in``: the inside grid's samples on the floor; ``far``, ``on``: the reads
+    BEYOND_M out and on the line itself; ``flat_plants``: the strip is plant matter lying flat)."""
+    # a line with no unbroken image edge along it, the floor just inside it the same as the floor
+    # beyond it: the floor beyond differs from the inside's median by the light's change across
+    # the path (the rows' shade, a lamp's colour falling off), not at the line (its evidence is a
+    # shadow's); a line with one is a boundary whose step the reduced grid blurs (_inner_part_relation)
+    if ev >= 1.0 and edge.canny < STRAIGHT_STEP_CANNY and _same_across(col, floor_in, sign, st_out, texture):
+        ev = SHADOW_EVIDENCE
+    # a thin thing lying on the path along the line (a hose, a cable): the floor just beyond it is
+    # the corridor's own in colour and brightness, and the line itself another colour than both
+    if ev > 0.0 and _thin_on_floor(st_in, st_out, on):
+        ev *= THIN_EVIDENCE
+    # plant matter lying on the floor beyond the line (moss along the path's side): clutter on the
+    # corridor's floor, not where it ends
+    if flat_plants:
+        ev = min(ev, SHADOW_EVIDENCE)
+    # farther out (BEYOND_M): the corridor's own floor again there, with nothing standing, makes
+    # the line a thin thing lying on the path (a hose, a painted line, a wire's shadow); read as
+    # at the edge (_edge_relation): a floor brighter there is another material, not the path's
+    # own come back (white foil 12-25 % lighter than concrete in diffuse light).  Only 'same'
+    # counts here, so the straight-step rule (a shadow's step read 'different') is not asked
+    insb, dvb, hb, colb = far
+    if ev > 0.0 and insb.sum() >= 6 and not np.any((dvb & (hb > np.float32(STANDS_M)))[insb]):
+        if _beyond_relation(st_in, _stats(colb[insb]), texture, trend, sign) == Relation.SAME:
+            ev *= THIN_EVIDENCE
+    return ev
 
 
 def _same_across(col: np.ndarray, floor_in: np.ndarray, sign: float, st_out: np.ndarray, texture: bool) -> bool:
@@ -1382,13 +1403,8 @@ def score_pair(left: FloorEdge, right: FloorEdge, maps: FloorMaps, others: Seque
             pairs[key] = hit
             got_floor = got_floor[n_pair:]
         for n, (o, _, _, k) in enumerate(new):
-            rel = _inner_relation(got_floor[2 * n], got_floor[2 * n + 1], o.canny)
-            if hit[2] is not None and o.canny >= STRAIGHT_STEP_CANNY:
-                # the line read as the narrower pair's edge too: the costlier reading holds
-                part = _inner_part_relation(o, k, hit[2][4], hit[3], got_floor[2 * n + 1])
-                if _INNER_KEEPS.get(part, 1.0) < _INNER_KEEPS.get(rel, 1.0):
-                    rel = part
-            bounds[(id(left), id(right), id(o))] = (o, rel)
+            bounds[(id(left), id(right), id(o))] = (o, _inner_line_relation(o, k, got_floor[2 * n], got_floor[2 * n + 1],
+                                                                             hit[2], hit[3]))
     terms = hit[2]
     if terms is None:
         return None

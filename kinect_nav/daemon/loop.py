@@ -150,6 +150,7 @@ class Daemon:
         self._bad_logged = 0
         self._last_index: Optional[int] = None
         self._frame_started = 0.0           # when the detection thread took the current frame (monotonic)
+        self._frame_cpu = 0.0               # the detection thread's CPU time then (time.thread_time)
         self.telemetry = NullTelemetry()   # MCAP/live outputs, started in run()
 
     # ------------------------------------------------------------------ control (signal-safe)
@@ -230,6 +231,7 @@ class Daemon:
             self.policy.reset()
         self._last_index = frame.index
         t0 = self._frame_started = time.monotonic()
+        self._frame_cpu = time.thread_time()
         result: Optional[ProcessedFrame]
         try:
             # bad frames go through the detector too (it reports them as not detected and
@@ -297,11 +299,15 @@ class Daemon:
         if late and kind == "drive" and (self.stats.late_drives <= 3 or self.stats.late_drives % 100 == 0):
             # where the time went: before the detection thread took the frame (the capture thread's
             # decoding, the hand-off) and from then to the send (detection, steering, policy)
+            # and of the second, the detection thread's own CPU time: the rest it waited (for the
+            # interpreter lock, or for a core: another thread, another process, the hypervisor)
             waited = max(0.0, self._frame_started - arrival)
+            cpu = max(0.0, time.thread_time() - self._frame_cpu)
             log.warning("late DRIVE %d: sent %.1f ms after its frame's capture (%.1f frame periods of %.1f ms): "
-                        "%.1f ms before the detection thread took it, %.1f ms from then to the send",
+                        "%.1f ms before the detection thread took it, %.1f ms from then to the send, "
+                        "%.1f ms of it on the detection thread's CPU",
                         self.stats.late_drives, 1000.0 * age, age / period, 1000.0 * period,
-                        1000.0 * waited, 1000.0 * (age - waited))
+                        1000.0 * waited, 1000.0 * (age - waited), 1000.0 * cpu)
         self.telemetry.command(command)   # every DRIVE/STOP queued on the link
 
     def _fault_stop(self, now: float) -> None:

@@ -276,11 +276,38 @@ def test_a_late_drive_is_logged_with_where_its_time_went(caplog):
     said = [r.getMessage() for r in caplog.records if r.getMessage().startswith("late DRIVE")]
     assert len(said) == 2, said
     m = re.search(r"sent ([\d.]+) ms .*: ([\d.]+) ms before the detection thread took it, ([\d.]+) ms from then "
-                  r"to the send", said[0])
+                  r"to the send, ([\d.]+) ms of it on the detection thread's CPU", said[0])
     assert m, said[0]
-    age, waited, detecting = (float(g) for g in m.groups())
+    age, waited, detecting, cpu = (float(g) for g in m.groups())
     assert detecting >= 75.0 and waited >= 0.0
     assert age == pytest.approx(waited + detecting, abs=0.2)
+    assert cpu < 0.5 * detecting      # a sleeping detector waits: its time is not its CPU's
+
+
+class BusyPipeline(FakePipeline):
+    def process(self, frame):
+        import time as _time
+
+        start = _time.thread_time()
+        while _time.thread_time() - start < 0.08:     # 80 ms of this thread's own CPU time
+            pass
+        return super().process(frame)
+
+
+def test_a_late_drive_says_how_much_of_its_time_was_the_detection_threads_own_work(caplog):
+    """A frame that is late because its detection is slow (the thread computing, not waiting for
+    a core or the interpreter lock) says so: its CPU time is the time from take to send."""
+    import logging
+    import re
+
+    with caplog.at_level(logging.WARNING, logger="kinect_nav.daemon.loop"):
+        d, _, _ = _run([_frame(0)], pipeline_factory=BusyPipeline)
+    assert d.stats.late_drives == 1
+    said = [r.getMessage() for r in caplog.records if r.getMessage().startswith("late DRIVE")]
+    m = re.search(r"([\d.]+) ms from then to the send, ([\d.]+) ms of it on the detection thread's CPU", said[0])
+    assert m, said
+    detecting, cpu = (float(g) for g in m.groups())
+    assert 80.0 <= cpu <= detecting + 0.2
 
 
 class Slow60Pipeline(FakePipeline):

@@ -139,6 +139,7 @@ class Estimate:
     reason: Reason = Reason.NONE
     left: Optional[FloorLine] = None
     right: Optional[FloorLine] = None
+    from_width: bool = False     # an edge was found at the remembered width (detect.width_search_m)
 
     def line(self, side: Side) -> Optional[FloorLine]:
         return self.left if side is Side.LEFT else self.right
@@ -339,6 +340,10 @@ def smoothed_width(old: Optional[float], width: Optional[float]) -> Optional[flo
 #: up to this, a width says nothing against a frame
 WIDTH_NOISE_M = 0.05
 
+#: frames steered by in a row, their widths measured from edges found in the image and agreeing
+#: within WIDTH_NOISE_M, before the detector looks for a missing edge at the remembered width
+WIDTH_CONFIRMATIONS = 2
+
 #: a frame this much more confident than the last frame steered by (the one whose width the memory
 #: took last) is not judged by the memory's width: the stronger of two measurements that disagree
 #: decides (round 13: a bench row's wrong frame at 0.67 halved the true pair's 0.97 after it)
@@ -373,6 +378,7 @@ class WidthTrack:
         self.width: Optional[float] = None
         self.confidence = 0.0        # the confidence of the last frame steered by
         self._against: list[float] = []
+        self._measured = 0           # frames steered by in a row that measured the memory's width
 
     @property
     def noise_m(self) -> float:
@@ -399,11 +405,26 @@ class WidthTrack:
         j = (dw - self.noise_m) / (self.jump_m - self.noise_m)
         return 0.5 if j > 1.0 else 1.0 - 0.5 * j * j
 
-    def steered(self, width: Optional[float], confidence: float = 0.0) -> None:
-        """A frame steered by (at ``confidence``): its width joins the memory."""
+    def steered(self, width: Optional[float], confidence: float = 0.0, measured: bool = True) -> None:
+        """A frame steered by (at ``confidence``): its width joins the memory.  ``measured`` False:
+        one of its edges was found at the remembered width (the detector's width search), so its
+        width is the memory's own and confirms nothing; it joins the memory all the same."""
         self._against = []
         self.confidence = float(confidence)
+        if measured and width is not None:
+            agree = self.width is not None and abs(width - self.width) <= self.noise_m
+            self._measured = self._measured + 1 if agree else 1
         self.width = smoothed_width(self.width, width)
+
+    @property
+    def confirmed(self) -> bool:
+        """The memory holds a width that WIDTH_CONFIRMATIONS frames steered by in a row measured
+        (within the measurement's noise), each from edges found in the image: only then does the
+        detector look for a missing edge at it (``remembered_width``).  One frame's width, if that
+        frame was wrong (an edge on a shadow's line, the far side of a strip of foil), would
+        otherwise find the same wrong edge again on the next frames, and each of them would be
+        steered by as a frame that agrees with the memory."""
+        return self.width is not None and self._measured >= WIDTH_CONFIRMATIONS
 
     def held_back(self, width: Optional[float]) -> None:
         """A frame that only its width kept from being steered by."""
@@ -412,6 +433,7 @@ class WidthTrack:
         self._against = (self._against + [width])[-self.reset_frames:]
         if len(self._against) == self.reset_frames and max(self._against) - min(self._against) <= self.jump_m:
             self.width = float(np.median(self._against))
+            self._measured = 1      # one width, of frames that agree within jump_m only
             self._against = []
 
 
@@ -495,7 +517,7 @@ class Steering:
         """The corridor width the frames steered by measured (:class:`WidthTrack`), or None: no
         such frame since the track began, or the width track off (``width_jump_m`` 0, or no
         filter).  The detector looks for a missing edge there (``detect.width_search_m``)."""
-        return self.widths.width if self.widths.jump_m > 0 else None
+        return self.widths.width if self.widths.jump_m > 0 and self.widths.confirmed else None
 
     def skip(self) -> None:
         """A frame without data (bad frame): it counts towards the hold limit."""
@@ -540,7 +562,7 @@ class Steering:
         conf = f_len * f_dir * f_w * (0.4 + 0.6 * f_fit)  # a ragged (leafy) edge is still an edge
         conf *= det.score * one_material_factor(det.pair_terms)  # the pair's verification in the floor plane
         est = Estimate(True, heading, offset, conf, width, raw_heading_rad=heading, raw_offset_m=offset,
-                       left=L, right=R)
+                       left=L, right=R, from_width=bool(det.pair_terms and det.pair_terms.get("width_search")))
         if width <= 0 or ddir > cfg.max_direction_diff_deg or not (wmin <= width <= wmax):
             est.detected = False
             est.reason = (Reason.EDGES_CROSS if width <= 0 else
@@ -607,7 +629,7 @@ class Steering:
             return
         bar = self.cfg.width_memory_confidence
         if est.confidence >= bar:
-            self.widths.steered(est.width_m, est.confidence)
+            self.widths.steered(est.width_m, est.confidence, measured=not est.from_width)
         elif f < 1.0 and est.confidence >= f * bar:
             self.widths.held_back(est.width_m)
 

@@ -468,3 +468,34 @@ def test_a_weak_frame_of_the_remembered_width_is_held_up_on_separate_poses_too()
     for i, f in enumerate(frames[:2]):
         st.update(dataclasses.replace(_det(*f), score=0.9), timestamp=i / 30)
     assert not st.update(weak_same, timestamp=2 / 30).detected
+
+
+def test_the_detector_searches_at_a_width_only_two_frames_in_a_row_measured():
+    """The remembered width goes to the detector's search for a missing edge only once two frames
+    steered by in a row measured it (within the noise) from edges found in the image. A frame
+    whose edge the search found confirms nothing: its width is the memory's own. One wrong frame
+    (an edge on a shadow's line) would otherwise have the search find its wrong edge again."""
+    from kinect_nav.steering import WidthTrack
+
+    w = WidthTrack(0.2)
+    w.steered(0.85, 0.9)
+    assert w.width == pytest.approx(0.85) and not w.confirmed
+    w.steered(0.86, 0.9, measured=False)                  # found at the width: no second measurement
+    w.steered(0.86, 0.9, measured=False)
+    assert not w.confirmed
+    w.steered(1.02, 0.9)                                  # another width measured: one measurement again
+    assert not w.confirmed
+    w.steered(w.width + 0.03, 0.9)
+    assert w.confirmed
+    w.reset()
+    assert not w.confirmed and w.width is None
+
+    cfg = load_config(None).steering
+    pair = (_line_through(0.45, 0), _line_through(-0.45, 0))
+    st = Steering(cfg, CAL)
+    assert st.update(_det(*pair), timestamp=0.0).detected
+    assert st.widths.width == pytest.approx(0.9, abs=0.01) and st.remembered_width is None
+    found = dataclasses.replace(_det(*pair), pair_terms={"uniform": 1.0, "width_search": True})
+    assert st.update(found, timestamp=1 / 30).detected and st.remembered_width is None
+    assert st.update(_det(*pair), timestamp=2 / 30).detected
+    assert st.remembered_width == pytest.approx(0.9, abs=0.01)

@@ -206,6 +206,10 @@ class Verify:
                                            row_min=min(lo, fe.line.row_min), row_max=max(hi, fe.line.row_max))
             work.rows, work.cols, work.n_root, work.line = rows, cols, max(cfg.min_root_pixels, 1), line
         st.score, st.pair_terms = best[2].score, best[2].terms
+        if Source.PARALLEL in (best[0].source, best[1].source):
+            # an edge found at the width the steering remembers: this frame's width is the memory's
+            # own, no second measurement of it (steering.WidthTrack does not count it)
+            st.pair_terms = {**st.pair_terms, "width_search": True}
         st.lap(self.name)
         return True
 

@@ -342,6 +342,8 @@ def pair_terms_text(terms: Optional[dict]) -> str:
         out.append(f"trust {terms['trust']:.1f}")
     if "rival" in terms:
         out.append(f"rival {terms['rival']:.2f}")
+    if terms.get("width_search"):
+        out.append("edge found at the remembered width")
     if "width_m" in terms:
         out.append(f"w {terms['width_m']:.2f} m")
     return "  ".join(out)

@@ -119,6 +119,8 @@ def test_the_montage_names_the_verified_pairs_terms(recording):
     assert "inner 0.3" in pair_terms_text(dict(terms, inner_line=0.3))
     assert "split at strip 6" in pair_terms_text(dict(terms, inner_line=0.3, split=6))
     assert "trust 0.6" in pair_terms_text(dict(terms, trust=0.6))
+    assert "remembered width" in pair_terms_text(dict(terms, width_search=True))
+    assert "remembered width" not in text
     assert pair_terms_text(None) == ""
     # the longest line (a rival and the width too) fits the tile: shrunk, not cut off at its edge
     import cv2

@@ -420,10 +420,11 @@ class WidthTrack:
     def confirmed(self) -> bool:
         """The memory holds a width that WIDTH_CONFIRMATIONS frames steered by in a row measured
         (within the measurement's noise), each from edges found in the image: only then does the
-        detector look for a missing edge at it (``remembered_width``).  One frame's width, if that
-        frame was wrong (an edge on a shadow's line, the far side of a strip of foil), would
-        otherwise find the same wrong edge again on the next frames, and each of them would be
-        steered by as a frame that agrees with the memory."""
+        detector look for a missing edge at it (``remembered_width``), and only then does a weak
+        frame that measures it keep track_carry of the last steered frame's confidence.  One
+        frame's width, if that frame was wrong (an edge on a shadow's line, the far side of a
+        strip of foil), would otherwise find the same wrong edge again on the next frames, and
+        each of them would be steered by as a frame that agrees with the memory."""
         return self.width is not None and self._measured >= WIDTH_CONFIRMATIONS
 
     def held_back(self, width: Optional[float]) -> None:
@@ -615,10 +616,11 @@ class Steering:
         confidence, as far as its ``agreement`` (the track's support and the closeness of the
         agreement) and its width factor ``f`` allow; one that measures the remembered width (a
         second, separate check of its edges, on separate poses of one row too) keeps track_carry
-        of the last steered frame's."""
+        of the last steered frame's, once that width is confirmed (:attr:`WidthTrack.confirmed`:
+        one frame's width, if that frame was wrong, would hold up the frames that repeat it)."""
         if agreement > 0.0:
             est.confidence = max(est.confidence, self._carry * agreement * f)
-        if not est.outlier and self.widths.agrees(est.width_m):
+        if not est.outlier and self.widths.confirmed and self.widths.agrees(est.width_m):
             est.confidence = max(est.confidence, self.cfg.track_carry * self.widths.confidence)
 
     def _remember_width(self, est: Estimate, f: float) -> None:

@@ -499,3 +499,25 @@ def test_the_detector_searches_at_a_width_only_two_frames_in_a_row_measured():
     assert st.update(found, timestamp=1 / 30).detected and st.remembered_width is None
     assert st.update(_det(*pair), timestamp=2 / 30).detected
     assert st.remembered_width == pytest.approx(0.9, abs=0.01)
+
+
+def test_a_weak_frame_is_held_up_only_by_a_width_two_frames_measured():
+    """A weak frame of the remembered width keeps track_carry of the last steered frame's confidence
+    only once two frames steered by in a row measured that width: after one frame, which may have
+    been wrong, a weak frame that agrees with it is judged on its own confidence."""
+    cfg = load_config(None).steering
+    half = lambda slope: 0.45 * math.sqrt(1.0 + slope ** 2)        # noqa: E731  (a 0.9 m corridor)
+    poses = [(0.0, 0.0), (0.25, 0.15), (-0.2, -0.12)]               # separate poses of one row
+    frames = [(_line_through(o + half(k), k), _line_through(o - half(k), k)) for o, k in poses]
+    weak = dataclasses.replace(_det(*frames[2]), score=0.3)
+    own = Steering(cfg, CAL).update(weak).confidence
+    for steered, held_up in ((1, False), (2, True)):
+        st = Steering(cfg, CAL)
+        for i, f in enumerate(frames[:steered]):
+            assert st.update(dataclasses.replace(_det(*f), score=0.9), timestamp=i / 30).detected
+        e = st.update(weak, timestamp=2 / 30)
+        assert st.widths.confirmed is held_up
+        if held_up:
+            assert e.detected and e.confidence > own + 0.1
+        else:
+            assert not e.detected and e.confidence == pytest.approx(own, abs=1e-9)

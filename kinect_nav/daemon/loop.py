@@ -106,6 +106,15 @@ def _default_link_factory(serial_cfg) -> Link:
     return MotorLink.from_config(serial_cfg)
 
 
+def set_opencv_threads(n: int) -> None:
+    """OpenCV's worker threads for the detector (``daemon.opencv_threads``; 0: OpenCV's default, one
+    per core).  OpenCV reads 0 as "no threads" and a negative count as its default, hence the -1."""
+    import cv2
+
+    cv2.setNumThreads(n if n > 0 else -1)
+    log.debug("OpenCV threads: %d", cv2.getNumThreads())
+
+
 def _warn_thresholds(config) -> None:
     """Say so where replay's ``detected`` (steering.min_confidence) and the daemon's DRIVE
     (daemon.min_confidence) part: both are 0.5 by default, and docs/conventions.md reads replay's
@@ -179,6 +188,7 @@ class Daemon:
         log.info("starting: capture %s %s, motor link %s", self.config.capture.backend,
                  self.config.capture.path or self.config.capture.device or "", self.config.serial.port)
         _warn_thresholds(self.config)
+        set_opencv_threads(self.config.daemon.opencv_threads)
         self.gcwatch.install()
         self.telemetry = open_telemetry(self.config.telemetry, daemon=True)  # UsageError: exit 2
         self.link.start()

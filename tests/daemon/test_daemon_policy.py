@@ -338,3 +338,21 @@ def test_a_drive_is_late_by_the_period_the_source_declares_before_it_is_measured
         assert not t.is_alive()
         late[type(cap).__name__] = d.stats.late_drives
     assert late == {"FakeCapture": 1, "FifteenFpsCapture": 0}
+
+
+def test_the_daemon_sets_opencvs_threads_from_its_configuration():
+    """``daemon.opencv_threads``: 1 by default (the capture thread needs the other core), 0 for
+    OpenCV's own default (one per core), any other count as given."""
+    import cv2
+
+    before = cv2.getNumThreads()
+    try:
+        cv2.setNumThreads(-1)
+        default = cv2.getNumThreads()
+        for overrides, expected in (((), 1), (("daemon.opencv_threads=0",), default),
+                                    (("daemon.opencv_threads=3",), 3)):
+            cv2.setNumThreads(7)
+            _run([_frame(0)], overrides=overrides)
+            assert cv2.getNumThreads() == expected, overrides
+    finally:
+        cv2.setNumThreads(before)

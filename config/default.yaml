@@ -301,7 +301,7 @@ daemon:
   speed_min_mm_s: 100
   # period of the status line on stderr [s; range 0.1..3600.0]
   status_interval_s: 5.0
-  # OpenCV's worker threads for the detector (cv2.setNumThreads; 0: OpenCV's default, one per core): the capture thread needs a core too; on 2 cores 1 was 8 % faster a frame (docs/performance.md) [range 0..64]
+  # OpenCV's worker threads for the detector (cv2.setNumThreads; 0: OpenCV's default, one per core). 1, as replay, eval and bench_detect run it: the capture thread needs a core too (docs/performance.md) [range 0..64]
   opencv_threads: 1
 
 # logging

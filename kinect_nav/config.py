@@ -344,8 +344,8 @@ class DaemonConfig:
     speed_min_mm_s: int = opt(100, "forward speed limit at min_confidence", unit="mm/s", min=0, max=65535)
     status_interval_s: float = opt(5.0, "period of the status line on stderr", unit="s", min=0.1, max=3600.0)
     opencv_threads: int = opt(1, "OpenCV's worker threads for the detector (cv2.setNumThreads; 0: OpenCV's "
-                                 "default, one per core): the capture thread needs a core too; on 2 cores "
-                                 "1 was 8 % faster a frame (docs/performance.md)", min=0, max=64)
+                                 "default, one per core). 1, as replay, eval and bench_detect run it: the "
+                                 "capture thread needs a core too (docs/performance.md)", min=0, max=64)
 
 
 @dataclass(frozen=True)

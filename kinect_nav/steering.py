@@ -361,7 +361,8 @@ class WidthTrack:
     (nothing within the measurement's own noise), and is halved beyond ``jump_m``; not where the
     frame is WIDTH_OVERRIDE_MARGIN more confident than the last frame the memory took.
     Only frames steered by (at ``width_memory_confidence``, not outliers) are remembered (0.7 old,
-    0.3 new).  The memory ends with the track (the hold expired, a reset), and ``reset_frames``
+    0.3 new); the width is used for more than this factor (the detector's search, the hold-up of a
+    weak frame) only once :attr:`confirmed`.  The memory ends with the track (the hold expired, a reset), and ``reset_frames``
     frames that only their width kept from being steered by, with no frame steered by between
     them (frames not steered by for another reason do not break the count), and that agree with
     each other within ``jump_m``, replace it (the corridor did change: a wider bay), as the outlier
@@ -516,8 +517,9 @@ class Steering:
     @property
     def remembered_width(self) -> Optional[float]:
         """The corridor width the frames steered by measured (:class:`WidthTrack`), or None: no
-        such frame since the track began, or the width track off (``width_jump_m`` 0, or no
-        filter).  The detector looks for a missing edge there (``detect.width_search_m``)."""
+        such frame since the track began, the width not confirmed (:attr:`WidthTrack.confirmed`),
+        or the width track off (``width_jump_m`` 0, or no filter).  The detector looks for a
+        missing edge there (``detect.width_search_m``)."""
         return self.widths.width if self.widths.jump_m > 0 and self.widths.confirmed else None
 
     def skip(self) -> None:

@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from kinect_nav.config import Config
+from kinect_nav.detect.sources import WIDTH_SEARCH_TERM
 from kinect_nav.errors import RecordingError, UsageError
 from kinect_nav.geometry import Mount
 from kinect_nav.pipeline import Pipeline, Result
@@ -342,7 +343,7 @@ def pair_terms_text(terms: Optional[dict]) -> str:
         out.append(f"trust {terms['trust']:.1f}")
     if "rival" in terms:
         out.append(f"rival {terms['rival']:.2f}")
-    if terms.get("width_search"):
+    if terms.get(WIDTH_SEARCH_TERM):
         out.append("edge found at the remembered width")
     if "width_m" in terms:
         out.append(f"w {terms['width_m']:.2f} m")

@@ -63,6 +63,7 @@ from typing import Optional
 import numpy as np
 
 from kinect_nav.config import SteeringConfig
+from kinect_nav.detect.sources import WIDTH_SEARCH_TERM
 from kinect_nav.geometry import pixels_to_floor
 from kinect_nav.recordings.calibration import Calibration
 from kinect_nav.side import SIDES, Side
@@ -565,7 +566,7 @@ class Steering:
         conf = f_len * f_dir * f_w * (0.4 + 0.6 * f_fit)  # a ragged (leafy) edge is still an edge
         conf *= det.score * one_material_factor(det.pair_terms)  # the pair's verification in the floor plane
         est = Estimate(True, heading, offset, conf, width, raw_heading_rad=heading, raw_offset_m=offset,
-                       left=L, right=R, from_width=bool(det.pair_terms and det.pair_terms.get("width_search")))
+                       left=L, right=R, from_width=bool(det.pair_terms and det.pair_terms.get(WIDTH_SEARCH_TERM)))
         if width <= 0 or ddir > cfg.max_direction_diff_deg or not (wmin <= width <= wmax):
             est.detected = False
             est.reason = (Reason.EDGES_CROSS if width <= 0 else

@@ -25,3 +25,9 @@ class Source(str, enum.Enum):
 
     def __str__(self) -> str:  # "paper", as the debug output writes it
         return self.value
+
+
+#: the pair term (``pair_terms`` key) of a pair one of whose edges the width search found
+#: (:attr:`Source.PARALLEL`): its width is the steering's remembered one, not a new measurement
+#: (``steering.WidthTrack`` does not count it; replay's debug text names it)
+WIDTH_SEARCH_TERM = "width_search"

@@ -32,7 +32,7 @@ from kinect_nav.detect.bridge import fit_line
 from kinect_nav.detect.proposals import (boundary_lines, floor_segments, material_lines, overhead_lines, overhead_points,
                                         parallel_lines)
 from kinect_nav.detect.edges import canny_on_line
-from kinect_nav.detect.sources import Source
+from kinect_nav.detect.sources import WIDTH_SEARCH_TERM, Source
 from kinect_nav.detect.state import EMPTY, FrameState
 from kinect_nav.detect.verify import (FloorMaps, choose_pair, effective_mount, floor_edges,
                                       local_texture, mount_drift, same_floor_line, score_pair)
@@ -209,7 +209,7 @@ class Verify:
         if Source.PARALLEL in (best[0].source, best[1].source):
             # an edge found at the width the steering remembers: this frame's width is the memory's
             # own, no second measurement of it (steering.WidthTrack does not count it)
-            st.pair_terms = {**st.pair_terms, "width_search": True}
+            st.pair_terms = {**st.pair_terms, WIDTH_SEARCH_TERM: True}
         st.lap(self.name)
         return True
 

@@ -34,7 +34,7 @@ bench: $(STAMP) $(SUITE)/suite.json
 
 # accuracy protocol (docs/accuracy.md): the detector is tuned only on the named tuning seeds there;
 # it is reported on randomised suites whose seeds were drawn after the last detector change
-HELDOUT_SEEDS ?= 9331 9332 9333 9334 9335 9336
+HELDOUT_SEEDS ?= 9341 9342 9343 9344 9345 9346
 # synth flags of the held-out suites: rounds up to 37 were drawn before the lamps and the fogged
 # lens (--no-lamps --no-fog makes them again), rounds 38-39 before the fog (--no-fog)
 HELDOUT_SYNTH_FLAGS ?=

@@ -9,6 +9,7 @@ import pytest
 from kinect_nav.config import load_config
 from kinect_nav.detect import Detector
 from kinect_nav.detect.bridge import ImageLine
+from kinect_nav.detect.sources import WIDTH_SEARCH_TERM
 from kinect_nav.detect.detector import Detection, EdgeSide
 from kinect_nav.detect.simple_scene import SimpleScene, render
 from kinect_nav.geometry import Mount, world_to_pixel
@@ -495,7 +496,7 @@ def test_the_detector_searches_at_a_width_only_two_frames_in_a_row_measured():
     st = Steering(cfg, CAL)
     assert st.update(_det(*pair), timestamp=0.0).detected
     assert st.widths.width == pytest.approx(0.9, abs=0.01) and st.remembered_width is None
-    found = dataclasses.replace(_det(*pair), pair_terms={"uniform": 1.0, "width_search": True})
+    found = dataclasses.replace(_det(*pair), pair_terms={"uniform": 1.0, WIDTH_SEARCH_TERM: True})
     assert st.update(found, timestamp=1 / 30).detected and st.remembered_width is None
     assert st.update(_det(*pair), timestamp=2 / 30).detected
     assert st.remembered_width == pytest.approx(0.9, abs=0.01)

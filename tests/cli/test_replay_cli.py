@@ -9,6 +9,7 @@ import pytest
 
 from kinect_nav.cli import main
 from kinect_nav.detect.simple_scene import SimpleScene, render
+from kinect_nav.detect.sources import WIDTH_SEARCH_TERM
 from kinect_nav.recordings import TumWriter, default_calibration
 
 
@@ -119,7 +120,7 @@ def test_the_montage_names_the_verified_pairs_terms(recording):
     assert "inner 0.3" in pair_terms_text(dict(terms, inner_line=0.3))
     assert "split at strip 6" in pair_terms_text(dict(terms, inner_line=0.3, split=6))
     assert "trust 0.6" in pair_terms_text(dict(terms, trust=0.6))
-    assert "remembered width" in pair_terms_text(dict(terms, width_search=True))
+    assert "remembered width" in pair_terms_text(dict(terms, **{WIDTH_SEARCH_TERM: True}))
     assert "remembered width" not in text
     assert pair_terms_text(None) == ""
     # the longest line (a rival and the width too) fits the tile: shrunk, not cut off at its edge
